@@ -1,0 +1,5 @@
+import sys
+
+from bcrl.cli import main
+
+sys.exit(main())

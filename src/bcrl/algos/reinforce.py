@@ -1,0 +1,146 @@
+"""REINFORCE and REINFORCE with baseline (the paper's Algorithms 1-4).
+
+    G = discounted returns of the episode (optionally normalized, Equation 1)
+    for each chunk of steps, in the order the curriculum gives (t = T-1 .. 0 for backward):
+        delta_t = G_t - V(s_t)                 (baseline; plain REINFORCE uses G_t)
+        theta  <- Adam step on -sum delta_t * log pi(a_t | s_t)
+        phi    <- Adam step on  sum (G_t - V(s_t))^2 / 2
+Both networks are re-evaluated with their current parameters at every chunk: this is what
+makes the order matter.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from bcrl import order as curriculum
+from bcrl.config import TrainConfig
+from bcrl.envs import EnvSpec
+from bcrl.networks import MLP, init_mlp
+from bcrl.returns import discount_weights, discounted_returns, normalize_returns
+from bcrl.trajectory import Trajectory
+
+
+class TrainState(NamedTuple):
+    params: dict  # {"policy": ..., "value": ...}; "value" only with a baseline
+    opt_state: dict
+    diverged: jax.Array  # () bool: a non-finite loss or parameter was seen; updates stop
+
+
+class UpdateInfo(NamedTuple):
+    policy_loss: jax.Array  # mean over the episode's optimizer steps, before each step
+    value_loss: jax.Array
+    updates: jax.Array  # number of optimizer steps taken
+    diverged: jax.Array
+
+
+class Reinforce:
+    """REINFORCE (algo='reinforce') or REINFORCE with a learned baseline ('reinforce-baseline')."""
+
+    def __init__(self, cfg: TrainConfig, spec: EnvSpec):
+        self.cfg = cfg
+        self.max_len = spec.max_steps
+        self.obs_dim = spec.obs_dim
+        self.baseline = cfg.algo == "reinforce-baseline"
+        self.order = cfg.parsed_order
+        self.granularity = cfg.parsed_granularity
+        self.policy = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
+        make_tx = optax.adam if cfg.optimizer == "adam" else optax.sgd
+        self.optimizers = {"policy": make_tx(cfg.lr)}
+        if self.baseline:
+            self.optimizers["value"] = make_tx(cfg.critic_lr)
+
+    def _key(self):
+        # What the compiled program depends on: not the seeds, not the episode budget.
+        return (
+            self.cfg.replace(seeds=(0,), episodes=1),
+            self.max_len,
+            self.obs_dim,
+            self.policy.out,
+        )
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __eq__(self, other):
+        return isinstance(other, Reinforce) and self._key() == other._key()
+
+    def init(self, key: jax.Array) -> TrainState:
+        k_pi, k_v = jax.random.split(key)
+        params = {"policy": init_mlp(k_pi, self.policy, self.obs_dim)}
+        if self.baseline:
+            params["value"] = init_mlp(k_v, self.value, self.obs_dim)
+        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
+        return TrainState(params, opt_state, jnp.bool_(False))
+
+    def logits(self, policy_params, obs: jax.Array) -> jax.Array:
+        return self.policy.apply(policy_params, obs)
+
+    def chunk_loss(self, params, obs, actions, returns, weights, valid):
+        """Losses of one optimizer step on a chunk of steps (masked by `valid`)."""
+        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
+        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
+        if self.baseline:
+            v = self.value.apply(params["value"], obs)[:, 0]
+            delta = returns - v
+            policy_loss = -jnp.sum(weights * jax.lax.stop_gradient(delta) * logp_a)
+            value_loss = 0.5 * jnp.sum(jnp.where(valid, delta**2, 0.0))
+        else:
+            policy_loss = -jnp.sum(weights * returns * logp_a)
+            value_loss = jnp.zeros(())
+        return policy_loss + value_loss, (policy_loss, value_loss)
+
+    def returns(self, traj: Trajectory) -> jax.Array:
+        valid = traj.valid()
+        g = discounted_returns(traj.rewards, valid, self.cfg.gamma)
+        return normalize_returns(g, valid) if self.cfg.normalize_returns else g
+
+    def update(
+        self, state: TrainState, traj: Trajectory, episode: jax.Array, key: jax.Array
+    ) -> tuple[TrainState, UpdateInfo]:
+        """Train on one episode: sequential optimizer steps over its chunks, in curriculum order."""
+        g = self.returns(traj)
+        w_t = discount_weights(self.max_len, self.cfg.gamma, self.cfg.discount_policy_gradient)
+        sched = curriculum.schedule(
+            self.order, self.granularity, traj.length, self.max_len, episode, key
+        )
+
+        def optimizer_step(carry, idx, valid):
+            params, opt_state, loss_sum = carry
+            batch = (
+                traj.obs[idx],
+                traj.actions[idx],
+                g[idx],
+                jnp.where(valid, w_t[idx], 0.0),
+                valid,
+            )
+            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
+            for name, tx in self.optimizers.items():
+                upd, opt_state[name] = tx.update(grads[name], opt_state[name], params[name])
+                params[name] = optax.apply_updates(params[name], upd)
+            return params, opt_state, loss_sum + jnp.stack(losses)
+
+        carry = (dict(state.params), dict(state.opt_state), jnp.zeros(2))
+        params, opt_state, loss_sum = curriculum.apply_sequentially(optimizer_step, carry, sched)
+
+        finite = jnp.stack(
+            [jnp.isfinite(loss_sum).all()]
+            + [jnp.isfinite(leaf).all() for leaf in jax.tree.leaves(params)]
+        ).all()
+        diverged = state.diverged | ~finite
+        # A diverged seed keeps its last finite parameters and takes no further steps.
+        new = TrainState(params, opt_state, diverged)
+        new = jax.tree.map(lambda old, upd: jnp.where(diverged, old, upd), state, new)
+        new = new._replace(diverged=diverged)
+        n = jnp.maximum(sched.n_chunks, 1).astype(jnp.float32)
+        info = UpdateInfo(loss_sum[0] / n, loss_sum[1] / n, sched.n_chunks, diverged)
+        return new, info
+
+
+def make_algorithm(cfg: TrainConfig, spec: EnvSpec) -> Reinforce:
+    return Reinforce(cfg, spec)

@@ -1,0 +1,220 @@
+"""`bcrl` command line: parsing and printing only; the work is in the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bcrl.config import TrainConfig, parse_hidden, parse_seeds
+from bcrl.errors import ConfigError
+
+EXIT_BAD_INPUT = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with code 2 and a one-line message (its default exit code is 2 too,
+    but it prints the whole usage)."""
+
+    def error(self, message):
+        print(f"bcrl: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> None:
+    p.add_argument(
+        "--env",
+        default=defaults.env,
+        help="Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME",
+    )
+    p.add_argument("--algo", default=defaults.algo, help="reinforce | reinforce-baseline")
+    p.add_argument(
+        "--granularity", default=defaults.granularity, help="step (default) | chunk:K | episode"
+    )
+    p.add_argument(
+        "--normalize-returns",
+        action="store_true",
+        help="Equation 1: standardize the episode's returns before the updates",
+    )
+    p.add_argument(
+        "--discount-policy-gradient",
+        action="store_true",
+        help="multiply the step-t policy gradient by gamma^t (textbook; off by default)",
+    )
+    p.add_argument(
+        "--hidden",
+        default=",".join(map(str, defaults.hidden)),
+        help="hidden layer sizes, e.g. 128,128 or 256,256,256",
+    )
+    p.add_argument("--activation", default=defaults.activation, help="relu | tanh")
+    p.add_argument("--optimizer", default=defaults.optimizer, help="adam | sgd")
+    p.add_argument("--lr", type=_float, default=defaults.lr, help="policy learning rate")
+    p.add_argument(
+        "--value-lr", type=_float, default=None, help="value learning rate (default: --lr)"
+    )
+    p.add_argument("--gamma", type=_float, default=defaults.gamma)
+    p.add_argument("--episodes", type=int, default=defaults.episodes)
+    p.add_argument("--seeds", default="0", help="e.g. 0-9, 3 or 0,4,7; trained as one batch")
+    p.add_argument(
+        "--episodes-per-call",
+        type=int,
+        default=defaults.episodes_per_call,
+        help="gymnax: episodes per compiled call",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _config(args, **override) -> TrainConfig:
+    fields = dict(
+        env=args.env,
+        algo=args.algo,
+        order=args.order,
+        granularity=args.granularity,
+        normalize_returns=args.normalize_returns,
+        discount_policy_gradient=args.discount_policy_gradient,
+        hidden=parse_hidden(args.hidden),
+        activation=args.activation,
+        optimizer=args.optimizer,
+        lr=args.lr,
+        value_lr=args.value_lr,
+        gamma=args.gamma,
+        episodes=args.episodes,
+        seeds=parse_seeds(args.seeds),
+        episodes_per_call=args.episodes_per_call,
+    )
+    fields.update(override)
+    return TrainConfig(**fields)
+
+
+def _run(cfg: TrainConfig, show_progress: bool, label: str = ""):
+    from bcrl import envs
+    from bcrl.train import train
+
+    envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
+    bar = None
+    if show_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=cfg.episodes,
+            desc=label or f"{cfg.order}",
+            unit="ep",
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
+
+    def progress(done, total, ma):
+        bar.update(done - bar.n)
+        bar.set_postfix_str(f"MA100 return {ma:.1f}")
+
+    try:
+        return train(cfg, progress if bar else None)
+    finally:
+        if bar:
+            bar.close()
+
+
+def _solved_text(ep, threshold) -> str:
+    if threshold is None:
+        return "no threshold"
+    return f"episode {ep}" if ep is not None else "not solved"
+
+
+def cmd_train(args) -> int:
+    cfg = _config(args)
+    result = _run(cfg, not args.no_progress)
+    result.save(args.out)
+    thr = result.spec.solve_threshold
+    print(
+        f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
+        f"{cfg.episodes} episodes x {len(cfg.seeds)} seeds in {result.wall_time_s:.1f}s"
+    )
+    print(f"first episode with 100-episode average >= {thr}:")
+    for seed, ep in result.solved().items():
+        status = result.status[seed]
+        extra = f"  ({status})" if status != "done" else ""
+        print(f"  seed {seed}: {_solved_text(ep, thr)}{extra}")
+    print(f"wrote {Path(args.out) / 'metrics.parquet'} and {Path(args.out) / 'config.json'}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """Train the same config once per order and print episodes-to-solve side by side."""
+    from bcrl.plots import plot_learning_curves
+
+    orders = [o.strip() for o in args.orders.split(",") if o.strip()]
+    configs = {o: _config(args, order=o) for o in orders}  # validates every order first
+    results = {}
+    for o, cfg in configs.items():
+        results[o] = _run(cfg, not args.no_progress, label=o)
+        results[o].save(Path(args.out) / o.replace(":", "_"))
+    spec = next(iter(results.values())).spec
+    thr = spec.solve_threshold
+    print(
+        f"\n{spec.id} {args.algo}, granularity={args.granularity}, lr={args.lr}: "
+        f"episodes until the 100-episode average reached {thr}"
+    )
+    print("seed  " + "".join(f"{o:>22}" for o in orders))
+    for seed in configs[orders[0]].seeds:
+        cells = [_solved_text(results[o].solved()[seed], thr) for o in orders]
+        print(f"{seed:<6}" + "".join(f"{c:>22}" for c in cells))
+    for o in orders:
+        solved = [e for e in results[o].solved().values() if e is not None]
+        med = f"{sorted(solved)[len(solved) // 2]}" if solved else "-"
+        print(
+            f"{o}: {len(solved)}/{len(configs[o].seeds)} solved, median {med} of those, "
+            f"wall {results[o].wall_time_s:.1f}s"
+        )
+    png = Path(args.out) / "compare.png"
+    plot_learning_curves(
+        {o: r.metrics for o, r in results.items()},
+        png,
+        title=f"{spec.id} {args.algo}",
+        threshold=thr,
+    )
+    print(f"wrote {png}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = TrainConfig()
+    parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("train", help="train one config over a batch of seeds")
+    _add_train_options(p, defaults)
+    p.add_argument(
+        "--order",
+        default=defaults.order,
+        help="forward | backward | random | backward-then-forward:K",
+    )
+    p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
+    _add_train_options(p, defaults)
+    p.add_argument("--orders", default="forward,backward")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_compare, order=defaults.order)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as e:
+        print(f"bcrl: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

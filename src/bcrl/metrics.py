@@ -1,0 +1,28 @@
+"""'Solved', defined once: the moving average of the last 100 episode returns reaching the env's
+threshold. A full window is required, so the earliest possible solve is episode 100."""
+
+from __future__ import annotations
+
+import numpy as np
+
+WINDOW = 100
+
+
+def moving_average(returns, window: int = WINDOW) -> np.ndarray:
+    """Trailing mean over the last `window` episodes; NaN until a full window exists."""
+    x = np.asarray(returns, dtype=np.float64)
+    out = np.full(x.shape, np.nan)
+    if len(x) >= window:
+        c = np.cumsum(np.concatenate([[0.0], x]))
+        out[window - 1 :] = (c[window:] - c[:-window]) / window
+    return out
+
+
+def solved_episode(returns, threshold: float | None, window: int = WINDOW) -> int | None:
+    """Number of episodes after which the moving average first reached `threshold` (1-based),
+    or None if it never did (or the env has no threshold)."""
+    if threshold is None:
+        return None
+    ma = moving_average(returns, window)
+    hit = np.nonzero(ma >= threshold)[0]
+    return int(hit[0]) + 1 if len(hit) else None

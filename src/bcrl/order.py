@@ -1,0 +1,162 @@
+"""The backward curriculum: which steps of an episode to train on, in which order, in how many
+sequential optimizer steps.
+
+This is the paper's idea in one place. Every algorithm asks `schedule` for the ordered chunks of
+an episode and runs its update over them with `apply_sequentially`. Order only matters because
+each chunk is one optimizer step taken with the parameters left by the previous chunk.
+
+Everything here is traceable: `length` may be a traced scalar, and padded positions beyond it
+never reach an update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from bcrl.errors import ConfigError
+
+ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward")
+
+
+@dataclass(frozen=True)
+class Order:
+    """In which order an episode's steps are trained on.
+
+    forward: t = 0 .. T-1.  backward: t = T-1 .. 0 (the paper).  random: a fresh permutation of
+    the valid steps every episode.  backward-then-forward:K: backward for episodes 0 .. K-1, then
+    forward (a curriculum that is switched off).
+    """
+
+    kind: str
+    switch_episode: int = 0
+
+    @classmethod
+    def parse(cls, text: str) -> Order:
+        name, _, arg = text.partition(":")
+        if name not in ORDER_KINDS:
+            raise ConfigError(
+                f"unknown order {text!r}; allowed: forward, backward, random, "
+                "backward-then-forward:K"
+            )
+        if name == "backward-then-forward":
+            if not arg.isdigit() or int(arg) < 1:
+                raise ConfigError(
+                    f"order {text!r} needs a positive episode count, e.g. backward-then-forward:500"
+                )
+            return cls(name, int(arg))
+        if arg:
+            raise ConfigError(f"order {text!r} takes no ':' argument")
+        return cls(name)
+
+    def __str__(self) -> str:
+        return f"{self.kind}:{self.switch_episode}" if self.switch_episode else self.kind
+
+
+@dataclass(frozen=True)
+class Granularity:
+    """How many consecutive (in training order) steps make one optimizer step.
+
+    step = 1 step per update (the paper); chunk:K = K steps per update; episode = one update on
+    the summed loss of the whole episode (the control where order cannot matter).
+    """
+
+    chunk_size: int | None  # None: the whole episode
+
+    @classmethod
+    def parse(cls, text: str) -> Granularity:
+        if text == "step":
+            return cls(1)
+        if text == "episode":
+            return cls(None)
+        name, _, arg = text.partition(":")
+        if name == "chunk" and arg.isdigit() and int(arg) >= 1:
+            return cls(int(arg))
+        raise ConfigError(
+            f"unknown granularity {text!r}; allowed: step, episode, chunk:K "
+            "with K a positive integer"
+        )
+
+    def __str__(self) -> str:
+        if self.chunk_size is None:
+            return "episode"
+        return "step" if self.chunk_size == 1 else f"chunk:{self.chunk_size}"
+
+
+class Schedule(NamedTuple):
+    """The optimizer steps of one episode: chunk c trains on steps `indices[c]` where `valid[c]`.
+
+    Only the first `n_chunks` rows are real; the rest are padding and must not be applied.
+    """
+
+    indices: jax.Array  # (max_chunks, chunk_size) int32 time indices
+    valid: jax.Array  # (max_chunks, chunk_size) bool
+    n_chunks: jax.Array  # () int32
+
+
+def ordered_steps(
+    order: Order, length: jax.Array, max_len: int, episode: jax.Array, key: jax.Array
+) -> jax.Array:
+    """Time indices of the valid steps in training order, followed by padding (index 0)."""
+    pos = jnp.arange(max_len, dtype=jnp.int32)
+    valid = pos < length
+    forward = pos
+    backward = length - 1 - pos  # reverses the valid part only; padding stays at the end
+    if order.kind == "forward":
+        idx = forward
+    elif order.kind == "backward":
+        idx = backward
+    elif order.kind == "backward-then-forward":
+        idx = jnp.where(episode < order.switch_episode, backward, forward)
+    else:  # random: sort random keys, with padding sorted last
+        u = jnp.where(valid, jax.random.uniform(key, (max_len,)), 2.0)
+        idx = jnp.argsort(u).astype(jnp.int32)
+    return jnp.where(valid, idx, 0)
+
+
+def schedule(
+    order: Order,
+    granularity: Granularity,
+    length: jax.Array,
+    max_len: int,
+    episode: jax.Array,
+    key: jax.Array,
+) -> Schedule:
+    """Split the ordered steps of one episode into the chunks of sequential optimizer steps."""
+    length = jnp.asarray(length, jnp.int32)
+    if granularity.chunk_size is None or granularity.chunk_size >= max_len:
+        # One update on the whole episode. The order is not consulted: the summed loss is then
+        # bitwise the same for every order (no permuted summation, no rounding drift).
+        pos = jnp.arange(max_len, dtype=jnp.int32)
+        return Schedule(pos[None], (pos < length)[None], jnp.minimum(length, 1))
+    k = granularity.chunk_size
+    max_chunks = -(-max_len // k)
+    idx = ordered_steps(order, length, max_len, episode, key)
+    pad = max_chunks * k - max_len
+    idx = jnp.pad(idx, (0, pad)).reshape(max_chunks, k)
+    pos = jnp.arange(max_chunks * k, dtype=jnp.int32).reshape(max_chunks, k)
+    return Schedule(idx, pos < length, (length + k - 1) // k)
+
+
+def apply_sequentially(
+    update: Callable[[Any, jax.Array, jax.Array], Any], carry: Any, sched: Schedule
+) -> Any:
+    """carry <- update(carry, indices[c], valid[c]) for c = 0 .. n_chunks-1, one after another.
+
+    A `while_loop` over the true number of chunks: padded chunks cost nothing and change nothing
+    (no optimizer step either, so Adam's moments stay untouched). Under `vmap` over seeds the
+    loop runs to the longest seed and keeps the finished seeds' carry unchanged.
+    """
+
+    def cond(state):
+        return state[0] < sched.n_chunks
+
+    def body(state):
+        c, inner = state
+        return c + 1, update(inner, sched.indices[c], sched.valid[c])
+
+    return jax.lax.while_loop(cond, body, (jnp.int32(0), carry))[1]

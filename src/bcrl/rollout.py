@@ -1,0 +1,119 @@
+"""Collect one episode per seed with the current policy.
+
+gymnax: a compiled `while_loop` over the env's own step function, ending at the true episode
+end (no wasted steps after `done`; gymnax's auto-reset is bypassed by calling `step_env`).
+Gymnasium: a host loop over one env per seed; the policy runs in NumPy for all seeds at once, so
+an env step costs no dispatch into XLA.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from bcrl.networks import numpy_forward
+from bcrl.trajectory import Trajectory
+
+
+def gymnax_rollout(
+    env, env_params, logits_fn: Callable, policy_params, key: jax.Array, max_len: int, obs_dim: int
+) -> Trajectory:
+    """One episode of one seed, traceable (vmap it over seeds)."""
+    k_reset, k_run = jax.random.split(key)
+    obs, env_state = env.reset_env(k_reset, env_params)
+    buf = Trajectory(
+        obs=jnp.zeros((max_len, obs_dim), jnp.float32),
+        actions=jnp.zeros(max_len, jnp.int32),
+        rewards=jnp.zeros(max_len, jnp.float32),
+        length=jnp.int32(0),
+        terminated=jnp.bool_(False),
+    )
+
+    def running(c):
+        t, done = c[0], c[1]
+        return (~done) & (t < max_len)
+
+    def env_step(c):
+        t, _, obs, env_state, buf = c
+        k_act, k_env = jax.random.split(jax.random.fold_in(k_run, t))
+        action = jax.random.categorical(k_act, logits_fn(policy_params, obs)).astype(jnp.int32)
+        next_obs, env_state, reward, terminated, _ = env.step_env(
+            k_env, env_state, action, env_params
+        )
+        truncated = env.is_truncated(env_state, env_params)
+        buf = buf._replace(
+            obs=buf.obs.at[t].set(obs.astype(jnp.float32)),
+            actions=buf.actions.at[t].set(action),
+            rewards=buf.rewards.at[t].set(reward.astype(jnp.float32)),
+            terminated=jnp.asarray(terminated, bool),
+        )
+        return t + 1, terminated | truncated, next_obs, env_state, buf
+
+    t, _, _, _, buf = jax.lax.while_loop(
+        running, env_step, (jnp.int32(0), jnp.bool_(False), obs, env_state, buf)
+    )
+    return buf._replace(length=t)
+
+
+class GymnasiumRollout:
+    """One Gymnasium env and one NumPy generator per seed; `collect` plays one episode each.
+
+    Seeding: each env is reset with `seed=seed` once, then continues its own RNG; actions are
+    drawn from `np.random.default_rng(seed)`. A seed's episodes never depend on other seeds.
+    """
+
+    def __init__(self, make_env: Callable, seeds, max_len: int, obs_dim: int, activation: str):
+        self.envs = [make_env() for _ in seeds]
+        self.rngs = [np.random.default_rng(s) for s in seeds]
+        self.seeds = list(seeds)
+        self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
+        self.first = True
+
+    def collect(self, policy_params) -> Trajectory:
+        """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays."""
+        n = len(self.envs)
+        obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
+        actions = np.zeros((n, self.max_len), np.int32)
+        rewards = np.zeros((n, self.max_len), np.float32)
+        length = np.zeros(n, np.int32)
+        terminated = np.zeros(n, bool)
+        current = np.stack(
+            [
+                env.reset(seed=s if self.first else None)[0]
+                for env, s in zip(self.envs, self.seeds, strict=True)
+            ]
+        ).astype(np.float32)
+        self.first = False
+        active = np.arange(n)
+        for t in range(self.max_len):
+            params_active = (
+                policy_params
+                if len(active) == n
+                else jax.tree.map(lambda x, a=active: x[a], policy_params)
+            )
+            logits = numpy_forward(params_active, current[active], self.activation)
+            probs = np.exp(logits - logits.max(axis=1, keepdims=True))
+            cdf = np.cumsum(probs, axis=1)
+            still = []
+            for j, i in enumerate(active):
+                u = self.rngs[i].random() * cdf[j, -1]
+                a = min(int(np.searchsorted(cdf[j], u, side="right")), cdf.shape[1] - 1)
+                o, r, term, trunc, _ = self.envs[i].step(a)
+                obs[i, t], actions[i, t], rewards[i, t] = current[i], a, r
+                current[i] = o
+                if term or trunc:
+                    length[i], terminated[i] = t + 1, term
+                else:
+                    still.append(i)
+            active = np.array(still, dtype=int)
+            if len(active) == 0:
+                break
+        length[active] = self.max_len  # hit our cap without the env's own time limit
+        return Trajectory(obs, actions, rewards, length, terminated)
+
+    def close(self):
+        for env in self.envs:
+            env.close()

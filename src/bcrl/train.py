@@ -1,0 +1,219 @@
+"""The episodes loop over a batch of seeds: rollout -> update (in curriculum order) -> metrics.
+
+Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of episodes (rollouts
+and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
+one compiled call updates all seeds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache, partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+
+from bcrl import envs, store
+from bcrl.algos.reinforce import TrainState, make_algorithm
+from bcrl.config import TrainConfig
+from bcrl.metrics import moving_average, solved_episode
+from bcrl.provenance import versions
+from bcrl.rollout import GymnasiumRollout, gymnax_rollout
+
+# progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
+Progress = Callable[[int, int, float], None]
+
+METRIC_COLUMNS = ("return", "length", "policy_loss", "value_loss", "updates", "diverged")
+
+
+@dataclass
+class TrainResult:
+    config: TrainConfig
+    spec: envs.EnvSpec
+    metrics: pd.DataFrame  # one row per seed and episode; a diverged seed stops at divergence
+    state: TrainState  # final per-seed state, leaves with a leading seed axis
+    wall_time_s: float
+    status: dict[int, str] = field(default_factory=dict)  # seed -> "done" | "diverged"
+
+    def solved(self) -> dict[int, int | None]:
+        """Seed -> episodes until the 100-episode moving average reached the threshold."""
+        return {
+            s: solved_episode(g["return"].to_numpy(), self.spec.solve_threshold)
+            for s, g in self.metrics.groupby("seed")
+        }
+
+    def summary(self) -> dict:
+        return {
+            "config": self.config.to_dict(),
+            "env": self.spec.__dict__,
+            "status": {str(k): v for k, v in self.status.items()},
+            "solved_episode": {str(k): v for k, v in self.solved().items()},
+            "wall_time_s": self.wall_time_s,
+            "versions": versions(),
+        }
+
+    def save(self, out: str | Path) -> None:
+        out = Path(out)
+        store.write_parquet(out / "metrics.parquet", self.metrics)
+        store.write_json(out / "config.json", self.summary())
+
+
+def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:
+    keys = jax.vmap(lambda s: jax.random.split(jax.random.PRNGKey(s)))(jnp.asarray(seeds))
+    return keys[:, 0], keys[:, 1]  # init keys, run keys
+
+
+def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
+    """Per seed and episode: (rollout key, order key); independent of batching and chunking."""
+    k = jax.random.split(jax.random.fold_in(run_key, episode))
+    return k[0], k[1]
+
+
+def train(cfg: TrainConfig, progress: Progress | None = None) -> TrainResult:
+    """Train every seed of `cfg` as one batch; returns metrics and the final states."""
+    spec = envs.resolve(cfg.env)
+    algo = make_algorithm(cfg, spec)
+    # XLA picks other kernels for a batch of one (rounding differs in the last bit), so a lone
+    # seed runs beside a discarded copy of itself: its numbers then equal those in any batch.
+    batch = cfg.seeds if len(cfg.seeds) > 1 else cfg.seeds * 2
+    init_keys, run_keys = _seed_keys(batch)
+    state = jax.vmap(algo.init)(init_keys)
+    t0 = time.perf_counter()
+    loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
+    state, rows = loop(cfg, spec, algo, state, run_keys, batch, progress, t0)
+    state = jax.tree.map(lambda x: x[: len(cfg.seeds)], state)
+    metrics, status = _to_frame(cfg.seeds, rows)
+    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+
+
+@partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
+def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode):
+    env, env_params = env_bundle.env, env_bundle.params
+    spec = env_bundle.spec
+
+    def one_seed(state, run_key):
+        def one_episode(state, episode):
+            k_roll, k_order = _episode_keys(run_key, episode)
+            traj = gymnax_rollout(
+                env,
+                env_params,
+                algo.logits,
+                state.params["policy"],
+                k_roll,
+                spec.max_steps,
+                spec.obs_dim,
+            )
+            state, info = algo.update(state, traj, episode, k_order)
+            return state, (traj.rewards.sum(), traj.length, *info)
+
+        return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
+
+    return jax.vmap(one_seed)(state, run_keys)
+
+
+class _EnvBundle:
+    """gymnax env + params + spec, hashable by identity so it can be a static jit argument."""
+
+    def __init__(self, spec):
+        self.spec = spec
+        self.env, self.params = envs.make_gymnax(spec)
+
+
+_BUNDLES: dict[str, _EnvBundle] = {}
+
+
+def _gymnax_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
+    bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
+    rows, done = [], 0
+    returns_so_far = []
+    while done < cfg.episodes:
+        n = min(cfg.episodes_per_call, cfg.episodes - done)
+        state, out = _gymnax_block(algo, bundle, n, state, run_keys, jnp.int32(done))
+        out = [np.asarray(x) for x in out]  # each (seeds, n)
+        wall = time.perf_counter() - t0
+        rows.append((done, out, np.full(n, wall)))
+        done += n
+        returns_so_far.append(out[0])
+        if progress:
+            progress(done, cfg.episodes, _mean_moving_average(np.concatenate(returns_so_far, 1)))
+        if np.all(out[-1][: len(cfg.seeds), -1]):
+            break  # every seed diverged
+    return state, rows
+
+
+@lru_cache(maxsize=16)
+def _batched_update(algo):
+    return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
+
+
+def _gymnasium_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
+    update = _batched_update(algo)
+    rollout = GymnasiumRollout(
+        partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
+    )
+    order_key = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
+    rows, returns_so_far = [], []
+    try:
+        for episode in range(cfg.episodes):
+            policy = jax.tree.map(np.asarray, state.params["policy"])
+            traj = rollout.collect(policy)
+            state, info = update(state, traj, jnp.int32(episode), order_key(run_keys, episode))
+            out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info)]
+            out = [x[:, None] for x in out]
+            rows.append((episode, out, np.array([time.perf_counter() - t0])))
+            returns_so_far.append(out[0])
+            if progress:
+                progress(
+                    episode + 1,
+                    cfg.episodes,
+                    _mean_moving_average(np.concatenate(returns_so_far, 1)),
+                )
+            if np.all(out[-1][: len(cfg.seeds)]):
+                break
+    finally:
+        rollout.close()
+    return state, rows
+
+
+def _mean_moving_average(returns: np.ndarray) -> float:
+    """Mean over seeds of the trailing moving average (shorter window before 100 episodes)."""
+    w = min(100, returns.shape[1])
+    return float(returns[:, -w:].mean())
+
+
+def _to_frame(seeds, rows) -> tuple[pd.DataFrame, dict[int, str]]:
+    first = np.concatenate([np.arange(start, start + len(wall)) for start, _, wall in rows])
+    wall = np.concatenate([w for _, _, w in rows])
+    cols = [
+        np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(METRIC_COLUMNS))
+    ]
+    frames, status = [], {}
+    for j, seed in enumerate(seeds):
+        diverged = cols[-1][j].astype(bool)
+        end = int(np.argmax(diverged)) + 1 if diverged.any() else len(first)
+        status[seed] = "diverged" if diverged.any() else "done"
+        length = cols[1][j][:end].astype(np.int64)
+        frames.append(
+            pd.DataFrame(
+                {
+                    "seed": seed,
+                    "episode": first[:end],
+                    "return": cols[0][j][:end].astype(np.float64),
+                    "length": length,
+                    "env_steps": np.cumsum(length),
+                    "wall_time_s": wall[:end],
+                    "policy_loss": cols[2][j][:end],
+                    "value_loss": cols[3][j][:end],
+                    "updates": cols[4][j][:end].astype(np.int64),
+                }
+            )
+        )
+    return pd.concat(frames, ignore_index=True), status
+
+
+__all__ = ["TrainResult", "train", "moving_average"]

@@ -1,0 +1,51 @@
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bcrl.envs import EnvSpec
+from bcrl.trajectory import Trajectory
+
+
+def tiny_spec(max_steps: int = 8, obs_dim: int = 2, n_actions: int = 2) -> EnvSpec:
+    return EnvSpec("test", "gymnax", "test", obs_dim, n_actions, max_steps, None)
+
+
+def make_traj(obs, actions, rewards, max_len: int) -> Trajectory:
+    """A trajectory of len(rewards) valid steps zero-padded to max_len."""
+    obs, actions, rewards = np.asarray(obs, np.float32), np.asarray(actions), np.asarray(rewards)
+    T = len(rewards)
+    pad = max_len - T
+    return Trajectory(
+        obs=jnp.asarray(np.pad(obs, ((0, pad), (0, 0)))),
+        actions=jnp.asarray(np.pad(actions, (0, pad)), jnp.int32),
+        rewards=jnp.asarray(np.pad(rewards, (0, pad)), jnp.float32),
+        length=jnp.int32(T),
+        terminated=jnp.bool_(True),
+    )
+
+
+def random_episode(T: int, obs_dim: int = 2, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=(T, obs_dim)), rng.integers(0, 2, T), rng.normal(size=T) + 1.0
+
+
+def tree_equal(a, b) -> bool:
+    return all(
+        np.array_equal(np.asarray(x), np.asarray(y))
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
+
+
+def tree_max_diff(a, b) -> float:
+    return max(
+        float(np.max(np.abs(np.asarray(x) - np.asarray(y))))
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
+
+
+@pytest.fixture
+def replace():
+    return dataclasses.replace

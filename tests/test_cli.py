@@ -1,0 +1,107 @@
+"""The command line: the train contract, `python -m bcrl`, and one-line errors with exit 2."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from bcrl.cli import main
+
+
+def bcrl(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "bcrl", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_train_writes_metrics_and_config_and_prints_solve_episodes(tmp_path):
+    out = tmp_path / "run"
+    r = bcrl(
+        "train",
+        "--env",
+        "gymnax:CartPole-v1",
+        "--algo",
+        "reinforce-baseline",
+        "--order",
+        "backward",
+        "--granularity",
+        "chunk:4",
+        "--normalize-returns",
+        "--hidden",
+        "16,16",
+        "--lr",
+        "1e-3",
+        "--value-lr",
+        "1e-3",
+        "--gamma",
+        "0.99",
+        "--episodes",
+        "6",
+        "--seeds",
+        "0,2",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    assert "seed 0: not solved" in r.stdout and "seed 2: not solved" in r.stdout
+    assert "MA100 return" in r.stderr  # the progress bar
+    m = pd.read_parquet(out / "metrics.parquet")
+    assert sorted(m.seed.unique()) == [0, 2] and len(m) == 12
+    cfg = json.loads((out / "config.json").read_text())["config"]
+    assert cfg["granularity"] == "chunk:4" and cfg["hidden"] == [16, 16]
+    assert cfg["normalize_returns"] is True and cfg["seeds"] == [0, 2]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--env", "NoSuchEnv-v0"], "unknown env 'NoSuchEnv-v0'"),
+        (["--env", "gymnax:NoSuchEnv-v0"], "unknown env 'gymnax:NoSuchEnv-v0'"),
+        (["--env", "Pendulum-v1"], "only discrete actions"),
+        (["--env", "gymnax:Breakout-MinAtar"], "only flat vector observations"),
+        (["--lr", "0"], "lr must be a positive number, got 0.0"),
+        (["--lr=-1e-3"], "lr must be a positive number"),
+        (["--value-lr", "-1"], "value-lr must be a positive number"),
+        (["--lr", "fast"], "not a number: 'fast'"),
+        (["--hidden", "128,0"], "hidden sizes must be positive integers"),
+        (["--hidden", "128,x"], "hidden sizes must be positive integers"),
+        (["--order", "sideways"], "unknown order 'sideways'"),
+        (["--algo", "ppo2"], "unknown algo 'ppo2'"),
+        (["--granularity", "chunk:0"], "unknown granularity 'chunk:0'"),
+        (["--seeds", "3-1"], "end before start"),
+        (["--seeds", "a"], "bad seeds 'a'"),
+        (["--episodes", "0"], "episodes must be a positive integer"),
+        (["--gamma", "1.5"], "gamma must be in [0, 1]"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_code_2(args, message, tmp_path, capsys):
+    try:
+        code = main(["train", *args, "--out", str(tmp_path / "x"), "--no-progress"])
+    except SystemExit as e:  # argparse's own errors
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert message in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "x").exists()
+
+
+def test_parse_errors_exit_2_too(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--episodes", "many", "--out", "x"])
+    assert e.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_lunarlander_v2_is_an_alias_with_a_notice():
+    from bcrl import envs
+
+    envs.resolve.cache_clear()
+    spec = envs.resolve("LunarLander-v2")
+    assert spec.id == "LunarLander-v3" and spec.solve_threshold == 200
+
+
+def test_python_dash_m_matches_the_console_script():
+    r = bcrl("--help")
+    assert r.returncode == 0 and "train" in r.stdout and "compare" in r.stdout
