@@ -98,27 +98,13 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = ""):
     from bcrl.train import train
 
     envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
-    bar = None
-    if show_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(
-            total=cfg.episodes,
-            desc=label or f"{cfg.order}",
-            unit="ep",
-            file=sys.stderr,
-            dynamic_ncols=True,
-        )
-
-    def progress(done, total, ma):
-        bar.update(done - bar.n)
-        bar.set_postfix_str(f"MA100 return {ma:.1f}")
-
+    progress, close = _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (
+        None, None)
     try:
-        return train(cfg, progress if bar else None)
+        return train(cfg, progress)
     finally:
-        if bar:
-            bar.close()
+        if close:
+            close()
 
 
 def _solved_text(ep, threshold) -> str:
@@ -183,6 +169,70 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _seed_list(text: str) -> tuple[int, ...]:
+    """'10' -> seeds 0..9; a range or list ('0-4', '0,3') as in `train`."""
+    if text.isdigit():
+        if int(text) < 1:
+            raise ConfigError(f"--seeds must be at least 1, got {text!r}")
+        return tuple(range(int(text)))
+    return parse_seeds(text)
+
+
+def _progress_bar(label: str, total: int):
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True, leave=False)
+
+    def progress(done, total, ma):
+        bar.update(done - bar.n)
+        bar.set_postfix_str(f"MA100 {ma:.1f}")
+
+    return progress, bar.close
+
+
+def cmd_reproduce(args) -> int:
+    from bcrl.analysis.report import write_report
+    from bcrl.experiments import runner, spec
+
+    out = Path(args.out)
+    exps = spec.select(args.figure, quick=args.quick)
+    seeds = (
+        _seed_list(args.seeds)
+        if args.seeds
+        else tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
+    )
+    runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
+    make = None if args.no_progress else _progress_bar
+    summary = runner.reproduce(exps, out, seeds, make_progress=make)
+    times = runner.figure_timings(out, exps)
+    for name, t in times.items():
+        print(f"{name}: {t:.0f} s of training in total")
+    print(f"ran {summary['runs']} runs in {summary['wall_time_s']:.0f} s; store: {out}")
+    path = write_report(out, exps, list(seeds), times)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from bcrl import store
+    from bcrl.analysis.report import seeds_in_store, write_report
+    from bcrl.experiments import runner, spec
+
+    root = Path(args.dir)
+    manifest = root / runner.MANIFEST
+    if not manifest.is_file():
+        raise ConfigError(
+            f"{root} is not a reproduction store (no {runner.MANIFEST}); "
+            "make one with `bcrl reproduce`"
+        )
+    m = store.read_json(manifest)
+    exps = [spec.load(n, quick=m["quick"]) for n in m["experiments"]]
+    seeds = seeds_in_store(root, exps)
+    path = write_report(root, exps, seeds, runner.figure_timings(root, exps))
+    print(f"wrote {path} and {', '.join(e.name + '.png' for e in exps)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
@@ -203,6 +253,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--orders", default="forward,backward")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_compare, order=defaults.order)
+
+    p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")
+    p.add_argument("figure", help="fig2 | fig3 | fig4 | fig5 | all | a spec file")
+    p.add_argument("--seeds", default=None, help="number of seeds (default 10; --quick: 2)")
+    p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
+    p.add_argument("--out", required=True, help="the run store")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("report", help="write DIR/report.md and one PNG per figure")
+    p.add_argument("dir")
+    p.set_defaults(func=cmd_report)
     return parser
 
 

@@ -1,0 +1,325 @@
+"""Side-by-side benchmark of bcrl against the PyTorch eager loop a user would write.
+
+    python -m benchmarks.run [--size tiny|full] [--repeats 3] [--out benchmarks/results.json]
+
+Contenders alternate within one process; each figure is the median of the repeats (min-max
+shown). Rates are steady-state: compilation happens in a warm-up before the timed repeats.
+Needs the `bench` extra (torch==2.13.0, the CPU build).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import bcrl
+from bcrl import envs
+from bcrl.algos.reinforce import make_algorithm
+from bcrl.provenance import versions
+from bcrl.returns import discounted_returns
+from bcrl.trajectory import Trajectory
+
+SIZES = {
+    # episode length of the update benchmark, e2e episodes (CartPole, LunarLander), seeds
+    "tiny": {"T": 20, "cartpole_episodes": 4, "lunar_episodes": 1, "seeds": 2, "memory_seeds": 2},
+    "full": {
+        "T": 500,
+        "cartpole_episodes": 60,
+        "lunar_episodes": 6,
+        "seeds": 10,
+        "memory_seeds": 32,
+    },
+}
+
+
+def fixed_episode(T: int, obs_dim: int = 4, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return (
+        rng.normal(size=(T, obs_dim)).astype(np.float32),
+        rng.integers(0, 2, T),
+        np.ones(T, np.float32),
+    )
+
+
+# ---- per-step update rate -------------------------------------------------------------------
+
+
+def bcrl_update_fn(n_seeds: int, T: int):
+    """A jitted batched update of bcrl on a fixed T-step episode; returns (run, n_updates)."""
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", seeds=tuple(range(n_seeds)))
+    algo = make_algorithm(cfg, envs.EnvSpec("bench", "gymnax", "bench", 4, 2, T, None))
+    state = jax.vmap(algo.init)(jax.random.split(jax.random.PRNGKey(0), n_seeds))
+    obs, act, rew = fixed_episode(T)
+    traj = Trajectory(
+        jnp.tile(obs, (n_seeds, 1, 1)),
+        jnp.tile(jnp.asarray(act, jnp.int32), (n_seeds, 1)),
+        jnp.tile(rew, (n_seeds, 1)),
+        jnp.full(n_seeds, T, jnp.int32),
+        jnp.ones(n_seeds, bool),
+    )
+    update = jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)))
+    keys = jax.random.split(jax.random.PRNGKey(1), n_seeds)
+    holder = [state]
+
+    def run():
+        holder[0], _ = update(holder[0], traj, jnp.int32(0), keys)
+        jax.block_until_ready(holder[0])
+
+    return run, T * n_seeds
+
+
+def torch_update_fn(T: int):
+    from benchmarks.torch_reference import Agent
+
+    agent = Agent(4, 2)
+    obs, act, rew = fixed_episode(T)
+
+    def run():
+        agent.train_episode(list(obs), list(act), list(rew))
+
+    return run, T
+
+
+# ---- end to end -----------------------------------------------------------------------------
+
+
+def bcrl_e2e(env_id: str, seeds: int, episodes: int):
+    cfg = bcrl.TrainConfig(
+        env=env_id,
+        algo="reinforce-baseline",
+        order="backward",
+        episodes=episodes,
+        seeds=tuple(range(seeds)),
+        episodes_per_call=episodes,
+    )
+
+    def run():
+        r = bcrl.train(cfg)
+        return int(r.metrics["length"].sum()) / r.wall_time_s
+
+    return run
+
+
+def torch_e2e(env_id: str, seeds: int, episodes: int):
+    from benchmarks import torch_reference
+
+    def run():
+        steps = secs = 0.0
+        for s in range(seeds):  # one seed after another, as a user's script does
+            out = torch_reference.train(env_id, s, episodes)
+            steps, secs = steps + out["env_steps"], secs + out["seconds"]
+        return steps / secs
+
+    return run
+
+
+# ---- checks, machine ------------------------------------------------------------------------
+
+
+def same_math_check(T: int) -> dict:
+    """Both contenders on one fixed episode from the same initial weights: equal returns, and
+    equal parameters after one episode of backward per-step updates."""
+    from benchmarks.torch_reference import Agent, load_flax_params
+    from benchmarks.torch_reference import discounted_returns as torch_returns
+
+    obs, act, rew = fixed_episode(T)
+    rew = np.linspace(0.5, 1.5, T).astype(np.float32)
+    g_bcrl = np.asarray(discounted_returns(jnp.asarray(rew), jnp.ones(T, bool), 0.99))
+    g_torch = np.asarray(torch_returns(list(map(float, rew)), 0.99))
+    spec = envs.EnvSpec("bench", "gymnax", "bench", 4, 2, T, None)
+    algo = make_algorithm(bcrl.TrainConfig(lr=1e-3), spec)
+    state = algo.init(jax.random.PRNGKey(3))
+    traj = Trajectory(
+        jnp.asarray(obs),
+        jnp.asarray(act, jnp.int32),
+        jnp.asarray(rew),
+        jnp.int32(T),
+        jnp.bool_(True),
+    )
+    new, _ = algo.update(state, traj, jnp.int32(0), jax.random.PRNGKey(0))
+    agent = Agent(4, 2, lr=1e-3)
+    load_flax_params(agent.policy, state.params["policy"])
+    load_flax_params(agent.value, state.params["value"])
+    agent.train_episode(list(obs), list(act), list(rew))
+    w_bcrl = np.asarray(new.params["policy"]["params"]["Dense_0"]["kernel"])
+    w_torch = agent.policy[0].weight.detach().numpy().T
+    w_start = np.asarray(state.params["policy"]["params"]["Dense_0"]["kernel"])
+    moved = float(np.abs(w_bcrl - w_start).max())
+    return {
+        "returns_max_abs_diff": float(np.abs(g_bcrl - g_torch).max()),
+        "params_max_abs_diff_after_episode": float(np.abs(w_bcrl - w_torch).max()),
+        "params_max_abs_change": moved,
+    }
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+        mem = Path("/proc/meminfo").read_text().splitlines()[0].split()[1]
+        mem_gib = round(int(mem) / 2**20, 1)
+    except OSError:
+        mem_gib = None
+    import os
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "memory_gib": mem_gib,
+        "python": platform.python_version(),
+        **versions(),
+    }
+
+
+def peak_memory_mib(seeds: int, episodes: int) -> float:
+    """Peak RSS of a fresh `bcrl train` process on gymnax CartPole with `seeds` seeds."""
+    code = (
+        "import bcrl, resource; bcrl.train(bcrl.TrainConfig(env='gymnax:CartPole-v1', "
+        f"episodes={episodes}, seeds=tuple(range({seeds})), episodes_per_call=25)); "
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(out.stdout.strip().splitlines()[-1]) / 1024
+
+
+def summarize(rates: list[float]) -> dict:
+    return {
+        "median": statistics.median(rates),
+        "min": min(rates),
+        "max": max(rates),
+        "repeats": len(rates),
+    }
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--size", choices=sorted(SIZES), default="full")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--out", default="benchmarks/results.json")
+    p.add_argument(
+        "--skip", default="", help="comma-separated sections to skip: updates,cartpole,lunar,memory"
+    )
+    args = p.parse_args(argv)
+    size, skip = SIZES[args.size], set(filter(None, args.skip.split(",")))
+    results = {
+        "machine": machine(),
+        "size": args.size,
+        "check": same_math_check(size["T"]),
+        "rows": [],
+    }
+
+    def section(name, contenders, unit, baseline):
+        runs = {label: make() for label, make in contenders}
+        for run in runs.values():
+            run()  # warm-up: compilation, lazy initialisation, caches
+        rates = {label: [] for label in runs}
+        for _ in range(args.repeats):  # alternate the contenders
+            for label, run in runs.items():
+                rates[label].append(run())
+        base = statistics.median(rates[baseline])
+        for label, rs in rates.items():
+            row = {
+                "section": name,
+                "contender": label,
+                "unit": unit,
+                **summarize(rs),
+                "ratio_vs_torch": statistics.median(rs) / base,
+            }
+            results["rows"].append(row)
+
+    T = size["T"]
+    if "updates" not in skip:
+        contenders = [
+            ("pytorch eager, 1 seed", lambda: _as_rate(*torch_update_fn(T))),
+            ("bcrl, 1 seed", lambda: _as_rate(*bcrl_update_fn(1, T))),
+            (
+                f"bcrl, {size['seeds']} seeds (all seeds)",
+                lambda: _as_rate(*bcrl_update_fn(size["seeds"], T)),
+            ),
+        ]
+        section(
+            "per-step updates/s (policy+value, 2x128, Adam)",
+            contenders,
+            "updates/s",
+            "pytorch eager, 1 seed",
+        )
+    n = size["seeds"]
+    if "cartpole" not in skip:
+        e = size["cartpole_episodes"]
+        section(
+            f"end to end, CartPole-v1, {n} seeds, {e} episodes",
+            [
+                ("pytorch + gymnasium", lambda: torch_e2e("CartPole-v1", n, e)),
+                ("bcrl gymnax", lambda: bcrl_e2e("gymnax:CartPole-v1", n, e)),
+                ("bcrl gymnasium", lambda: bcrl_e2e("CartPole-v1", n, e)),
+            ],
+            "env steps/s",
+            "pytorch + gymnasium",
+        )
+    if "lunar" not in skip:
+        e = size["lunar_episodes"]
+        section(
+            f"end to end, LunarLander-v3, {n} seeds, {e} episodes",
+            [
+                ("pytorch + gymnasium", lambda: torch_e2e("LunarLander-v3", n, e)),
+                ("bcrl gymnasium", lambda: bcrl_e2e("LunarLander-v3", n, e)),
+            ],
+            "env steps/s",
+            "pytorch + gymnasium",
+        )
+    if "memory" not in skip:
+        results["peak_rss_mib"] = {
+            f"{size['memory_seeds']} seeds gymnax CartPole": peak_memory_mib(
+                size["memory_seeds"], 50
+            )
+        }
+    results["self_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print_table(results)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return results
+
+
+def _as_rate(run, n_work):
+    def rate():
+        t = time.perf_counter()
+        run()
+        return n_work / (time.perf_counter() - t)
+
+    return rate
+
+
+def print_table(results: dict) -> None:
+    print(f"machine: {results['machine']['cpu']}, {results['machine']['cores']} cores")
+    print(f"check: {results['check']}")
+    section = None
+    for row in results["rows"]:
+        if row["section"] != section:
+            section = row["section"]
+            print(f"\n{section}")
+            print(f"  {'contender':<34}{'median':>12}{'min-max':>24}{'vs torch':>10}")
+        print(
+            f"  {row['contender']:<34}{row['median']:>12,.0f}"
+            f"{row['min']:>12,.0f}-{row['max']:<11,.0f}{row['ratio_vs_torch']:>9.1f}x"
+        )
+    if "peak_rss_mib" in results:
+        print(f"\npeak RSS: {results['peak_rss_mib']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Reading the run store: statistics (rliable), figures, the claim-by-claim report."""

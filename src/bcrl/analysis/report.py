@@ -1,0 +1,288 @@
+"""`bcrl report DIR`: figures in the paper's panel layout, a table per figure and the claims
+table, from the run store alone."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bcrl import store
+from bcrl.analysis import claims, stats
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+from bcrl.experiments.spec import Experiment, Run
+from bcrl.metrics import WINDOW, moving_average, solved_episode
+
+
+@dataclass
+class PanelRun:
+    label: str
+    config: TrainConfig
+    metrics: list[pd.DataFrame]  # one per seed
+    threshold: float | None
+
+    @property
+    def solve(self) -> np.ndarray:
+        """Episodes-to-solve per seed; an unsolved seed counts at the episode budget."""
+        out = [solved_episode(m["return"].to_numpy(), self.threshold) for m in self.metrics]
+        return np.array([self.config.episodes if e is None else e for e in out], float)
+
+    @property
+    def solved_mask(self) -> np.ndarray:
+        return np.array(
+            [
+                solved_episode(m["return"].to_numpy(), self.threshold) is not None
+                for m in self.metrics
+            ]
+        )
+
+    @property
+    def solved_fraction(self) -> float:
+        return float(self.solved_mask.mean())
+
+    @property
+    def first(self) -> np.ndarray:
+        return np.array([m["return"].to_numpy()[:WINDOW].mean() for m in self.metrics])
+
+    @property
+    def final(self) -> np.ndarray:
+        return np.array([m["return"].to_numpy()[-WINDOW:].mean() for m in self.metrics])
+
+    @property
+    def diverged(self) -> np.ndarray:
+        return np.array([len(m) < self.config.episodes for m in self.metrics])
+
+
+class StoreData:
+    """The runs of some experiments, read from the store, looked up by figure, panel, label."""
+
+    def __init__(self, root: Path, experiments: list[Experiment], seeds):
+        self.root, self.experiments = Path(root), {e.name: e for e in experiments}
+        self.seeds = list(seeds)
+        self.cache: dict = {}
+
+    def run(self, run: Run) -> PanelRun:
+        if run.config not in self.cache:
+            ms, thr = [], None
+            for s in self.seeds:
+                rec = store.run_status(self.root, run.config, s)
+                if rec is None:
+                    continue
+                thr = rec["env"]["solve_threshold"]
+                ms.append(store.read_metrics(self.root, run.config, s))
+            if not ms:
+                raise KeyError(f"no finished runs of {store.config_key(run.config)}")
+            self.cache[run.config] = (ms, thr)
+        ms, thr = self.cache[run.config]
+        return PanelRun(run.label, run.config, ms, thr)
+
+    def panel_runs(self, figure: str, panel: str) -> dict[str, PanelRun]:
+        p = next(p for p in self.experiments[figure].panels if p.id == panel)
+        return {r.label: self.run(r) for r in p.runs}
+
+    def reference(self, figure: str, panel: str) -> PanelRun | None:
+        """The one-step-per-episode reference at its best rate (highest final IQM)."""
+        from scipy.stats import trim_mean
+
+        p = next(p for p in self.experiments[figure].panels if p.id == panel)
+        best = None
+        for r in p.reference:
+            try:
+                pr = self.run(r)
+            except KeyError:
+                continue
+            score = trim_mean(pr.final, 0.25)
+            if best is None or score > best[0]:
+                best = (score, pr)
+        return best[1] if best else None
+
+    def __call__(self, figure: str, panel: str, label: str) -> PanelRun:
+        return self.panel_runs(figure, panel)[label]
+
+
+# ---- curves -----------------------------------------------------------------------------------
+
+
+def _iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
+    """IQM across seeds (rows) at each column, with a 95% bootstrap band over seeds."""
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(k)
+    idx = rng.integers(0, curves.shape[0], (reps, curves.shape[0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        point = trim_mean(curves, 0.25, axis=0)
+        boot = np.stack([trim_mean(curves[i], 0.25, axis=0) for i in idx])
+        lo, hi = np.nanquantile(boot, [0.025, 0.975], axis=0)
+    return point, lo, hi
+
+
+def _window(episodes: int) -> int:
+    """100, or a quarter of the budget for the tiny budgets of `--quick`."""
+    return WINDOW if episodes >= 2 * WINDOW else max(1, episodes // 4)
+
+
+def episode_curves(run: PanelRun, n_points: int = 300):
+    """(x, seeds x points) 100-episode moving averages on a grid of episodes. A seed that
+    stopped early (diverged) holds its last value."""
+    n = run.config.episodes
+    w = _window(n)
+    x = np.unique(np.linspace(w, n, min(n_points, n - w + 1)).astype(int))
+    rows = []
+    for m in run.metrics:
+        ma = moving_average(m["return"].to_numpy(), w)
+        ma = np.concatenate([ma, np.full(max(0, n - len(ma)), ma[-1] if len(ma) else np.nan)])
+        rows.append(ma[x - 1])
+    return x, np.array(rows)
+
+
+def step_curves(run: PanelRun, n_points: int = 300):
+    """The same moving averages against environment steps (sample efficiency); each seed is
+    interpolated onto a common grid up to the smallest total of steps among the seeds."""
+    w = _window(run.config.episodes)
+    totals = [m["env_steps"].to_numpy()[-1] for m in run.metrics]
+    first = max(m["env_steps"].to_numpy()[min(w, len(m)) - 1] for m in run.metrics)
+    x = np.linspace(first, max(min(totals), first), n_points)
+    rows = []
+    for m in run.metrics:
+        ma = moving_average(m["return"].to_numpy(), w)
+        ok = ~np.isnan(ma)
+        rows.append(
+            np.interp(x, m["env_steps"].to_numpy()[ok], ma[ok])
+            if ok.any()
+            else np.full_like(x, np.nan)
+        )
+    return x, np.array(rows)
+
+
+def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(exp.panels)
+    fig, axes = plt.subplots(2, n, figsize=(5 * n, 7.5), squeeze=False)
+    for j, panel in enumerate(exp.panels):
+        runs = dict(data.panel_runs(exp.name, panel.id))
+        ref = data.reference(exp.name, panel.id)
+        for row, curves in enumerate((episode_curves, step_curves)):
+            ax = axes[row, j]
+            for label, run in runs.items():
+                x, c = curves(run)
+                point, lo, hi = _iqm_band(c)
+                tag = " (diverged)" if run.diverged.any() else ""
+                ax.plot(x, point, label=f"{label}{tag}")
+                ax.fill_between(x, lo, hi, alpha=0.2)
+            if ref is not None:
+                x, c = curves(ref)
+                ax.plot(x, _iqm_band(c)[0], "k:", label=f"reference: {ref.label}")
+            thr = next(iter(runs.values())).threshold
+            if thr is not None:
+                ax.axhline(thr, color="gray", ls="--", lw=1)
+            ax.set_xlabel("episode" if row == 0 else "environment steps")
+            ax.set_ylabel("100-episode average return (IQM, 95% CI)")
+            if row == 0:
+                ax.set_title(panel.title, fontsize=10)
+            ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{exp.title} ({len(data.seeds)} seeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ---- tables and the report ---------------------------------------------------------------------
+
+
+def _fmt(p, lo, hi, digits=0):
+    return f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
+    lines = [
+        f"**{panel.title}** (episode budget {panel.runs[0].config.episodes})",
+        "",
+        "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | final 100-ep avg, "
+        "IQM [95% CI] | diverged |",
+        "|---|---|---|---|---|---|",
+    ]
+    runs = dict(data.panel_runs(exp.name, panel.id))
+    ref = data.reference(exp.name, panel.id)
+    rows = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
+    for label, r in rows:
+        lines.append(
+            f"| {label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
+            f"{r.solved_fraction:.0%} | {_fmt(*stats.iqm_ci(r.final), 1)} | "
+            f"{int(r.diverged.sum())} |"
+        )
+    if "backward" in runs and "forward" in runs:
+        p = stats.probability_of_improvement(-runs["backward"].solve, -runs["forward"].solve)
+        lines += ["", f"P(backward solves sooner than forward) = {_fmt(*p, 2)}"]
+    return lines + [""]
+
+
+def write_report(
+    root: Path, experiments: list[Experiment], seeds, timings: dict | None = None
+) -> Path:
+    root = Path(root)
+    data = StoreData(root, experiments, seeds)
+    out = [
+        "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning",
+        "",
+        f"Store: `{root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
+        "seeds of the 100-episode moving average with a 95% bootstrap band; dotted: the "
+        "same algorithm with one optimizer step per episode at its best learning rate. "
+        "Episodes-to-solve counts an unsolved seed at the budget.",
+        "",
+    ]
+    present = []
+    for exp in experiments:
+        try:
+            png = root / f"{exp.name}.png"
+            plot_experiment(data, exp, png)
+        except KeyError as e:
+            out += [f"## {exp.title}", "", f"Not run yet: {e}", ""]
+            continue
+        present.append(exp.name)
+        out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
+        if timings and exp.name in timings:
+            out += [f"Wall time of its runs: {timings[exp.name]:.0f} s.", ""]
+        for panel in exp.panels:
+            out += panel_table(data, exp, panel)
+    out += [
+        "## Claims",
+        "",
+        f"Verdict rule: {claims.RULES}",
+        "",
+        "| claim | figure | the paper says | we measured | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for c in claims.CLAIMS:
+        fig = c.checks[0].figure
+        if fig not in data.experiments or fig not in present:
+            out.append(f"| {c.id} | {c.figure} | {c.statement} | not run | - |")
+            continue
+        verdict, measured = claims.evaluate(c, data)
+        out.append(
+            f"| {c.id} | {c.figure} | {c.statement} | {'; '.join(measured)} | **{verdict}** |"
+        )
+    path = root / "report.md"
+    store.write_text(path, "\n".join(out) + "\n")
+    return path
+
+
+def seeds_in_store(root: Path, experiments: list[Experiment]) -> list[int]:
+    found = set()
+    for exp in experiments:
+        for cfg in exp.configs():
+            d = Path(root) / store.RUNS / store.config_key(cfg)
+            found |= {
+                int(p.name.split("_")[1]) for p in d.glob("seed_*") if (p / "run.json").is_file()
+            }
+    if not found:
+        raise ConfigError(f"no finished runs in {root}; run `bcrl reproduce ... --out {root}`")
+    return sorted(found)

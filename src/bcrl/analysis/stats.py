@@ -1,0 +1,114 @@
+"""Statistics across seeds, with rliable: IQM and stratified bootstrap CIs, probability of
+improvement, and the verdict rule of the claims table."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+# rliable's bootstrap (through arch) costs ~2 ms a replicate; 2000 keeps a full report to minutes.
+BOOTSTRAP_REPS = 2000
+# arch warns about RandomState on every call; rliable 1.2 passes one.
+warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+CI = 0.95
+
+
+def _rng(k: int = 0):
+    return np.random.RandomState(k)
+
+
+def iqm_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, float, float]:
+    """IQM of one config's per-seed scores with its 95% stratified bootstrap CI."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    x = np.asarray(scores, float).reshape(-1, 1)
+    point, ci = rly.get_interval_estimates(
+        {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps, random_state=_rng()
+    )
+    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+
+
+def probability_of_improvement(
+    x: np.ndarray, y: np.ndarray, reps: int = BOOTSTRAP_REPS
+) -> tuple[float, float, float]:
+    """P(a run of X scores higher than a run of Y), with its 95% CI (rliable, ties count 1/2)."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    sx, sy = np.asarray(x, float).reshape(-1, 1), np.asarray(y, float).reshape(-1, 1)
+    point, ci = rly.get_interval_estimates(
+        {"p": [sx, sy]},
+        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+        reps=reps,
+        random_state=_rng(),
+    )
+    return float(point["p"][0]), float(ci["p"][0, 0]), float(ci["p"][1, 0])
+
+
+def difference_ci(
+    x: np.ndarray, y: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0
+) -> tuple[float, float, float]:
+    """IQM(x) - IQM(y) with a 95% CI from resampling the seeds of each side independently."""
+    from scipy.stats import trim_mean
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    rng = np.random.default_rng(k)
+    bx = rng.choice(x, (reps, len(x)))
+    by = rng.choice(y, (reps, len(y)))
+    d = trim_mean(bx, 0.25, axis=1) - trim_mean(by, 0.25, axis=1)
+    lo, hi = np.quantile(d, [(1 - CI) / 2, 1 - (1 - CI) / 2])
+    return float(trim_mean(x, 0.25) - trim_mean(y, 0.25)), float(lo), float(hi)
+
+
+SUPPORTED, CONTRADICTED, INCONCLUSIVE = "supported", "contradicted", "inconclusive"
+
+
+def verdict_better(
+    lower_is_better_x: np.ndarray, lower_is_better_y: np.ndarray
+) -> tuple[str, tuple[float, float, float]]:
+    """Claim 'X needs fewer episodes than Y': supported when the 95% CI of IQM(X) - IQM(Y)
+    lies below 0, contradicted when it lies above 0, inconclusive when it contains 0."""
+    d = difference_ci(lower_is_better_x, lower_is_better_y)
+    if d[2] < 0:
+        return SUPPORTED, d
+    if d[1] > 0:
+        return CONTRADICTED, d
+    return INCONCLUSIVE, d
+
+
+NEVER = 1e9  # episodes-to-solve of a seed that did not solve, in the within/beyond checks
+
+
+def verdict_solve_time(
+    episodes_to_solve: np.ndarray, kind: str, claim: float, budget: int
+) -> tuple[str, tuple[float, float, float]]:
+    """Claims 'solves within N episodes' (kind 'within') and 'needs more than N' ('beyond').
+
+    Unsolved seeds enter as NEVER. A verdict that rests on them needs budget >= N: a seed
+    unsolved after a shorter budget might still solve within N. within: supported when the
+    95% CI of the IQM lies at or below N, contradicted when above N. beyond: the mirror image.
+    """
+    point, lo, hi = iqm_ci(episodes_to_solve)
+    decidable = budget >= claim
+    if kind == "within":
+        if hi <= claim:
+            return SUPPORTED, (point, lo, hi)
+        if lo > claim and decidable:
+            return CONTRADICTED, (point, lo, hi)
+    elif kind == "beyond":
+        if lo > claim and decidable:
+            return SUPPORTED, (point, lo, hi)
+        if hi <= claim:
+            return CONTRADICTED, (point, lo, hi)
+    else:
+        raise ValueError(f"unknown kind {kind!r}")
+    return INCONCLUSIVE, (point, lo, hi)
+
+
+def verdict_no_difference(x: np.ndarray, y: np.ndarray) -> tuple[str, tuple[float, float, float]]:
+    """Claim 'X does not improve over Y' (lower is better): contradicted when the CI of
+    IQM(X) - IQM(Y) lies below 0 (X clearly better), otherwise supported."""
+    d = difference_ci(x, y)
+    return (CONTRADICTED if d[2] < 0 else SUPPORTED), d

@@ -1,0 +1,2 @@
+"""The paper's figures as declarative specs (specs/*.toml) and the runner that trains them into
+a run store."""

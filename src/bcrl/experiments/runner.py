@@ -1,0 +1,132 @@
+"""Train experiment specs into a run store; a second call does only what is missing.
+
+Each config's missing seeds train as one batch. A seed's files are written when its batch
+ends, run.json last, so a killed run leaves nothing that looks finished.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from bcrl import store
+from bcrl.config import TrainConfig
+from bcrl.experiments.spec import Experiment
+from bcrl.provenance import versions
+from bcrl.train import train
+
+
+def missing_seeds(root: Path, cfg: TrainConfig, seeds) -> list[int]:
+    return [s for s in seeds if store.run_status(root, cfg, s) is None]
+
+
+def plan(experiments: list[Experiment], root: Path, seeds) -> list[tuple[TrainConfig, list[int]]]:
+    """(config, seeds still to run) for every config of the experiments, each config once."""
+    todo, seen = [], set()
+    for exp in experiments:
+        for cfg in exp.configs():
+            if cfg in seen:
+                continue
+            seen.add(cfg)
+            missing = missing_seeds(root, cfg, seeds)
+            if missing:
+                todo.append((cfg, missing))
+    return todo
+
+
+def run_config(root: Path, cfg: TrainConfig, seeds: list[int], progress=None) -> dict[int, str]:
+    result = train(cfg.replace(seeds=tuple(seeds)), progress)
+    info = versions()
+    for seed in seeds:
+        m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
+        record = {
+            "config": cfg.replace(seeds=(seed,)).to_dict(),
+            "seed": seed,
+            "status": result.status[seed],
+            "episodes": len(m),
+            "solved_episode": result.solved()[seed],
+            "env": result.spec.__dict__,
+            "batch_wall_time_s": result.wall_time_s,
+            "batch_seeds": list(seeds),
+            "versions": info,
+        }
+        store.write_run(root, cfg, seed, m, record)
+    return result.status
+
+
+TIMINGS = "timings.json"
+MANIFEST = "reproduce.json"
+
+
+def record_timing(root: Path, cfg: TrainConfig, seconds: float) -> None:
+    """Accumulate wall seconds per config across resumed invocations."""
+    path = root / TIMINGS
+    t = store.read_json(path) if path.is_file() else {}
+    t[store.config_key(cfg)] = t.get(store.config_key(cfg), 0.0) + seconds
+    store.write_json(path, t)
+
+
+def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float]:
+    """Wall seconds per figure; a config shared by figures counts for the first that lists it."""
+    path = Path(root) / TIMINGS
+    t = store.read_json(path) if path.is_file() else {}
+    out, seen = {}, set()
+    for exp in experiments:
+        keys = [store.config_key(c) for c in exp.configs()]
+        out[exp.name] = sum(t.get(k, 0.0) for k in keys if k not in seen)
+        seen |= set(keys)
+    return out
+
+
+def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
+    """What this store holds: which experiments, seeds and profile; `bcrl report` reads it.
+    A store is either quick or full: mixing would mix episode budgets."""
+    path = root / MANIFEST
+    old = store.read_json(path) if path.is_file() else None
+    if old is not None and old["quick"] != quick:
+        from bcrl.errors import ConfigError
+
+        raise ConfigError(
+            f"{root} holds a {'quick' if old['quick'] else 'full'} reproduction; "
+            f"use another --out for a {'quick' if quick else 'full'} one"
+        )
+    names = sorted(set(names) | set(old["experiments"] if old else []))
+    seeds = sorted(set(seeds) | set(old["seeds"] if old else []))
+    store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
+
+
+def reproduce(
+    experiments: list[Experiment],
+    root: Path,
+    seeds,
+    log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
+    make_progress=None,
+) -> dict:
+    """Run every missing (config, seed); returns a summary with wall times."""
+    root = Path(root)
+    todo = plan(experiments, root, seeds)
+    total = sum(len(s) for _, s in todo)
+    log(f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}")
+    t0, done = time.perf_counter(), 0
+    times = {}
+    for i, (cfg, missing) in enumerate(todo, 1):
+        label = f"[{i}/{len(todo)}] {store.config_key(cfg)} x{len(missing)}"
+        t = time.perf_counter()
+        progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
+        try:
+            run_config(root, cfg, missing, progress)
+        finally:
+            if close:
+                close()
+        times[store.config_key(cfg)] = time.perf_counter() - t
+        record_timing(root, cfg, times[store.config_key(cfg)])
+        done += len(missing)
+        log(f"{label}: {times[store.config_key(cfg)]:.1f}s")
+    return {
+        "configs_run": len(todo),
+        "runs": done,
+        "wall_time_s": time.perf_counter() - t0,
+        "config_wall_time_s": times,
+    }

@@ -1,0 +1,141 @@
+"""Experiment specs: one TOML file per figure, listing its panels and the configs each compares.
+
+A panel may name a `reference`: the same algorithm with one optimizer step per episode
+(granularity `episode`, where order cannot matter), trained at each rate of REFERENCE_LRS; the
+report shows it at its best rate.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+
+FIGURES = ("fig2", "fig3", "fig4", "fig5")
+REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
+DEFAULT_SEEDS = 10
+QUICK = {"seeds": 2, "episodes": 12, "reference_lrs": (1e-3,)}
+
+_RUN_FIELDS = {"label"} | {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
+_REF_FIELDS = _RUN_FIELDS - {"label", "granularity", "order", "lr", "value_lr"}
+
+
+@dataclass(frozen=True)
+class Run:
+    label: str
+    config: TrainConfig  # seeds are chosen at run time
+
+
+@dataclass(frozen=True)
+class Panel:
+    id: str
+    title: str
+    runs: tuple[Run, ...]
+    reference: tuple[Run, ...]  # one per learning rate; empty when the panel has none
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    env: str
+    panels: tuple[Panel, ...]
+
+    def configs(self) -> list[TrainConfig]:
+        seen = {}
+        for p in self.panels:
+            for r in p.runs + p.reference:
+                seen.setdefault(r.config, None)
+        return list(seen)
+
+
+def _check_fields(where: str, d: dict, allowed: set[str]) -> None:
+    unknown = sorted(set(d) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def _config(where: str, fields: dict) -> TrainConfig:
+    fields = dict(fields)
+    if "hidden" in fields:
+        fields["hidden"] = tuple(fields["hidden"])
+    try:
+        return TrainConfig(**fields)
+    except TypeError as e:
+        raise ConfigError(f"{where}: {e}") from None
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
+    _check_fields(source, doc, {"name", "title", "env", "defaults", "panels"})
+    for key in ("name", "env", "panels"):
+        if key not in doc:
+            raise ConfigError(f"{source}: missing field {key!r}")
+    defaults = dict(doc.get("defaults", {}))
+    _check_fields(f"{source} [defaults]", defaults, _RUN_FIELDS - {"label"})
+    base = {"env": doc["env"], **defaults}
+    panels = []
+    for i, p in enumerate(doc["panels"]):
+        where = f"{source} panel {p.get('id', i)}"
+        _check_fields(where, p, {"id", "title", "episodes", "runs", "reference"})
+        if not p.get("runs"):
+            raise ConfigError(f"{where}: no runs")
+        episodes = p.get("episodes", 1000)
+        runs = []
+        for r in p["runs"]:
+            _check_fields(where, r, _RUN_FIELDS)
+            fields = {"episodes": episodes, **base, **{k: v for k, v in r.items() if k != "label"}}
+            if quick:
+                fields["episodes"] = min(fields["episodes"], QUICK["episodes"])
+            runs.append(Run(r.get("label", f"run {len(runs)}"), _config(where, fields)))
+        reference = []
+        if "reference" in p:
+            _check_fields(f"{where} reference", p["reference"], _REF_FIELDS)
+            lrs = QUICK["reference_lrs"] if quick else REFERENCE_LRS
+            for lr in lrs:
+                fields = {
+                    "episodes": episodes,
+                    **base,
+                    **p["reference"],
+                    "granularity": "episode",
+                    "order": "forward",
+                    "lr": lr,
+                    "value_lr": lr,
+                }
+                if quick:
+                    fields["episodes"] = min(fields["episodes"], QUICK["episodes"])
+                reference.append(Run(f"one step per episode, lr {lr:g}", _config(where, fields)))
+        panels.append(Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference)))
+    return Experiment(doc["name"], doc.get("title", doc["name"]), doc["env"], tuple(panels))
+
+
+def load(name_or_path: str, quick: bool = False) -> Experiment:
+    """A packaged figure ('fig2') or a spec file path."""
+    if name_or_path in FIGURES:
+        text = resources.files("bcrl.experiments").joinpath(f"specs/{name_or_path}.toml")
+        source, raw = f"{name_or_path}.toml", text.read_text()
+    else:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise ConfigError(
+                f"unknown experiment {name_or_path!r}; allowed: "
+                f"{', '.join(FIGURES)}, all, or a spec file"
+            )
+        source, raw = path.name, path.read_text()
+    try:
+        doc = tomllib.loads(raw)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML ({e})") from None
+    return parse(doc, source, quick)
+
+
+def select(which: str, quick: bool = False) -> list[Experiment]:
+    names = FIGURES if which == "all" else (which,)
+    return [load(n, quick) for n in names]

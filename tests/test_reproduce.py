@@ -1,0 +1,174 @@
+"""Experiment specs, the resumable runner, the report and the verdict rule."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bcrl import store
+from bcrl.analysis import stats
+from bcrl.cli import main
+from bcrl.errors import ConfigError
+from bcrl.experiments import runner, spec
+
+
+@pytest.fixture(autouse=True)
+def few_bootstrap_reps(monkeypatch):
+    monkeypatch.setattr(stats, "BOOTSTRAP_REPS", 100)
+    monkeypatch.setattr(stats.iqm_ci, "__defaults__", (100,))
+    monkeypatch.setattr(stats.probability_of_improvement, "__defaults__", (100,))
+
+
+@pytest.mark.parametrize("name", spec.FIGURES)
+def test_packaged_specs_load_and_validate(name):
+    exp = spec.load(name)
+    assert exp.panels and all(p.runs for p in exp.panels)
+    for cfg in exp.configs():
+        cfg.validate()
+    assert spec.load(name, quick=True).configs()[0].episodes == spec.QUICK["episodes"]
+
+
+def test_fig4_sweeps_the_papers_learning_rates():
+    exp = spec.load("fig4")
+    lrs = {r.config.lr for p in exp.panels for r in p.runs}
+    assert {1e-2, 1e-3, 1e-4, 1e-5} <= lrs
+
+
+def test_every_panel_with_forward_and_backward_has_the_one_step_reference():
+    for name in spec.FIGURES:
+        for p in spec.load(name).panels:
+            labels = {r.label for r in p.runs}
+            if {"forward", "backward"} <= labels:
+                assert p.reference and all(r.config.granularity == "episode" for r in p.reference)
+
+
+SMALL = """
+name = "small"
+env = "gymnax:CartPole-v1"
+[defaults]
+hidden = [8]
+[[panels]]
+id = "a"
+episodes = 6
+runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
+"""
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (SMALL.replace('id = "a"', 'id = "a"\ncolour = "red"'), "unknown field 'colour'"),
+        (SMALL.replace("hidden = [8]", "hidden = [8, 0]"), "hidden sizes must be positive"),
+        (SMALL.replace("hidden = [8]", "lr = -1.0"), "lr must be a positive number"),
+        (SMALL.replace('order = "forward"', 'order = "sideways"'), "unknown order"),
+        (SMALL.replace("runs = [{ label", "runs = []\nx = [{ label"), "unknown field 'x'"),
+        (SMALL.replace("episodes = 6", "episodes = 6\nruns2 = 1"), "unknown field 'runs2'"),
+        ("name = ", "not valid TOML"),
+    ],
+)
+def test_bad_specs_are_config_errors(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        spec.load(str(path))
+
+
+def test_unknown_experiment_name():
+    with pytest.raises(ConfigError, match="unknown experiment 'fig9'"):
+        spec.load("fig9")
+
+
+def test_a_rerun_after_a_partial_run_does_only_the_missing_runs(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    exp = [spec.load(str(path))]
+    root = tmp_path / "store"
+    runner.reproduce(exp, root, [0, 1], log=lambda s: None)
+    assert runner.plan(exp, root, [0, 1]) == []
+    cfgs = exp[0].configs()
+    kept = store.seed_dir(root, cfgs[0], 0) / "metrics.parquet"
+    before = kept.stat().st_mtime_ns
+    # a crash mid-way: one seed's files missing, another's run.json never written
+    (store.seed_dir(root, cfgs[1], 1) / "run.json").unlink()
+    assert runner.plan(exp, root, [0, 1]) == [(cfgs[1], [1])]
+    summary = runner.reproduce(exp, root, [0, 1], log=lambda s: None)
+    assert summary["runs"] == 1
+    assert kept.stat().st_mtime_ns == before  # finished runs untouched
+    # asking for more seeds runs only the new ones
+    assert runner.plan(exp, root, [0, 1, 2]) == [(c, [2]) for c in cfgs]
+
+
+def test_a_seed_in_the_store_equals_the_seed_trained_alone(tmp_path):
+    import bcrl
+
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    exp = [spec.load(str(path))]
+    runner.reproduce(exp, tmp_path, [0, 1], log=lambda s: None)
+    cfg = exp[0].configs()[1]
+    alone = bcrl.train(cfg.replace(seeds=(1,))).metrics.drop(columns="wall_time_s")
+    stored = store.read_metrics(tmp_path, cfg, 1).drop(columns="wall_time_s")
+    assert alone.equals(stored)
+
+
+def test_reproduce_quick_then_report_end_to_end(tmp_path, monkeypatch):
+    out = tmp_path / "repro"
+    assert main(["reproduce", "all", "--quick", "--out", str(out), "--no-progress"]) == 0
+    for name in spec.FIGURES:
+        assert (out / f"{name}.png").stat().st_size > 10_000
+    (out / "report.md").unlink()
+    assert main(["report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    for name in ("Figure 2", "Figure 3", "Figure 4", "Figure 5"):
+        assert name in text
+    for cid in [f"C{i}" for i in range(1, 12)]:
+        assert f"| {cid} |" in text
+    assert "P(backward solves sooner than forward)" in text
+    assert "reference: one step per episode" in text
+    assert json.loads((out / "reproduce.json").read_text())["quick"] is True
+    # a full run may not be mixed into a quick store
+    assert main(["reproduce", "fig2", "--out", str(out), "--no-progress"]) == 2
+
+
+def test_report_of_a_folder_without_a_store_is_an_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "not a reproduction store" in capsys.readouterr().err
+
+
+# ---- the verdict rule on synthetic scores ------------------------------------------------------
+
+FAST = np.array([150, 160, 170, 180, 190, 200, 210, 220, 230, 240.0])
+SLOW = FAST + 500
+
+
+def test_better_supported_contradicted_inconclusive():
+    assert stats.verdict_better(FAST, SLOW)[0] == stats.SUPPORTED
+    assert stats.verdict_better(SLOW, FAST)[0] == stats.CONTRADICTED
+    assert stats.verdict_better(FAST, FAST[::-1] + 1)[0] == stats.INCONCLUSIVE
+
+
+def test_within_supported_contradicted_inconclusive():
+    assert stats.verdict_solve_time(FAST, "within", 300, 1000)[0] == stats.SUPPORTED
+    assert stats.verdict_solve_time(SLOW, "within", 300, 1000)[0] == stats.CONTRADICTED
+    spread = np.array([100, 150, 200, 250, 300, 350, 400, 450, 500, 550.0])
+    assert stats.verdict_solve_time(spread, "within", 300, 1000)[0] == stats.INCONCLUSIVE
+
+
+def test_unsolved_seeds_cannot_contradict_a_claim_beyond_the_budget():
+    never = np.full(10, stats.NEVER)
+    assert stats.verdict_solve_time(never, "within", 3000, 1000)[0] == stats.INCONCLUSIVE
+    assert stats.verdict_solve_time(never, "within", 500, 1000)[0] == stats.CONTRADICTED
+    assert stats.verdict_solve_time(never, "beyond", 1500, 2000)[0] == stats.SUPPORTED
+    assert stats.verdict_solve_time(FAST, "beyond", 1500, 2000)[0] == stats.CONTRADICTED
+
+
+def test_no_difference():
+    assert stats.verdict_no_difference(FAST, FAST[::-1])[0] == stats.SUPPORTED
+    assert stats.verdict_no_difference(FAST, SLOW)[0] == stats.CONTRADICTED
+
+
+def test_probability_of_improvement_matches_its_definition():
+    p, lo, hi = stats.probability_of_improvement(SLOW, FAST)
+    assert p == 1.0 and lo <= p <= hi
+    p, _, _ = stats.probability_of_improvement(FAST, FAST)
+    assert p == 0.5
