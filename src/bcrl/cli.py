@@ -98,8 +98,9 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = ""):
     from bcrl.train import train
 
     envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
-    progress, close = _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (
-        None, None)
+    progress, close = (
+        _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (None, None)
+    )
     try:
         return train(cfg, progress)
     finally:
@@ -181,11 +182,11 @@ def _seed_list(text: str) -> tuple[int, ...]:
 def _progress_bar(label: str, total: int):
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True, leave=False)
+    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True)
 
     def progress(done, total, ma):
         bar.update(done - bar.n)
-        bar.set_postfix_str(f"MA100 {ma:.1f}")
+        bar.set_postfix_str(f"MA100 return {ma:.1f}")
 
     return progress, bar.close
 
