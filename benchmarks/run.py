@@ -79,14 +79,21 @@ def bcrl_update_fn(n_seeds: int, T: int):
     return run, T * n_seeds
 
 
-def torch_update_fn(T: int):
+def torch_update_fn(T: int, threads: int | None = None):
+    import torch
+
     from benchmarks.torch_reference import Agent
 
     agent = Agent(4, 2)
     obs, act, rew = fixed_episode(T)
+    default = torch.get_num_threads()
 
     def run():
-        agent.train_episode(list(obs), list(act), list(rew))
+        torch.set_num_threads(threads or default)
+        try:
+            agent.train_episode(list(obs), list(act), list(rew))
+        finally:
+            torch.set_num_threads(default)
 
     return run, T
 

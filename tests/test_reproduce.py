@@ -172,3 +172,16 @@ def test_probability_of_improvement_matches_its_definition():
     assert p == 1.0 and lo <= p <= hi
     p, _, _ = stats.probability_of_improvement(FAST, FAST)
     assert p == 0.5
+
+
+def test_two_workers_give_the_same_store_as_one(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    exp = [spec.load(str(path))]
+    runner.reproduce(exp, tmp_path / "one", [0, 1], log=lambda s: None)
+    runner.reproduce(exp, tmp_path / "two", [0, 1], log=lambda s: None, workers=2)
+    for cfg in exp[0].configs():
+        for seed in (0, 1):
+            a = store.read_metrics(tmp_path / "one", cfg, seed).drop(columns="wall_time_s")
+            b = store.read_metrics(tmp_path / "two", cfg, seed).drop(columns="wall_time_s")
+            assert a.equals(b)

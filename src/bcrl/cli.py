@@ -204,7 +204,9 @@ def cmd_reproduce(args) -> int:
     )
     runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
     make = None if args.no_progress else _progress_bar
-    summary = runner.reproduce(exps, out, seeds, make_progress=make)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    summary = runner.reproduce(exps, out, seeds, make_progress=make, workers=args.workers)
     times = runner.figure_timings(out, exps)
     for name, t in times.items():
         print(f"{name}: {t:.0f} s of training in total")
@@ -259,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("figure", help="fig2 | fig3 | fig4 | fig5 | all | a spec file")
     p.add_argument("--seeds", default=None, help="number of seeds (default 10; --quick: 2)")
     p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="configs trained at once in separate processes (2 uses both cores)",
+    )
     p.add_argument("--out", required=True, help="the run store")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_reproduce)

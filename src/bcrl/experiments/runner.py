@@ -6,6 +6,7 @@ ends, run.json last, so a killed run leaves nothing that looks finished.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -97,33 +98,73 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
 
 
+def _init_worker() -> None:
+    # One XLA thread per worker: the workers already use every core.
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
+    ).strip()
+
+
+def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int]) -> float:
+    t = time.perf_counter()
+    run_config(root, cfg, seeds)
+    return time.perf_counter() - t
+
+
 def reproduce(
     experiments: list[Experiment],
     root: Path,
     seeds,
     log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
     make_progress=None,
+    workers: int = 1,
 ) -> dict:
-    """Run every missing (config, seed); returns a summary with wall times."""
+    """Run every missing (config, seed); returns a summary with wall times.
+
+    workers > 1 trains that many configs at once in separate processes (each config's seeds
+    still one batch); the results are the same as with one worker.
+    """
     root = Path(root)
     todo = plan(experiments, root, seeds)
     total = sum(len(s) for _, s in todo)
-    log(f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}")
+    log(
+        f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"
+        + (f" with {workers} workers" if workers > 1 else "")
+    )
     t0, done = time.perf_counter(), 0
     times = {}
-    for i, (cfg, missing) in enumerate(todo, 1):
-        label = f"[{i}/{len(todo)}] {store.config_key(cfg)} x{len(missing)}"
-        t = time.perf_counter()
-        progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
-        try:
-            run_config(root, cfg, missing, progress)
-        finally:
-            if close:
-                close()
-        times[store.config_key(cfg)] = time.perf_counter() - t
-        record_timing(root, cfg, times[store.config_key(cfg)])
+
+    def finished(i, cfg, missing, seconds):
+        nonlocal done
+        key = store.config_key(cfg)
+        times[key] = seconds
+        record_timing(root, cfg, seconds)
         done += len(missing)
-        log(f"{label}: {times[store.config_key(cfg)]:.1f}s")
+        log(f"[{i}/{len(todo)}] {key} x{len(missing)}: {seconds:.1f}s")
+
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+            futures = {
+                pool.submit(_run_in_worker, root, cfg, missing): (i, cfg, missing)
+                for i, (cfg, missing) in enumerate(todo, 1)
+            }
+            for f in as_completed(futures):
+                finished(*futures[f], f.result())
+    else:
+        for i, (cfg, missing) in enumerate(todo, 1):
+            label = f"[{i}/{len(todo)}] {store.config_key(cfg)} x{len(missing)}"
+            t = time.perf_counter()
+            progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
+            try:
+                run_config(root, cfg, missing, progress)
+            finally:
+                if close:
+                    close()
+            finished(i, cfg, missing, time.perf_counter() - t)
     return {
         "configs_run": len(todo),
         "runs": done,
