@@ -252,6 +252,7 @@ def main(argv=None) -> dict:
     if "updates" not in skip:
         contenders = [
             ("pytorch eager, 1 seed", lambda: _as_rate(*torch_update_fn(T))),
+            ("pytorch eager, 1 seed, 1 thread", lambda: _as_rate(*torch_update_fn(T, threads=1))),
             ("bcrl, 1 seed", lambda: _as_rate(*bcrl_update_fn(1, T))),
             (
                 f"bcrl, {size['seeds']} seeds (all seeds)",

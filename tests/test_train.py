@@ -117,3 +117,13 @@ def test_results_save_writes_parquet_and_config(tmp_path):
     assert cfg["config"]["order"] == "backward" and cfg["env"]["solve_threshold"] == 475.0
     assert cfg["versions"]["jax"] and cfg["status"] == {"0": "done", "1": "done"}
     assert not list((tmp_path / "out").glob(".*tmp"))  # no temp files left behind
+
+
+@pytest.mark.parametrize("seed_batch", [1, 2])
+def test_seed_batches_do_not_change_results(seed_batch):
+    whole = run(seeds=(0, 1, 2), episodes=10)
+    split = run(seeds=(0, 1, 2), episodes=10, seed_batch=seed_batch)
+    pd.testing.assert_frame_equal(
+        whole.metrics.drop(columns="wall_time_s"), split.metrics.drop(columns="wall_time_s")
+    )
+    assert split.status == whole.status

@@ -68,6 +68,12 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
         default=defaults.episodes_per_call,
         help="gymnax: episodes per compiled call",
     )
+    p.add_argument(
+        "--seed-batch",
+        type=int,
+        default=None,
+        help="seeds per vmapped batch (default: all; 2 is fastest on 2 cores)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -88,6 +94,7 @@ def _config(args, **override) -> TrainConfig:
         episodes=args.episodes,
         seeds=parse_seeds(args.seeds),
         episodes_per_call=args.episodes_per_call,
+        seed_batch=args.seed_batch,
     )
     fields.update(override)
     return TrainConfig(**fields)
@@ -206,7 +213,9 @@ def cmd_reproduce(args) -> int:
     make = None if args.no_progress else _progress_bar
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    summary = runner.reproduce(exps, out, seeds, make_progress=make, workers=args.workers)
+    summary = runner.reproduce(
+        exps, out, seeds, make_progress=make, workers=args.workers, seed_batch=args.seed_batch
+    )
     times = runner.figure_timings(out, exps)
     for name, t in times.items():
         print(f"{name}: {t:.0f} s of training in total")

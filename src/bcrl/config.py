@@ -41,6 +41,9 @@ class TrainConfig:
     seeds: tuple[int, ...] = (0,)
     # gymnax only: episodes per compiled call (fewer host round-trips; progress updates between)
     episodes_per_call: int = 50
+    # Seeds per vmapped batch (None: all). Batched seeds step in lockstep, so a batch waits for
+    # its longest episode; on a 2-core CPU batches of 2 train fastest. Results do not change.
+    seed_batch: int | None = None
 
     def __post_init__(self):
         self.validate()
@@ -84,6 +87,10 @@ class TrainConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{name.replace('_', '-')} must be a positive integer, got {v!r}")
+        if self.seed_batch is not None and (
+            not isinstance(self.seed_batch, int) or self.seed_batch < 1
+        ):
+            raise ConfigError(f"seed-batch must be a positive integer, got {self.seed_batch!r}")
         if not self.seeds or not all(isinstance(s, int) and s >= 0 for s in self.seeds):
             raise ConfigError(f"seeds must be non-negative integers, got {self.seeds!r}")
         if len(set(self.seeds)) != len(self.seeds):
@@ -108,6 +115,10 @@ class TrainConfig:
             if key in d and isinstance(d[key], list):
                 d[key] = tuple(d[key])
         return cls(**d)
+
+    def result_fields(self) -> TrainConfig:
+        """The config with the fields that cannot change results set to their defaults."""
+        return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None)
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)

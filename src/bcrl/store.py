@@ -55,7 +55,7 @@ def config_key(cfg) -> str:
     """A readable, stable folder name for a config (its seeds excluded)."""
     import hashlib
 
-    d = cfg.to_dict()
+    d = cfg.result_fields().to_dict()
     d.pop("seeds")
     digest = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]
     env = cfg.env.replace("gymnax:", "").split("-")[0].lower()

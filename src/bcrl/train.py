@@ -75,20 +75,39 @@ def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
 
 
 def train(cfg: TrainConfig, progress: Progress | None = None) -> TrainResult:
-    """Train every seed of `cfg` as one batch; returns metrics and the final states."""
+    """Train every seed of `cfg`, in vmapped batches of `cfg.seed_batch` seeds (default: all
+    at once); returns metrics and the final states. Results do not depend on the batching."""
     spec = envs.resolve(cfg.env)
     algo = make_algorithm(cfg, spec)
-    # XLA picks other kernels for a batch of one (rounding differs in the last bit), so a lone
-    # seed runs beside a discarded copy of itself: its numbers then equal those in any batch.
-    batch = cfg.seeds if len(cfg.seeds) > 1 else cfg.seeds * 2
+    k = cfg.seed_batch or len(cfg.seeds)
+    groups = [cfg.seeds[i : i + k] for i in range(0, len(cfg.seeds), k)]
+    t0 = time.perf_counter()
+    parts = []
+    for g, seeds in enumerate(groups):
+        offset = g * cfg.episodes
+
+        def group_progress(done, total, ma, offset=offset):
+            progress(offset + done, cfg.episodes * len(groups), ma)
+
+        parts.append(_train_batch(cfg, spec, algo, seeds, group_progress if progress else None, t0))
+    states, rows = zip(*parts, strict=True)
+    state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
+    frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
+    metrics = pd.concat([f for f, _ in frames], ignore_index=True)
+    status = {s: v for _, st in frames for s, v in st.items()}
+    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+
+
+def _train_batch(cfg, spec, algo, seeds, progress, t0):
+    """One vmapped batch of seeds. XLA picks other kernels for a batch of one (rounding differs
+    in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
+    equal those in any batch."""
+    batch = seeds if len(seeds) > 1 else seeds * 2
     init_keys, run_keys = _seed_keys(batch)
     state = jax.vmap(algo.init)(init_keys)
-    t0 = time.perf_counter()
     loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
-    state, rows = loop(cfg, spec, algo, state, run_keys, batch, progress, t0)
-    state = jax.tree.map(lambda x: x[: len(cfg.seeds)], state)
-    metrics, status = _to_frame(cfg.seeds, rows)
-    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+    state, rows = loop(cfg, spec, algo, state, run_keys, batch, len(seeds), progress, t0)
+    return jax.tree.map(lambda x: x[: len(seeds)], state), rows
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
@@ -127,7 +146,7 @@ class _EnvBundle:
 _BUNDLES: dict[str, _EnvBundle] = {}
 
 
-def _gymnax_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
+def _gymnax_loop(cfg, spec, algo, state, run_keys, seeds, n_real, progress, t0):
     bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
     rows, done = [], 0
     returns_so_far = []
@@ -141,7 +160,7 @@ def _gymnax_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
         returns_so_far.append(out[0])
         if progress:
             progress(done, cfg.episodes, _mean_moving_average(np.concatenate(returns_so_far, 1)))
-        if np.all(out[-1][: len(cfg.seeds), -1]):
+        if np.all(out[-1][:n_real, -1]):
             break  # every seed diverged
     return state, rows
 
@@ -151,7 +170,7 @@ def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
-def _gymnasium_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
+def _gymnasium_loop(cfg, spec, algo, state, run_keys, seeds, n_real, progress, t0):
     update = _batched_update(algo)
     rollout = GymnasiumRollout(
         partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
@@ -173,7 +192,7 @@ def _gymnasium_loop(cfg, spec, algo, state, run_keys, seeds, progress, t0):
                     cfg.episodes,
                     _mean_moving_average(np.concatenate(returns_so_far, 1)),
                 )
-            if np.all(out[-1][: len(cfg.seeds)]):
+            if np.all(out[-1][:n_real]):
                 break
     finally:
         rollout.close()

@@ -58,7 +58,7 @@ class Reinforce:
     def _key(self):
         # What the compiled program depends on: not the seeds, not the episode budget.
         return (
-            self.cfg.replace(seeds=(0,), episodes=1),
+            self.cfg.result_fields().replace(episodes=1),
             self.max_len,
             self.obs_dim,
             self.policy.out,

@@ -37,8 +37,10 @@ def plan(experiments: list[Experiment], root: Path, seeds) -> list[tuple[TrainCo
     return todo
 
 
-def run_config(root: Path, cfg: TrainConfig, seeds: list[int], progress=None) -> dict[int, str]:
-    result = train(cfg.replace(seeds=tuple(seeds)), progress)
+def run_config(
+    root: Path, cfg: TrainConfig, seeds: list[int], progress=None, seed_batch: int | None = None
+) -> dict[int, str]:
+    result = train(cfg.replace(seeds=tuple(seeds), seed_batch=seed_batch), progress)
     info = versions()
     for seed in seeds:
         m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
@@ -105,9 +107,9 @@ def _init_worker() -> None:
     ).strip()
 
 
-def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int]) -> float:
+def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -> float:
     t = time.perf_counter()
-    run_config(root, cfg, seeds)
+    run_config(root, cfg, seeds, seed_batch=seed_batch)
     return time.perf_counter() - t
 
 
@@ -118,6 +120,7 @@ def reproduce(
     log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
     make_progress=None,
     workers: int = 1,
+    seed_batch: int | None = None,
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
 
@@ -149,7 +152,7 @@ def reproduce(
         ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
             futures = {
-                pool.submit(_run_in_worker, root, cfg, missing): (i, cfg, missing)
+                pool.submit(_run_in_worker, root, cfg, missing, seed_batch): (i, cfg, missing)
                 for i, (cfg, missing) in enumerate(todo, 1)
             }
             for f in as_completed(futures):
@@ -160,7 +163,7 @@ def reproduce(
             t = time.perf_counter()
             progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
             try:
-                run_config(root, cfg, missing, progress)
+                run_config(root, cfg, missing, progress, seed_batch)
             finally:
                 if close:
                     close()
