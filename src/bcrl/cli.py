@@ -271,6 +271,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", default=None, help="number of seeds (default 10; --quick: 2)")
     p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
     p.add_argument(
+        "--seed-batch",
+        type=int,
+        default=2,
+        help="seeds per vmapped batch (results do not depend on it)",
+    )
+    p.add_argument(
         "--workers",
         type=int,
         default=1,
