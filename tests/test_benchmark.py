@@ -1,0 +1,32 @@
+"""The benchmark entry point runs at a tiny size, so it cannot rot. It checks that the table is
+produced and that both contenders compute the same math; never the speed."""
+
+import json
+
+import pytest
+
+pytest.importorskip("torch")
+
+from benchmarks import roofline, run  # noqa: E402
+
+
+def test_tiny_benchmark_produces_the_table_and_same_math(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    results = run.main(["--size", "tiny", "--repeats", "1", "--skip", "memory", "--out", str(out)])
+    assert json.loads(out.read_text()) == json.loads(json.dumps(results))
+    sections = {r["section"] for r in results["rows"]}
+    assert len(sections) == 3 and all(r["median"] > 0 for r in results["rows"])
+    check = results["check"]
+    assert check["returns_max_abs_diff"] < 1e-4
+    # same init, same episode, backward per-step Adam: the same parameters to float rounding,
+    # while the update itself moved them by far more
+    assert check["params_max_abs_diff_after_episode"] < 1e-4 < check["params_max_abs_change"]
+    assert "vs torch" in capsys.readouterr().out
+
+
+def test_roofline_counts_by_hand():
+    params, macs = roofline.mlp_sizes(4, (128, 128), 2)
+    assert params == 4 * 128 + 128 + 128 * 128 + 128 + 128 * 2 + 2
+    assert macs == 4 * 128 + 128 * 128 + 128 * 2
+    cost = roofline.update_cost()
+    assert cost["parameters"] == params + roofline.mlp_sizes(4, (128, 128), 1)[0]
