@@ -40,23 +40,30 @@ def plan(experiments: list[Experiment], root: Path, seeds) -> list[tuple[TrainCo
 def run_config(
     root: Path, cfg: TrainConfig, seeds: list[int], progress=None, seed_batch: int | None = None
 ) -> dict[int, str]:
-    result = train(cfg.replace(seeds=tuple(seeds), seed_batch=seed_batch), progress)
-    info = versions()
-    for seed in seeds:
-        m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
-        record = {
-            "config": cfg.replace(seeds=(seed,)).to_dict(),
-            "seed": seed,
-            "status": result.status[seed],
-            "episodes": len(m),
-            "solved_episode": result.solved()[seed],
-            "env": result.spec.__dict__,
-            "batch_wall_time_s": result.wall_time_s,
-            "batch_seeds": list(seeds),
-            "versions": info,
-        }
-        store.write_run(root, cfg, seed, m, record)
-    return result.status
+    """Train the seeds in batches of `seed_batch`, storing each batch as soon as it ends (a
+    kill then loses at most the batch in flight)."""
+    k = seed_batch or len(seeds)
+    info, status = versions(), {}
+    for i in range(0, len(seeds), k):
+        batch = list(seeds[i : i + k])
+        result = train(cfg.replace(seeds=tuple(batch)), progress)
+        solved = result.solved()
+        for seed in batch:
+            m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
+            record = {
+                "config": cfg.replace(seeds=(seed,)).to_dict(),
+                "seed": seed,
+                "status": result.status[seed],
+                "episodes": len(m),
+                "solved_episode": solved[seed],
+                "env": result.spec.__dict__,
+                "batch_wall_time_s": result.wall_time_s,
+                "batch_seeds": batch,
+                "versions": info,
+            }
+            store.write_run(root, cfg, seed, m, record)
+        status.update(result.status)
+    return status
 
 
 TIMINGS = "timings.json"
