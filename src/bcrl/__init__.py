@@ -5,9 +5,10 @@
 >>> result = bcrl.train(cfg)          # doctest: +SKIP
 """
 
+from bcrl.agent import Policy, load
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.train import TrainResult, train
 
 __version__ = "0.1.0"
-__all__ = ["ConfigError", "TrainConfig", "TrainResult", "train"]
+__all__ = ["ConfigError", "Policy", "TrainConfig", "TrainResult", "load", "train"]

@@ -125,6 +125,11 @@ def cmd_train(args) -> int:
     cfg = _config(args)
     result = _run(cfg, not args.no_progress)
     result.save(args.out)
+    if args.save:
+        from bcrl import agent
+
+        agent.save(args.save, cfg, result.spec, result.state.params["policy"])
+        print(f"saved the policy of each seed in {args.save}")
     thr = result.spec.solve_threshold
     print(
         f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
@@ -245,6 +250,45 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from bcrl.agent import load
+    from bcrl.evaluate import evaluate
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be a positive integer, got {args.episodes}")
+    policy = load(args.path, seed=args.seed)
+    env_id = args.env or policy.env.id
+    ev = evaluate(policy, env_id, args.episodes, args.deterministic, args.eval_seed)
+    s = ev.summary()
+    line = (
+        f"{env_id}, seed {policy.seed}'s policy, {s['episodes']} episodes"
+        f"{' (deterministic)' if args.deterministic else ''}: mean {s['mean']:.1f}, "
+        f"std {s['std']:.1f}, min {s['min']:.1f}, max {s['max']:.1f}"
+    )
+    if "at_or_above_threshold" in s:
+        line += f", {s['at_or_above_threshold']:.0%} at or above {ev.threshold:g}"
+    print(line)
+    return 0
+
+
+def cmd_plot(args) -> int:
+    import pandas as pd
+
+    from bcrl.plots import plot_learning_curves
+
+    runs = {}
+    for d in args.dirs:
+        path = Path(d) / "metrics.parquet"
+        if not path.is_file():
+            raise ConfigError(
+                f"{d} holds no metrics.parquet (a folder given to `bcrl train --out`)"
+            )
+        runs[Path(d).name] = pd.read_parquet(path)
+    plot_learning_curves(runs, args.out, title=args.title)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
@@ -258,7 +302,23 @@ def build_parser() -> argparse.ArgumentParser:
         help="forward | backward | random | backward-then-forward:K",
     )
     p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
+    p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
     p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="evaluate a policy saved with `train --save`")
+    p.add_argument("path")
+    p.add_argument("--env", default=None, help="default: the env it was trained on")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
+    p.add_argument("--seed", type=int, default=None, help="which trained seed (default: first)")
+    p.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("plot", help="learning curves of finished `train` runs")
+    p.add_argument("dirs", nargs="+", help="folders given to `bcrl train --out`")
+    p.add_argument("--out", default="curves.png")
+    p.add_argument("--title", default="")
+    p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
     _add_train_options(p, defaults)

@@ -1,0 +1,92 @@
+"""Saved agents: the trained policy of each seed, in Flax's msgpack serialization (not pickle).
+
+Layout of a folder given to `bcrl train --save DIR`:
+
+    DIR/agent.json               {"format": "bcrl-agent/1", "config", "env", "seeds"}
+    DIR/seed_<k>/policy.msgpack  flax.serialization.to_bytes of the policy's Flax params
+
+`load(DIR)` returns a `Policy` with `act(obs)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import numpy as np
+from flax import serialization
+
+from bcrl import envs, store
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+from bcrl.networks import MLP, init_mlp, numpy_forward
+
+FORMAT = "bcrl-agent/1"
+
+
+def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params) -> None:
+    """policy_params: Flax params with a leading seed axis, in the order of cfg.seeds."""
+    out = Path(out)
+    for i, seed in enumerate(cfg.seeds):
+        one = jax.tree.map(lambda x, i=i: np.asarray(x[i]), policy_params)
+        data = serialization.to_bytes(one)
+        store._atomic(
+            out / f"seed_{seed}" / "policy.msgpack", lambda t, d=data: Path(t).write_bytes(d)
+        )
+    store.write_json(
+        out / "agent.json",
+        {"format": FORMAT, "config": cfg.to_dict(), "env": spec.__dict__, "seeds": list(cfg.seeds)},
+    )
+
+
+@dataclass
+class Policy:
+    """A trained categorical policy. act(obs) samples an action; deterministic=True takes the
+    most likely one."""
+
+    config: TrainConfig
+    env: envs.EnvSpec
+    seed: int
+    params: dict
+
+    def logits(self, obs) -> np.ndarray:
+        x = np.asarray(obs, np.float32).reshape(1, -1)
+        batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
+        return numpy_forward(batched, x, self.config.activation)[0]
+
+    def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None) -> int:
+        z = self.logits(obs)
+        if deterministic:
+            return int(np.argmax(z))
+        rng = rng if rng is not None else np.random.default_rng()
+        p = np.exp(z - z.max())
+        return int(rng.choice(len(p), p=p / p.sum()))
+
+
+def load(path: str | Path, seed: int | None = None) -> Policy:
+    """Load the policy of one trained seed (default: the first) from a `--save` folder."""
+    path = Path(path)
+    meta_path = path / "agent.json"
+    if not meta_path.is_file():
+        raise ConfigError(
+            f"{path} is not a saved agent (no agent.json); save one with "
+            "`bcrl train ... --save DIR`"
+        )
+    meta = store.read_json(meta_path)
+    if meta.get("format") != FORMAT:
+        raise ConfigError(f"{meta_path}: unknown format {meta.get('format')!r}; expected {FORMAT}")
+    seeds = meta["seeds"]
+    seed = seeds[0] if seed is None else seed
+    if seed not in seeds:
+        raise ConfigError(
+            f"seed {seed} was not saved in {path}; saved seeds: {', '.join(map(str, seeds))}"
+        )
+    cfg = TrainConfig.from_dict(meta["config"])
+    spec = envs.EnvSpec(**meta["env"])
+    template = init_mlp(
+        jax.random.PRNGKey(0), MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation), spec.obs_dim
+    )
+    raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
+    params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)
+    return Policy(cfg, spec, seed, params)

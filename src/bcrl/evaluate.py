@@ -1,0 +1,63 @@
+"""Evaluate a saved policy on a Gymnasium env: returns of full episodes, no training."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bcrl import envs
+from bcrl.agent import Policy
+
+
+@dataclass
+class Evaluation:
+    returns: np.ndarray
+    threshold: float | None
+
+    def summary(self) -> dict:
+        r = self.returns
+        out = {
+            "episodes": len(r),
+            "mean": float(r.mean()),
+            "std": float(r.std()),
+            "min": float(r.min()),
+            "max": float(r.max()),
+        }
+        if self.threshold is not None:
+            out["at_or_above_threshold"] = float((r >= self.threshold).mean())
+        return out
+
+
+def gymnasium_id(env_id: str) -> str:
+    """A gymnax id evaluates on the Gymnasium env of the same name (same dynamics, float64)."""
+    return envs.canonical_id(env_id).removeprefix(envs.GYMNAX_PREFIX)
+
+
+def evaluate(
+    policy: Policy, env_id: str, episodes: int = 100, deterministic: bool = False, seed: int = 0
+) -> Evaluation:
+    spec = envs.resolve(gymnasium_id(env_id))
+    if (spec.obs_dim, spec.n_actions) != (policy.env.obs_dim, policy.env.n_actions):
+        from bcrl.errors import ConfigError
+
+        raise ConfigError(
+            f"env {env_id!r} has {spec.obs_dim} observations and {spec.n_actions} "
+            f"actions; the agent was trained on {policy.env.id} "
+            f"({policy.env.obs_dim}, {policy.env.n_actions})"
+        )
+    env = envs.make_gymnasium(spec)
+    rng = np.random.default_rng(seed)
+    returns = []
+    try:
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=seed if ep == 0 else None)
+            total, done = 0.0, False
+            while not done:
+                obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
+                total += float(r)
+                done = term or trunc
+            returns.append(total)
+    finally:
+        env.close()
+    return Evaluation(np.array(returns), spec.solve_threshold)
