@@ -6,31 +6,33 @@ import pytest
 from scipy.stats import mannwhitneyu
 
 import bcrl
+from bcrl.algos.reinforce import make_algorithm
 from bcrl.cli import main
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("agent")
-    code = main(["train", "--env", "CartPole-v1", "--algo", "reinforce-baseline",
-                 "--granularity", "episode", "--lr", "3e-3", "--episodes", "150", "--seeds", "0,1",
-                 "--out", str(root / "run"), "--save", str(root / "agent"), "--no-progress"])
+    args = "train --env CartPole-v1 --granularity episode --lr 3e-3 --episodes 150 --seeds 0,1"
+    code = main(
+        [*args.split(), "--out", str(root / "run"), "--save", str(root / "agent"), "--no-progress"]
+    )
     assert code == 0
     return root
 
 
 def test_save_then_load_gives_identical_actions(trained):
-    cfg = bcrl.TrainConfig(env="CartPole-v1", granularity="episode", lr=3e-3, episodes=150,
-                           seeds=(0, 1))
+    cfg = bcrl.TrainConfig(
+        env="CartPole-v1", granularity="episode", lr=3e-3, episodes=150, seeds=(0, 1)
+    )
     result = bcrl.train(cfg)  # the same run again: deterministic, so the same final params
     obs = np.random.default_rng(0).normal(size=(20, 4)).astype(np.float32)
+    algo = make_algorithm(cfg, result.spec)
+    logits = jax.vmap(algo.logits, in_axes=(None, 0))
     for i, seed in enumerate((0, 1)):
         policy = bcrl.load(trained / "agent", seed=seed)
         params = jax.tree.map(lambda x, i=i: x[i], result.state.params["policy"])
-        from bcrl.algos.reinforce import make_algorithm
-
-        algo = make_algorithm(cfg, result.spec)
-        want = np.asarray(jax.vmap(lambda o: algo.logits(params, o))(obs))
+        want = np.asarray(logits(params, obs))
         got = np.stack([policy.logits(o) for o in obs])
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         assert [policy.act(o, deterministic=True) for o in obs] == list(want.argmax(1))
