@@ -289,6 +289,34 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from bcrl.experiments import runner, sweep
+
+    if args.backend != "local":
+        raise ConfigError(f"backend {args.backend!r} is not available yet; allowed: local")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    exp, seeds = sweep.load(args.spec)
+    sweep.claim_folder(args.out, exp)
+    make = None if args.no_progress else _progress_bar
+    summary = runner.reproduce(
+        [exp],
+        Path(args.out),
+        seeds,
+        make_progress=make,
+        workers=args.workers,
+        seed_batch=args.seed_batch,
+    )
+    n = len(exp.configs()) * len(seeds)
+    print(
+        f"{exp.name}: {summary['runs']} runs trained now, {n} in the sweep, "
+        f"{len(summary['failures'])} configs failed; store: {args.out}"
+    )
+    for key, err in summary["failures"].items():
+        print(f"  FAILED {key}: {err}")
+    return 1 if summary["failures"] else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
@@ -345,6 +373,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="the run store")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="run a grid of configs x seeds from a TOML spec")
+    p.add_argument("spec")
+    p.add_argument("--out", required=True)
+    p.add_argument("--backend", default="local", help="local (Ray: not yet)")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--seed-batch", type=int, default=None)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("report", help="write DIR/report.md and one PNG per figure")
     p.add_argument("dir")

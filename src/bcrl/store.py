@@ -89,3 +89,12 @@ def read_metrics(root: Path, cfg, seed: int) -> pd.DataFrame:
 
 def write_text(path: Path, text: str) -> None:
     _atomic(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def remove_stale_temp_files(root: Path) -> int:
+    """Temp files left by a process killed mid-write: never valid, safe to delete."""
+    n = 0
+    for p in Path(root).glob(f"{RUNS}/**/.*.tmp"):
+        p.unlink(missing_ok=True)
+        n += 1
+    return n

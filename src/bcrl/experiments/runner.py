@@ -135,6 +135,7 @@ def reproduce(
     still one batch); the results are the same as with one worker.
     """
     root = Path(root)
+    store.remove_stale_temp_files(root)
     todo = plan(experiments, root, seeds)
     total = sum(len(s) for _, s in todo)
     log(
@@ -142,15 +143,26 @@ def reproduce(
         + (f" with {workers} workers" if workers > 1 else "")
     )
     t0, done = time.perf_counter(), 0
-    times = {}
+    times, failures = {}, {}
 
     def finished(i, cfg, missing, seconds):
         nonlocal done
         key = store.config_key(cfg)
         times[key] = seconds
         record_timing(root, cfg, seconds)
+        (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
         done += len(missing)
         log(f"[{i}/{len(todo)}] {key} x{len(missing)}: {seconds:.1f}s")
+
+    def failed(i, cfg, error: BaseException):
+        # Recorded beside the runs but not as run.json: a later call retries it.
+        key = store.config_key(cfg)
+        failures[key] = f"{type(error).__name__}: {error}"
+        store.write_json(
+            root / store.RUNS / key / "failed.json",
+            {"config": cfg.to_dict(), "error": failures[key]},
+        )
+        log(f"[{i}/{len(todo)}] {key}: FAILED ({failures[key]})")
 
     if workers > 1:
         import multiprocessing
@@ -163,7 +175,11 @@ def reproduce(
                 for i, (cfg, missing) in enumerate(todo, 1)
             }
             for f in as_completed(futures):
-                finished(*futures[f], f.result())
+                i, cfg, missing = futures[f]
+                try:
+                    finished(i, cfg, missing, f.result())
+                except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                    failed(i, cfg, e)
     else:
         for i, (cfg, missing) in enumerate(todo, 1):
             label = f"[{i}/{len(todo)}] {store.config_key(cfg)} x{len(missing)}"
@@ -171,6 +187,9 @@ def reproduce(
             progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
             try:
                 run_config(root, cfg, missing, progress, seed_batch)
+            except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                failed(i, cfg, e)
+                continue
             finally:
                 if close:
                     close()
@@ -180,4 +199,5 @@ def reproduce(
         "runs": done,
         "wall_time_s": time.perf_counter() - t0,
         "config_wall_time_s": times,
+        "failures": failures,
     }

@@ -1,0 +1,118 @@
+"""Sweeps: a grid over any config field, plus seeds, declared in a TOML file.
+
+    name = "lr-vs-order"
+    seeds = 5                      # or a list, e.g. [0, 3, 7]
+    [base]                         # fields every run shares
+    env = "gymnax:CartPole-v1"
+    episodes = 300
+    [grid]                         # every combination of these values is one config
+    lr = [1e-4, 3e-4]
+    order = ["forward", "backward"]
+
+A sweep is an Experiment with one panel, so it runs through the same resumable runner and
+store as the paper's figures.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from pathlib import Path
+
+from bcrl import envs, store
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+from bcrl.experiments.spec import Experiment, Panel, Run
+
+_FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
+_TOP = {"name", "seeds", "base", "grid"}
+MANIFEST = "sweep.json"
+
+
+def _value_check(where: str, fields: dict) -> TrainConfig:
+    fields = dict(fields)
+    if isinstance(fields.get("hidden"), list):
+        fields["hidden"] = tuple(fields["hidden"])
+    for name in ("lr", "value_lr", "gamma"):
+        v = fields.get(name)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
+            raise ConfigError(f"{where}: {name} must be a number, got {v!r}")
+    for name in ("episodes", "episodes_per_call", "seed_batch"):
+        v = fields.get(name)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+            raise ConfigError(f"{where}: {name} must be an integer, got {v!r}")
+    for name in ("env", "algo", "order", "granularity", "activation", "optimizer"):
+        v = fields.get(name)
+        if v is not None and not isinstance(v, str):
+            raise ConfigError(f"{where}: {name} must be a string, got {v!r}")
+    try:
+        return TrainConfig(**fields)
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def parse(doc: dict, source: str) -> tuple[Experiment, tuple[int, ...]]:
+    unknown = sorted(set(doc) - _TOP)
+    if unknown:
+        raise ConfigError(
+            f"{source}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_TOP))}"
+        )
+    base, grid = dict(doc.get("base", {})), dict(doc.get("grid", {}))
+    for section, d in (("base", base), ("grid", grid)):
+        bad = sorted(set(d) - _FIELDS)
+        if bad:
+            raise ConfigError(
+                f"{source} [{section}]: unknown field {bad[0]!r}; allowed: "
+                f"{', '.join(sorted(_FIELDS))}"
+            )
+    if not grid:
+        raise ConfigError(f"{source}: [grid] is empty; give at least one field a list of values")
+    for k, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source} [grid]: {k} must be a non-empty list, got {values!r}")
+    seeds = doc.get("seeds", 1)
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
+        seeds = tuple(range(seeds))
+    elif isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds):
+        seeds = tuple(seeds)
+    else:
+        raise ConfigError(
+            f"{source}: seeds must be a positive count or a list of seeds, got {seeds!r}"
+        )
+    runs = []
+    for combo in itertools.product(*grid.values()):
+        point = dict(zip(grid, combo, strict=True))
+        label = ", ".join(f"{k}={v}" for k, v in point.items())
+        cfg = _value_check(f"{source} ({label})", {**base, **point})
+        envs.resolve(cfg.env)  # an unknown env id fails before anything runs
+        runs.append(Run(label, cfg))
+    name = str(doc.get("name", Path(source).stem))
+    exp = Experiment(name, name, runs[0].config.env, (Panel("grid", name, tuple(runs), ()),))
+    return exp, seeds
+
+
+def load(path: str | Path) -> tuple[Experiment, tuple[int, ...]]:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"sweep spec {str(path)!r} does not exist")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
+    return parse(doc, path.name)
+
+
+def claim_folder(root: Path, exp: Experiment) -> None:
+    """Mark DIR as this sweep's store; refuse a folder that holds a different experiment."""
+    root = Path(root)
+    keys = sorted(store.config_key(c) for c in exp.configs())
+    path = root / MANIFEST
+    if path.is_file():
+        old = store.read_json(path)
+        if old.get("name") != exp.name or old.get("configs") != keys:
+            raise ConfigError(
+                f"{root} holds a different experiment ({old.get('name')!r}); choose another --out"
+            )
+    elif root.exists() and any(root.iterdir()):
+        raise ConfigError(f"{root} is not empty and holds no sweep; choose another --out")
+    store.write_json(path, {"name": exp.name, "configs": keys})
