@@ -100,7 +100,9 @@ def _config(args, **override) -> TrainConfig:
     return TrainConfig(**fields)
 
 
-def _run(cfg: TrainConfig, show_progress: bool, label: str = ""):
+def _run(
+    cfg: TrainConfig, show_progress: bool, label: str = "", checkpoint=None, resume: bool = False
+):
     from bcrl import envs
     from bcrl.train import train
 
@@ -109,7 +111,7 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = ""):
         _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (None, None)
     )
     try:
-        return train(cfg, progress)
+        return train(cfg, progress, checkpoint, resume)
     finally:
         if close:
             close()
@@ -122,8 +124,21 @@ def _solved_text(ep, threshold) -> str:
 
 
 def cmd_train(args) -> int:
+    from bcrl.checkpoint import Checkpointer
+
     cfg = _config(args)
-    result = _run(cfg, not args.no_progress)
+    if args.checkpoint_every is not None and args.checkpoint_every < 1:
+        raise ConfigError(
+            f"--checkpoint-every must be a positive integer, got {args.checkpoint_every}"
+        )
+    ckpt = (
+        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every)
+        if args.checkpoint_every
+        else None
+    )
+    if args.resume and ckpt is None:
+        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
+    result = _run(cfg, not args.no_progress, checkpoint=ckpt, resume=args.resume)
     result.save(args.out)
     if args.save:
         from bcrl import agent
@@ -331,6 +346,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
     p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=None,
+        help="save parameters, optimizer state, RNG and metrics to OUT/checkpoints "
+        "every N episodes",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from OUT/checkpoints; the metrics equal an uninterrupted run",
+    )
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="evaluate a policy saved with `train --save`")

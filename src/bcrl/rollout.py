@@ -114,6 +114,23 @@ class GymnasiumRollout:
         length[active] = self.max_len  # hit our cap without the env's own time limit
         return Trajectory(obs, actions, rewards, length, terminated)
 
+    def rng_state(self) -> dict:
+        """The RNG states of the action samplers and envs, JSON-serializable (checkpoints)."""
+        return {
+            "first": self.first,
+            "actions": [r.bit_generator.state for r in self.rngs],
+            "envs": [e.unwrapped.np_random.bit_generator.state for e in self.envs],
+        }
+
+    def set_rng_state(self, state: dict) -> None:
+        self.first = state["first"]
+        for r, s in zip(self.rngs, state["actions"], strict=True):
+            r.bit_generator.state = s
+        for e, s in zip(self.envs, state["envs"], strict=True):
+            gen = np.random.Generator(getattr(np.random, s["bit_generator"])())
+            gen.bit_generator.state = s
+            e.unwrapped.np_random = gen
+
     def close(self):
         for env in self.envs:
             env.close()

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +21,7 @@ import pandas as pd
 
 from bcrl import envs, store
 from bcrl.algos.reinforce import TrainState, make_algorithm
+from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.metrics import moving_average, solved_episode
 from bcrl.provenance import versions
@@ -74,9 +76,17 @@ def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
     return k[0], k[1]
 
 
-def train(cfg: TrainConfig, progress: Progress | None = None) -> TrainResult:
+def train(
+    cfg: TrainConfig,
+    progress: Progress | None = None,
+    checkpoint: Checkpointer | None = None,
+    resume: bool = False,
+) -> TrainResult:
     """Train every seed of `cfg`, in vmapped batches of `cfg.seed_batch` seeds (default: all
-    at once); returns metrics and the final states. Results do not depend on the batching."""
+    at once); returns metrics and the final states. Results do not depend on the batching.
+
+    With a `checkpoint`, each batch saves every `checkpoint.every` episodes; `resume=True`
+    continues from the saved checkpoints and gives the same metrics as an uninterrupted run."""
     spec = envs.resolve(cfg.env)
     algo = make_algorithm(cfg, spec)
     k = cfg.seed_batch or len(cfg.seeds)
@@ -89,7 +99,8 @@ def train(cfg: TrainConfig, progress: Progress | None = None) -> TrainResult:
         def group_progress(done, total, ma, offset=offset):
             progress(offset + done, cfg.episodes * len(groups), ma)
 
-        parts.append(_train_batch(cfg, spec, algo, seeds, group_progress if progress else None, t0))
+        bar = group_progress if progress else None
+        parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, checkpoint, resume))
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
@@ -98,16 +109,44 @@ def train(cfg: TrainConfig, progress: Progress | None = None) -> TrainResult:
     return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
 
 
-def _train_batch(cfg, spec, algo, seeds, progress, t0):
+def _train_batch(cfg, spec, algo, seeds, progress, t0, checkpoint=None, resume=False):
     """One vmapped batch of seeds. XLA picks other kernels for a batch of one (rounding differs
     in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
     equal those in any batch."""
     batch = seeds if len(seeds) > 1 else seeds * 2
     init_keys, run_keys = _seed_keys(batch)
     state = jax.vmap(algo.init)(init_keys)
+    start = _Start(0, state, [], 0.0, {})
+    if checkpoint and resume:
+        saved = checkpoint.load(seeds, state)
+        if saved is not None:
+            start = _Start(*saved)
+    ckpt = _BoundCheckpoint(checkpoint, seeds) if checkpoint else None
     loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
-    state, rows = loop(cfg, spec, algo, state, run_keys, batch, len(seeds), progress, t0)
+    state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, ckpt)
+    if ckpt:
+        checkpoint.clear(seeds)
     return jax.tree.map(lambda x: x[: len(seeds)], state), rows
+
+
+class _Start(NamedTuple):
+    episodes_done: int
+    state: TrainState
+    rows: list
+    wall_s: float
+    extra: dict
+
+
+class _BoundCheckpoint:
+    def __init__(self, checkpointer: Checkpointer, seeds):
+        self.c, self.seeds = checkpointer, seeds
+
+    def maybe_save(self, done, state, rows, wall_s, extra=None):
+        if self.c.due(done):
+            self.c.save(self.seeds, done, state, rows, wall_s, extra)
+
+    def next_due(self, done: int) -> int:
+        return (done // self.c.every + 1) * self.c.every
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
@@ -146,17 +185,22 @@ class _EnvBundle:
 _BUNDLES: dict[str, _EnvBundle] = {}
 
 
-def _gymnax_loop(cfg, spec, algo, state, run_keys, seeds, n_real, progress, t0):
+def _gymnax_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, ckpt):
     bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
-    rows, done = [], 0
-    returns_so_far = []
+    done, state, rows = start.episodes_done, start.state, list(start.rows)
+    t0 -= start.wall_s
+    returns_so_far = [out[0] for _, out, _ in rows]
     while done < cfg.episodes:
         n = min(cfg.episodes_per_call, cfg.episodes - done)
+        if ckpt:
+            n = min(n, ckpt.next_due(done) - done)
         state, out = _gymnax_block(algo, bundle, n, state, run_keys, jnp.int32(done))
         out = [np.asarray(x) for x in out]  # each (seeds, n)
         wall = time.perf_counter() - t0
         rows.append((done, out, np.full(n, wall)))
         done += n
+        if ckpt:
+            ckpt.maybe_save(done, state, rows, wall)
         returns_so_far.append(out[0])
         if progress:
             progress(done, cfg.episodes, _mean_moving_average(np.concatenate(returns_so_far, 1)))
@@ -170,21 +214,28 @@ def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
-def _gymnasium_loop(cfg, spec, algo, state, run_keys, seeds, n_real, progress, t0):
+def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, ckpt):
     update = _batched_update(algo)
     rollout = GymnasiumRollout(
         partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
     )
     order_key = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
-    rows, returns_so_far = [], []
+    state, rows = start.state, list(start.rows)
+    t0 -= start.wall_s
+    returns_so_far = [out[0] for _, out, _ in rows]
+    if start.extra:
+        rollout.set_rng_state(start.extra)
     try:
-        for episode in range(cfg.episodes):
+        for episode in range(start.episodes_done, cfg.episodes):
             policy = jax.tree.map(np.asarray, state.params["policy"])
             traj = rollout.collect(policy)
             state, info = update(state, traj, jnp.int32(episode), order_key(run_keys, episode))
             out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info)]
             out = [x[:, None] for x in out]
-            rows.append((episode, out, np.array([time.perf_counter() - t0])))
+            wall = time.perf_counter() - t0
+            rows.append((episode, out, np.array([wall])))
+            if ckpt:
+                ckpt.maybe_save(episode + 1, state, rows, wall, rollout.rng_state())
             returns_so_far.append(out[0])
             if progress:
                 progress(

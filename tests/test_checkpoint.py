@@ -1,0 +1,88 @@
+"""A checkpointed run killed with SIGKILL and resumed gives the metrics of an uninterrupted run."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+import bcrl
+from bcrl import store
+
+
+def kill_after_checkpoint(args, out, episodes_done):
+    p = subprocess.Popen(
+        [sys.executable, "-m", "bcrl", "train", *args, "--out", str(out), "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    meta = list((out / "checkpoints").glob("*/meta.json"))
+    deadline = time.time() + 300
+    while time.time() < deadline and p.poll() is None:
+        meta = list((out / "checkpoints").glob("*/meta.json"))
+        if meta and store.read_json(meta[0])["episodes_done"] >= episodes_done:
+            break
+        time.sleep(0.02)
+    assert p.poll() is None, "the run ended before it could be killed"
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    return store.read_json(meta[0])["episodes_done"]
+
+
+@pytest.mark.parametrize(
+    "env, episodes, every", [("gymnax:CartPole-v1", 200, 10), ("CartPole-v1", 60, 5)]
+)
+def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, env, episodes, every):
+    args = [
+        "--env",
+        env,
+        "--episodes",
+        str(episodes),
+        "--seeds",
+        "0,1",
+        "--hidden",
+        "16",
+        "--lr",
+        "1e-3",
+        "--episodes-per-call",
+        "5",
+        "--checkpoint-every",
+        str(every),
+    ]
+    out = tmp_path / "run"
+    killed_at = kill_after_checkpoint(args, out, every)
+    assert 0 < killed_at < episodes and not (out / "metrics.parquet").exists()
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bcrl",
+            "train",
+            *args,
+            "--resume",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    resumed = pd.read_parquet(out / "metrics.parquet").drop(columns="wall_time_s")
+    whole = bcrl.train(
+        bcrl.TrainConfig(
+            env=env, episodes=episodes, seeds=(0, 1), hidden=(16,), lr=1e-3, episodes_per_call=5
+        )
+    ).metrics
+    pd.testing.assert_frame_equal(resumed, whole.drop(columns="wall_time_s"))
+    assert not list((out / "checkpoints").glob("*/*"))  # cleared after success
+
+
+def test_resume_needs_a_checkpoint_interval(tmp_path, capsys):
+    from bcrl.cli import main
+
+    assert main(["train", "--resume", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert "--resume needs --checkpoint-every" in capsys.readouterr().err
