@@ -89,10 +89,10 @@ def test_a_raising_run_is_recorded_as_failed_the_rest_go_on_and_exit_is_nonzero(
 ):
     real = runner.train
 
-    def flaky(cfg, progress=None):
+    def flaky(cfg, *args, **kwargs):
         if cfg.lr == 1e-2 and cfg.order == "backward":
             raise RuntimeError("boom")
-        return real(cfg, progress)
+        return real(cfg, *args, **kwargs)
 
     monkeypatch.setattr(runner, "train", flaky)
     out = tmp_path / "out"

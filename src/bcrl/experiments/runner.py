@@ -13,10 +13,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from bcrl import store
+from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment
 from bcrl.provenance import versions
 from bcrl.train import train
+
+CHECKPOINTS = "checkpoints"
+CHECKPOINT_EVERY = 250  # episodes
 
 
 def missing_seeds(root: Path, cfg: TrainConfig, seeds) -> list[int]:
@@ -44,9 +48,11 @@ def run_config(
     kill then loses at most the batch in flight)."""
     k = seed_batch or len(seeds)
     info, status = versions(), {}
+    # A batch killed mid-way resumes from its last checkpoint, with the same metrics.
+    ckpt = Checkpointer(root / CHECKPOINTS / store.config_key(cfg), CHECKPOINT_EVERY)
     for i in range(0, len(seeds), k):
         batch = list(seeds[i : i + k])
-        result = train(cfg.replace(seeds=tuple(batch)), progress)
+        result = train(cfg.replace(seeds=tuple(batch)), progress, ckpt, resume=True)
         solved = result.solved()
         for seed in batch:
             m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
