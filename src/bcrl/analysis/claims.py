@@ -41,7 +41,7 @@ CLAIMS = (
         "C1",
         "2(a)",
         "CartPole, REINFORCE: backward outperforms forward and solves within 3,000 "
-        "episodes (no difference for the first ~1,000).",
+        "episodes. (Its 'no difference for the first ~1,000 episodes' is not checked.)",
         Check("better", "fig2", "a", "backward", "forward"),
         Check("within", "fig2", "a", "backward", budget=3000),
     ),
@@ -56,7 +56,8 @@ CLAIMS = (
     C(
         "C3",
         "2(c)",
-        "CartPole: REINFORCE takes ~1,500 episodes to solve; with baseline, under 500.",
+        "CartPole: REINFORCE takes ~1,500 episodes to solve; with baseline, under 500. "
+        "(Checked: the baseline part, and baseline faster than REINFORCE.)",
         Check("within", "fig2", "c", "with baseline", budget=500),
         Check("better", "fig2", "c", "with baseline", "REINFORCE"),
     ),
