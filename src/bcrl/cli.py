@@ -307,8 +307,13 @@ def cmd_plot(args) -> int:
 def cmd_sweep(args) -> int:
     from bcrl.experiments import runner, sweep
 
-    if args.backend != "local":
-        raise ConfigError(f"backend {args.backend!r} is not available yet; allowed: local")
+    if args.backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend {args.backend!r}; allowed: local, ray")
+    if args.backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     exp, seeds = sweep.load(args.spec)
@@ -321,6 +326,8 @@ def cmd_sweep(args) -> int:
         make_progress=make,
         workers=args.workers,
         seed_batch=args.seed_batch,
+        backend=args.backend,
+        address=args.address,
     )
     n = len(exp.configs()) * len(seeds)
     print(
@@ -404,7 +411,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a grid of configs x seeds from a TOML spec")
     p.add_argument("spec")
     p.add_argument("--out", required=True)
-    p.add_argument("--backend", default="local", help="local (Ray: not yet)")
+    p.add_argument("--backend", default="local", help="local | ray")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="ray: a cluster to join ('auto': the running one); none starts a local one",
+    )
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--seed-batch", type=int, default=None)
     p.add_argument("--no-progress", action="store_true")

@@ -120,10 +120,55 @@ def _init_worker() -> None:
     ).strip()
 
 
+CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a marker file path
+
+
 def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -> float:
+    marker = os.environ.get(CRASH_ONCE_ENV)
+    if marker and not os.path.exists(marker):
+        Path(marker).touch()
+        os._exit(1)  # the worker process dies mid-task, as on a lost machine
     t = time.perf_counter()
     run_config(root, cfg, seeds, seed_batch=seed_batch)
     return time.perf_counter() - t
+
+
+def _run_on_ray(todo, root, seed_batch, workers, address, finished, failed) -> None:
+    """One Ray task per config (its seed batches inside). A task whose worker dies is retried
+    by Ray; it resumes from its checkpoints, and finished seeds are never redone. On a cluster,
+    DIR must be a filesystem every node sees."""
+    import ray
+
+    env = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false"}
+    if os.environ.get(CRASH_ONCE_ENV):
+        env[CRASH_ONCE_ENV] = os.environ[CRASH_ONCE_ENV]
+    started = not ray.is_initialized()
+    if started:
+        ray.init(
+            address=address,
+            num_cpus=None if address else workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env={"env_vars": env},
+        )
+    try:
+        task = ray.remote(num_cpus=1, max_retries=3)(_run_in_worker)
+        refs = {
+            task.remote(Path(root).resolve(), cfg, missing, seed_batch): (i, cfg, missing)
+            for i, (cfg, missing) in enumerate(todo, 1)
+        }
+        pending = list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                i, cfg, missing = refs[ref]
+                try:
+                    finished(i, cfg, missing, ray.get(ref))
+                except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                    failed(i, cfg, e)
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def reproduce(
@@ -134,6 +179,8 @@ def reproduce(
     make_progress=None,
     workers: int = 1,
     seed_batch: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
 
@@ -170,7 +217,9 @@ def reproduce(
         )
         log(f"[{i}/{len(todo)}] {key}: FAILED ({failures[key]})")
 
-    if workers > 1:
+    if backend == "ray":
+        _run_on_ray(todo, root, seed_batch, workers, address, finished, failed)
+    elif workers > 1:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
