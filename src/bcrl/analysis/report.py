@@ -239,6 +239,21 @@ def write_report(
         "Episodes-to-solve counts an unsolved seed at the budget.",
         "",
     ]
+    short = sorted(
+        {
+            store.config_key(c)
+            for e in experiments
+            for c in e.configs()
+            if sum(store.run_status(root, c, s) is not None for s in seeds) < len(seeds)
+        }
+    )
+    if short:
+        out += [
+            f"**Incomplete store**: {len(short)} configs have fewer than {len(seeds)} finished "
+            "seeds (each table row gives its count; claims on them rest on fewer seeds). "
+            "Run `bcrl reproduce` again on this folder to finish them.",
+            "",
+        ]
     present = []
     for exp in experiments:
         try:
@@ -267,6 +282,11 @@ def write_report(
             out.append(f"| {c.id} | {c.figure} | {c.statement} | not run | - |")
             continue
         verdict, measured = claims.evaluate(c, data)
+        fewest = min(
+            len(r.metrics) for ch in c.checks for r in data.panel_runs(ch.figure, ch.panel).values()
+        )
+        if fewest < len(seeds):  # no verdict from an unfinished config
+            verdict = f"pending ({fewest} of {len(seeds)} seeds)"
         out.append(
             f"| {c.id} | {c.figure} | {c.statement} | {'; '.join(measured)} | **{verdict}** |"
         )
