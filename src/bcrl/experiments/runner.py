@@ -185,7 +185,8 @@ def reproduce(
     """Run every missing (config, seed); returns a summary with wall times.
 
     workers > 1 trains that many configs at once in separate processes (each config's seeds
-    still one batch); the results are the same as with one worker.
+    still one batch); the results are the same as with one worker. The processes are spawned,
+    so a script calling this with workers > 1 needs an `if __name__ == "__main__":` guard.
     """
     root = Path(root)
     store.remove_stale_temp_files(root)
