@@ -105,3 +105,12 @@ def test_lunarlander_v2_is_an_alias_with_a_notice():
 def test_python_dash_m_matches_the_console_script():
     r = bcrl("--help")
     assert r.returncode == 0 and "train" in r.stdout and "compare" in r.stdout
+
+
+def test_compare_prints_both_orders_side_by_side_and_saves_a_plot(tmp_path, capsys):
+    args = "compare --env gymnax:CartPole-v1 --hidden 8 --episodes 4 --seeds 0,1 --no-progress"
+    assert main([*args.split(), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "forward" in out and "backward" in out and "not solved" in out
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+    assert (tmp_path / "forward" / "metrics.parquet").is_file()

@@ -23,7 +23,7 @@ from bcrl import envs, store
 from bcrl.algos.reinforce import TrainState, make_algorithm
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
-from bcrl.metrics import moving_average, solved_episode
+from bcrl.metrics import solved_episode
 from bcrl.provenance import versions
 from bcrl.rollout import GymnasiumRollout, gymnax_rollout
 
@@ -284,6 +284,3 @@ def _to_frame(seeds, rows) -> tuple[pd.DataFrame, dict[int, str]]:
             )
         )
     return pd.concat(frames, ignore_index=True), status
-
-
-__all__ = ["TrainResult", "train", "moving_average"]
