@@ -29,7 +29,7 @@ class Checkpointer:
 
     def save(self, seeds, episodes_done: int, state, rows, wall_s: float, extra=None) -> None:
         d = self._dir(seeds)
-        starts, cols, wall = _flatten_rows(rows)
+        cols, wall = _flatten_rows(rows)
         data = serialization.to_bytes(jax.tree.map(np.asarray, state))
         store._atomic(d / f"state_{episodes_done}.msgpack", lambda t: Path(t).write_bytes(data))
 
@@ -76,4 +76,4 @@ class Checkpointer:
 def _flatten_rows(rows):
     cols = [np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(rows[0][1]))]
     wall = np.concatenate([w for _, _, w in rows])
-    return 0, cols, wall
+    return cols, wall

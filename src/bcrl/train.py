@@ -209,6 +209,10 @@ def _gymnax_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, 
     return state, rows
 
 
+# Per seed, the order key of an episode; compiled once per process, not per train() call.
+_order_keys = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
+
+
 @lru_cache(maxsize=16)
 def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
@@ -219,7 +223,6 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
     rollout = GymnasiumRollout(
         partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
     )
-    order_key = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
     state, rows = start.state, list(start.rows)
     t0 -= start.wall_s
     returns_so_far = [out[0] for _, out, _ in rows]
@@ -229,7 +232,7 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
         for episode in range(start.episodes_done, cfg.episodes):
             policy = jax.tree.map(np.asarray, state.params["policy"])
             traj = rollout.collect(policy)
-            state, info = update(state, traj, jnp.int32(episode), order_key(run_keys, episode))
+            state, info = update(state, traj, jnp.int32(episode), _order_keys(run_keys, episode))
             out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info)]
             out = [x[:, None] for x in out]
             wall = time.perf_counter() - t0
