@@ -14,9 +14,8 @@ from bcrl.cli import main
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("agent")
     args = "train --env CartPole-v1 --granularity episode --lr 3e-3 --episodes 150 --seeds 0,1"
-    code = main(
-        [*args.split(), "--out", str(root / "run"), "--save", str(root / "agent"), "--no-progress"]
-    )
+    extra = ["--save-every", "50", "--tensorboard", str(root / "tb"), "--no-progress"]
+    code = main([*args.split(), "--out", str(root / "run"), "--save", str(root / "agent"), *extra])
     assert code == 0
     return root
 
@@ -64,3 +63,59 @@ def test_plot_writes_a_png(trained, tmp_path):
     assert main(["plot", str(trained / "run"), "--out", str(png)]) == 0
     assert png.stat().st_size > 10_000
     assert main(["plot", str(tmp_path), "--out", str(png)]) == 2
+
+
+def test_save_every_writes_loadable_intermediate_agents(trained):
+    obs = np.random.default_rng(1).normal(size=(10, 4)).astype(np.float32)
+    final = bcrl.load(trained / "agent", seed=1)
+    for n in (50, 100, 150):
+        assert (trained / "agent" / f"episode_{n}" / "agent.json").is_file()
+    last = bcrl.load(trained / "agent" / "episode_150", seed=1)
+    early = bcrl.load(trained / "agent" / "episode_50", seed=1)
+    np.testing.assert_array_equal([last.logits(o) for o in obs], [final.logits(o) for o in obs])
+    assert not np.allclose([early.logits(o) for o in obs], [final.logits(o) for o in obs])
+    assert main(["train", "--save-every", "5", "--out", "x", "--no-progress"]) == 2
+
+
+def read_scalars(event_dir):
+    """tag -> [(step, value)] from tensorboardX event files (TFRecord framing)."""
+    import struct
+
+    from tensorboardX.proto import event_pb2
+
+    out = {}
+    for path in sorted(event_dir.glob("events.out.tfevents.*")):
+        data = path.read_bytes()
+        i = 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i : i + 8])
+            event = event_pb2.Event.FromString(data[i + 12 : i + 12 + n])
+            i += 12 + n + 4
+            for v in event.summary.value:
+                out.setdefault(v.tag, []).append((event.step, v.simple_value))
+    return out
+
+
+def test_tensorboard_logs_every_episode_per_seed(trained):
+    import pandas as pd
+
+    m = pd.read_parquet(trained / "run" / "metrics.parquet")
+    for seed in (0, 1):
+        scalars = read_scalars(trained / "tb" / f"seed_{seed}")
+        for tag in ("episode/return", "episode/length", "loss/policy", "loss/value"):
+            assert [s for s, _ in scalars[tag]] == list(range(150)), tag
+        returns = [v for _, v in scalars["episode/return"]]
+        np.testing.assert_allclose(returns, m[m.seed == seed]["return"], rtol=1e-6)
+        norms = np.array([v for _, v in scalars["grad_norm/policy"]])
+        assert len(norms) == 150 and (norms > 0).all()
+
+
+def test_render_writes_one_gif_frame_per_step(trained, tmp_path, capsys):
+    import imageio.v3 as iio
+
+    gif = tmp_path / "agent.gif"
+    assert main(["render", str(trained / "agent"), "--out", str(gif), "--episodes", "2"]) == 0
+    frames = iio.imread(gif, index=None)
+    steps = int(capsys.readouterr().out.split(": ")[1].split(" frames")[0])
+    assert frames.shape[0] == steps > 20 and frames.shape[-1] in (3, 4)
+    assert main(["render", str(trained / "agent"), "--out", str(tmp_path / "a.avi")]) == 2

@@ -86,3 +86,41 @@ def test_resume_needs_a_checkpoint_interval(tmp_path, capsys):
 
     assert main(["train", "--resume", "--out", str(tmp_path), "--no-progress"]) == 2
     assert "--resume needs --checkpoint-every" in capsys.readouterr().err
+
+
+def test_resume_from_a_checkpoint_without_column_names(tmp_path):
+    """Checkpoints written before metrics had names (positional, six columns) still resume:
+    the metrics they hold come back, the ones they lack are NaN for those episodes."""
+    import numpy as np
+
+    from bcrl.checkpoint import Checkpointer
+    from bcrl.train import METRIC_COLUMNS, Snapshots, train
+
+    class Stop(Exception):
+        pass
+
+    def stop(seeds, done, state):
+        raise Stop
+
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", episodes=20, seeds=(0, 1), hidden=(16,))
+    whole = train(cfg).metrics.drop(columns="wall_time_s")
+    ckpt = Checkpointer(tmp_path, every=10)
+    with pytest.raises(Stop):  # right after the checkpoint at episode 10
+        train(cfg, checkpoint=ckpt, snapshots=Snapshots(10, stop))
+    d = next(tmp_path.glob("seeds_*"))
+    meta = store.read_json(d / "meta.json")
+    with np.load(d / "rows_10.npz") as z:
+        old = {f"col{i}": z[f"col_{c}"] for i, c in enumerate(METRIC_COLUMNS) if "grad" not in c}
+        wall = z["wall"]
+    (d / "rows_10.npz").unlink()
+    with open(d / "rows_10.npz", "wb") as f:
+        np.savez(f, wall=wall, **{f"col{i}": old[k] for i, k in enumerate(old)})
+    del meta["columns"]
+    store.write_json(d / "meta.json", meta | {"n_cols": 6})
+
+    resumed = train(cfg, checkpoint=ckpt, resume=True).metrics.drop(columns="wall_time_s")
+    early = resumed["episode"] < 10
+    assert resumed.loc[early, "policy_grad_norm"].isna().all()
+    assert resumed.loc[~early, "policy_grad_norm"].notna().all()
+    cols = [c for c in resumed.columns if "grad_norm" not in c]
+    pd.testing.assert_frame_equal(resumed[cols], whole[cols])

@@ -4,6 +4,7 @@ Layout of a folder given to `bcrl train --save DIR`:
 
     DIR/agent.json               {"format": "bcrl-agent/1", "config", "env", "seeds"}
     DIR/seed_<k>/policy.msgpack  flax.serialization.to_bytes of the policy's Flax params
+    DIR/episode_<N>/...          with --save-every: the same layout after N episodes
 
 `load(DIR)` returns a `Policy` with `act(obs)`.
 """
@@ -25,19 +26,24 @@ from bcrl.networks import MLP, init_mlp, numpy_forward
 FORMAT = "bcrl-agent/1"
 
 
-def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params) -> None:
-    """policy_params: Flax params with a leading seed axis, in the order of cfg.seeds."""
+def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, seeds=None) -> None:
+    """policy_params: Flax params with a leading seed axis, in the order of `seeds` (default:
+    cfg.seeds). Seeds of the same config saved into the folder earlier are kept."""
     out = Path(out)
-    for i, seed in enumerate(cfg.seeds):
+    seeds = list(cfg.seeds if seeds is None else seeds)
+    for i, seed in enumerate(seeds):
         one = jax.tree.map(lambda x, i=i: np.asarray(x[i]), policy_params)
         data = serialization.to_bytes(one)
         store._atomic(
             out / f"seed_{seed}" / "policy.msgpack", lambda t, d=data: Path(t).write_bytes(d)
         )
-    store.write_json(
-        out / "agent.json",
-        {"format": FORMAT, "config": cfg.to_dict(), "env": spec.__dict__, "seeds": list(cfg.seeds)},
-    )
+    meta_path = out / "agent.json"
+    if meta_path.is_file():
+        old = store.read_json(meta_path)
+        if old.get("config") == cfg.to_dict():
+            seeds = sorted(set(old["seeds"]) | set(seeds))
+    meta = {"format": FORMAT, "config": cfg.to_dict(), "env": spec.__dict__, "seeds": seeds}
+    store.write_json(meta_path, meta)
 
 
 @dataclass

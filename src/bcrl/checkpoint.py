@@ -27,7 +27,11 @@ class Checkpointer:
     def due(self, episodes_done: int) -> bool:
         return episodes_done % self.every == 0
 
-    def save(self, seeds, episodes_done: int, state, rows, wall_s: float, extra=None) -> None:
+    def save(
+        self, seeds, episodes_done: int, state, rows, wall_s: float, columns, extra=None
+    ) -> None:
+        """rows: the training loop's [(first episode, [column arrays], wall)] so far; `columns`
+        names the arrays, so a later version with more metrics can still resume."""
         d = self._dir(seeds)
         cols, wall = _flatten_rows(rows)
         data = serialization.to_bytes(jax.tree.map(np.asarray, state))
@@ -35,7 +39,9 @@ class Checkpointer:
 
         def write_rows(tmp):
             with open(tmp, "wb") as f:
-                np.savez(f, wall=wall, **{f"col{i}": c for i, c in enumerate(cols)})
+                np.savez(
+                    f, wall=wall, **{f"col_{c}": x for c, x in zip(columns, cols, strict=True)}
+                )
 
         store._atomic(d / f"rows_{episodes_done}.npz", write_rows)
         store.write_json(
@@ -43,7 +49,7 @@ class Checkpointer:
             {
                 "episodes_done": episodes_done,
                 "wall_s": wall_s,
-                "n_cols": len(cols),
+                "columns": list(columns),
                 "extra": extra or {},
             },
         )
@@ -51,8 +57,9 @@ class Checkpointer:
             if old.stem.rsplit("_", 1)[-1] != str(episodes_done):
                 old.unlink(missing_ok=True)
 
-    def load(self, seeds, template_state):
-        """(episodes_done, state, rows, wall_s, extra), or None when there is no checkpoint."""
+    def load(self, seeds, template_state, columns):
+        """(episodes_done, state, rows, wall_s, extra), or None when there is no checkpoint.
+        Metrics the checkpoint lacks (written by an older version) come back as NaN."""
         d = self._dir(seeds)
         if not (d / "meta.json").is_file():
             return None
@@ -61,7 +68,9 @@ class Checkpointer:
         raw = (d / f"state_{n}.msgpack").read_bytes()
         state = serialization.from_bytes(jax.tree.map(np.asarray, template_state), raw)
         with np.load(d / f"rows_{n}.npz") as z:
-            cols = [z[f"col{i}"] for i in range(meta["n_cols"])]
+            saved = {name: z[key] for name, key in _column_keys(meta).items()}
+            shape = saved["return"].shape
+            cols = [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns]
             rows = [(0, cols, z["wall"])]
         return n, jax.tree.map(jax.numpy.asarray, state), rows, meta["wall_s"], meta["extra"]
 
@@ -77,3 +86,13 @@ def _flatten_rows(rows):
     cols = [np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(rows[0][1]))]
     wall = np.concatenate([w for _, _, w in rows])
     return cols, wall
+
+
+# Before checkpoints named their columns (bcrl 0.1 of the first session), arrays were positional.
+_V1_COLUMNS = ("return", "length", "policy_loss", "value_loss", "updates", "diverged")
+
+
+def _column_keys(meta: dict) -> dict[str, str]:
+    if "columns" in meta:
+        return {c: f"col_{c}" for c in meta["columns"]}
+    return {c: f"col{i}" for i, c in enumerate(_V1_COLUMNS[: meta["n_cols"]])}

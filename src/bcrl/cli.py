@@ -100,9 +100,7 @@ def _config(args, **override) -> TrainConfig:
     return TrainConfig(**fields)
 
 
-def _run(
-    cfg: TrainConfig, show_progress: bool, label: str = "", checkpoint=None, resume: bool = False
-):
+def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options):
     from bcrl import envs
     from bcrl.train import train
 
@@ -111,10 +109,15 @@ def _run(
         _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (None, None)
     )
     try:
-        return train(cfg, progress, checkpoint, resume)
+        return train(cfg, progress, **train_options)
     finally:
         if close:
             close()
+
+
+def _positive(name: str, value) -> None:
+    if value is not None and value < 1:
+        raise ConfigError(f"{name} must be a positive integer, got {value}")
 
 
 def _solved_text(ep, threshold) -> str:
@@ -127,10 +130,10 @@ def cmd_train(args) -> int:
     from bcrl.checkpoint import Checkpointer
 
     cfg = _config(args)
-    if args.checkpoint_every is not None and args.checkpoint_every < 1:
-        raise ConfigError(
-            f"--checkpoint-every must be a positive integer, got {args.checkpoint_every}"
-        )
+    _positive("--checkpoint-every", args.checkpoint_every)
+    _positive("--save-every", args.save_every)
+    if args.save_every and not args.save:
+        raise ConfigError("--save-every needs --save DIR (where the policies go)")
     ckpt = (
         Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every)
         if args.checkpoint_every
@@ -138,13 +141,33 @@ def cmd_train(args) -> int:
     )
     if args.resume and ckpt is None:
         raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
-    result = _run(cfg, not args.no_progress, checkpoint=ckpt, resume=args.resume)
+    snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
+    log = None
+    if args.tensorboard:
+        from bcrl.tensorboard import TensorBoardSink
+
+        log = TensorBoardSink(args.tensorboard)
+    try:
+        result = _run(
+            cfg,
+            not args.no_progress,
+            checkpoint=ckpt,
+            resume=args.resume,
+            log=log,
+            snapshots=snapshots,
+        )
+    finally:
+        if log:
+            log.close()
     result.save(args.out)
     if args.save:
         from bcrl import agent
 
         agent.save(args.save, cfg, result.spec, result.state.params["policy"])
-        print(f"saved the policy of each seed in {args.save}")
+        every = f", and every {args.save_every} episodes in episode_N/" if args.save_every else ""
+        print(f"saved the policy of each seed in {args.save}{every}")
+    if args.tensorboard:
+        print(f"TensorBoard logs in {args.tensorboard} (tensorboard --logdir {args.tensorboard})")
     thr = result.spec.solve_threshold
     print(
         f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
@@ -157,6 +180,19 @@ def cmd_train(args) -> int:
         print(f"  seed {seed}: {_solved_text(ep, thr)}{extra}")
     print(f"wrote {Path(args.out) / 'metrics.parquet'} and {Path(args.out) / 'config.json'}")
     return 0
+
+
+def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
+    from bcrl import agent, envs
+    from bcrl.train import Snapshots
+
+    spec = envs.resolve(cfg.env)
+
+    def save(seeds, episodes_done, state):
+        out = Path(folder) / f"episode_{episodes_done}"
+        agent.save(out, cfg, spec, state.params["policy"], seeds)
+
+    return Snapshots(every, save)
 
 
 def cmd_compare(args) -> int:
@@ -286,6 +322,23 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_render(args) -> int:
+    from bcrl.agent import load
+    from bcrl.render import render
+
+    policy = load(args.path, seed=args.seed)
+    env_id = args.env or policy.env.id
+    rec = render(
+        policy, env_id, args.out, args.episodes, args.deterministic, args.eval_seed, args.fps
+    )
+    returns = ", ".join(f"{r:.1f}" for r in rec.returns)
+    print(
+        f"wrote {rec.path}: {sum(rec.steps)} frames, {len(rec.steps)} episode(s) of seed "
+        f"{policy.seed}'s policy on {env_id}, returns {returns}"
+    )
+    return 0
+
+
 def cmd_plot(args) -> int:
     import pandas as pd
 
@@ -354,6 +407,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
     p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
     p.add_argument(
+        "--save-every",
+        type=int,
+        default=None,
+        help="with --save: also save the policies every N episodes, in SAVE/episode_N",
+    )
+    p.add_argument(
+        "--tensorboard",
+        default=None,
+        help="log per-episode return, length, losses and gradient norms here, per seed",
+    )
+    p.add_argument(
         "--checkpoint-every",
         type=int,
         default=None,
@@ -375,6 +439,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="which trained seed (default: first)")
     p.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation episodes")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("render", help="record a saved policy playing, as a GIF or MP4")
+    p.add_argument("path", help="a folder given to `train --save`")
+    p.add_argument("--env", default=None, help="default: the env it was trained on")
+    p.add_argument("--out", default="agent.gif", help="agent.gif or agent.mp4")
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
+    p.add_argument("--seed", type=int, default=None, help="which trained seed (default: first)")
+    p.add_argument("--eval-seed", type=int, default=0, help="seed of the recorded episodes")
+    p.add_argument("--fps", type=int, default=30)
+    p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("plot", help="learning curves of finished `train` runs")
     p.add_argument("dirs", nargs="+", help="folders given to `bcrl train --out`")

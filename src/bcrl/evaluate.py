@@ -8,6 +8,7 @@ import numpy as np
 
 from bcrl import envs
 from bcrl.agent import Policy
+from bcrl.errors import ConfigError
 
 
 @dataclass
@@ -34,18 +35,20 @@ def gymnasium_id(env_id: str) -> str:
     return envs.canonical_id(env_id).removeprefix(envs.GYMNAX_PREFIX)
 
 
-def evaluate(
-    policy: Policy, env_id: str, episodes: int = 100, deterministic: bool = False, seed: int = 0
-) -> Evaluation:
-    spec = envs.resolve(gymnasium_id(env_id))
+def check_compatible(spec: envs.EnvSpec, policy: Policy, env_id: str) -> None:
     if (spec.obs_dim, spec.n_actions) != (policy.env.obs_dim, policy.env.n_actions):
-        from bcrl.errors import ConfigError
-
         raise ConfigError(
             f"env {env_id!r} has {spec.obs_dim} observations and {spec.n_actions} "
             f"actions; the agent was trained on {policy.env.id} "
             f"({policy.env.obs_dim}, {policy.env.n_actions})"
         )
+
+
+def evaluate(
+    policy: Policy, env_id: str, episodes: int = 100, deterministic: bool = False, seed: int = 0
+) -> Evaluation:
+    spec = envs.resolve(gymnasium_id(env_id))
+    check_compatible(spec, policy, env_id)
     env = envs.make_gymnasium(spec)
     rng = np.random.default_rng(seed)
     returns = []

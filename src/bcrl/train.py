@@ -30,7 +30,28 @@ from bcrl.rollout import GymnasiumRollout, gymnax_rollout
 # progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
 Progress = Callable[[int, int, float], None]
 
-METRIC_COLUMNS = ("return", "length", "policy_loss", "value_loss", "updates", "diverged")
+# Per seed and episode, in the order the loops produce them; "diverged" is last.
+METRIC_COLUMNS = (
+    "return",
+    "length",
+    "policy_loss",
+    "value_loss",
+    "updates",
+    "policy_grad_norm",
+    "value_grad_norm",
+    "diverged",
+)
+# Episode metrics as a sink sees them: (seeds, first episode, {column: (seeds, episodes) array}).
+MetricsSink = Callable[[tuple, int, dict], None]
+
+
+@dataclass(frozen=True)
+class Snapshots:
+    """Call `fn(seeds, episodes_done, state)` every `every` episodes with the state of those
+    seeds (e.g. to save intermediate policies)."""
+
+    every: int
+    fn: Callable[[tuple, int, TrainState], None]
 
 
 @dataclass
@@ -81,12 +102,16 @@ def train(
     progress: Progress | None = None,
     checkpoint: Checkpointer | None = None,
     resume: bool = False,
+    log: MetricsSink | None = None,
+    snapshots: Snapshots | None = None,
 ) -> TrainResult:
     """Train every seed of `cfg`, in vmapped batches of `cfg.seed_batch` seeds (default: all
     at once); returns metrics and the final states. Results do not depend on the batching.
 
     With a `checkpoint`, each batch saves every `checkpoint.every` episodes; `resume=True`
-    continues from the saved checkpoints and gives the same metrics as an uninterrupted run."""
+    continues from the saved checkpoints and gives the same metrics as an uninterrupted run.
+    `log` receives each block of new episode metrics as it is made (TensorBoard); `snapshots`
+    sees the state every N episodes."""
     spec = envs.resolve(cfg.env)
     algo = make_algorithm(cfg, spec)
     k = cfg.seed_batch or len(cfg.seeds)
@@ -100,7 +125,8 @@ def train(
             progress(offset + done, cfg.episodes * len(groups), ma)
 
         bar = group_progress if progress else None
-        parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, checkpoint, resume))
+        hooks = _Hooks(tuple(seeds), checkpoint, log, snapshots)
+        parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
@@ -109,7 +135,7 @@ def train(
     return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
 
 
-def _train_batch(cfg, spec, algo, seeds, progress, t0, checkpoint=None, resume=False):
+def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     """One vmapped batch of seeds. XLA picks other kernels for a batch of one (rounding differs
     in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
     equal those in any batch."""
@@ -117,15 +143,14 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, checkpoint=None, resume=F
     init_keys, run_keys = _seed_keys(batch)
     state = jax.vmap(algo.init)(init_keys)
     start = _Start(0, state, [], 0.0, {})
-    if checkpoint and resume:
-        saved = checkpoint.load(seeds, state)
+    if hooks.checkpoint and resume:
+        saved = hooks.checkpoint.load(seeds, state, METRIC_COLUMNS)
         if saved is not None:
             start = _Start(*saved)
-    ckpt = _BoundCheckpoint(checkpoint, seeds) if checkpoint else None
     loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
-    state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, ckpt)
-    if ckpt:
-        checkpoint.clear(seeds)
+    state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, hooks)
+    if hooks.checkpoint:
+        hooks.checkpoint.clear(seeds)
     return jax.tree.map(lambda x: x[: len(seeds)], state), rows
 
 
@@ -137,16 +162,29 @@ class _Start(NamedTuple):
     extra: dict
 
 
-class _BoundCheckpoint:
-    def __init__(self, checkpointer: Checkpointer, seeds):
-        self.c, self.seeds = checkpointer, seeds
+class _Hooks:
+    """What a batch does besides training: checkpoints, metric logging, snapshots."""
 
-    def maybe_save(self, done, state, rows, wall_s, extra=None):
-        if self.c.due(done):
-            self.c.save(self.seeds, done, state, rows, wall_s, extra)
+    def __init__(self, seeds, checkpoint, log, snapshots):
+        self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
+        self.intervals = [h.every for h in (checkpoint, snapshots) if h]
 
-    def next_due(self, done: int) -> int:
-        return (done // self.c.every + 1) * self.c.every
+    def next_stop(self, done: int, limit: int) -> int:
+        """Episodes to run before the next hook is due (at most `limit`)."""
+        return min([limit] + [(done // k + 1) * k - done for k in self.intervals])
+
+    def after(self, first, done, out, state, rows, wall_s, extra=None):
+        """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
+        n = len(self.seeds)
+        if self.log:
+            self.log(
+                self.seeds, first, {c: x[:n] for c, x in zip(METRIC_COLUMNS, out, strict=True)}
+            )
+        if self.checkpoint and self.checkpoint.due(done):
+            extra = extra() if callable(extra) else extra
+            self.checkpoint.save(self.seeds, done, state, rows, wall_s, METRIC_COLUMNS, extra)
+        if self.snapshots and done % self.snapshots.every == 0:
+            self.snapshots.fn(self.seeds, done, jax.tree.map(lambda x: x[:n], state))
 
 
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
@@ -185,22 +223,19 @@ class _EnvBundle:
 _BUNDLES: dict[str, _EnvBundle] = {}
 
 
-def _gymnax_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, ckpt):
+def _gymnax_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, hooks):
     bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
     done, state, rows = start.episodes_done, start.state, list(start.rows)
     t0 -= start.wall_s
     returns_so_far = [out[0] for _, out, _ in rows]
     while done < cfg.episodes:
-        n = min(cfg.episodes_per_call, cfg.episodes - done)
-        if ckpt:
-            n = min(n, ckpt.next_due(done) - done)
+        n = hooks.next_stop(done, min(cfg.episodes_per_call, cfg.episodes - done))
         state, out = _gymnax_block(algo, bundle, n, state, run_keys, jnp.int32(done))
         out = [np.asarray(x) for x in out]  # each (seeds, n)
         wall = time.perf_counter() - t0
         rows.append((done, out, np.full(n, wall)))
         done += n
-        if ckpt:
-            ckpt.maybe_save(done, state, rows, wall)
+        hooks.after(done - n, done, out, state, rows, wall)
         returns_so_far.append(out[0])
         if progress:
             progress(done, cfg.episodes, _mean_moving_average(np.concatenate(returns_so_far, 1)))
@@ -218,7 +253,7 @@ def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
-def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, ckpt):
+def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, hooks):
     update = _batched_update(algo)
     rollout = GymnasiumRollout(
         partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
@@ -237,8 +272,7 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
             out = [x[:, None] for x in out]
             wall = time.perf_counter() - t0
             rows.append((episode, out, np.array([wall])))
-            if ckpt:
-                ckpt.maybe_save(episode + 1, state, rows, wall, rollout.rng_state())
+            hooks.after(episode, episode + 1, out, state, rows, wall, rollout.rng_state)
             returns_so_far.append(out[0])
             if progress:
                 progress(
@@ -280,10 +314,8 @@ def _to_frame(seeds, rows) -> tuple[pd.DataFrame, dict[int, str]]:
                     "length": length,
                     "env_steps": np.cumsum(length),
                     "wall_time_s": wall[:end],
-                    "policy_loss": cols[2][j][:end],
-                    "value_loss": cols[3][j][:end],
-                    "updates": cols[4][j][:end].astype(np.int64),
+                    **{c: cols[i][j][:end] for i, c in enumerate(METRIC_COLUMNS[2:-1], 2)},
                 }
-            )
+            ).astype({"updates": np.int64})
         )
     return pd.concat(frames, ignore_index=True), status

@@ -35,6 +35,8 @@ class UpdateInfo(NamedTuple):
     policy_loss: jax.Array  # mean over the episode's optimizer steps, before each step
     value_loss: jax.Array
     updates: jax.Array  # number of optimizer steps taken
+    policy_grad_norm: jax.Array  # mean over the optimizer steps of the global gradient norm
+    value_grad_norm: jax.Array
     diverged: jax.Array
 
 
@@ -123,9 +125,10 @@ class Reinforce:
             for name, tx in self.optimizers.items():
                 upd, opt_state[name] = tx.update(grads[name], opt_state[name], params[name])
                 params[name] = optax.apply_updates(params[name], upd)
-            return params, opt_state, loss_sum + jnp.stack(losses)
+            norms = [optax.tree.norm(grads.get(name, {})) for name in ("policy", "value")]
+            return params, opt_state, loss_sum + jnp.stack([*losses, *norms])
 
-        carry = (dict(state.params), dict(state.opt_state), jnp.zeros(2))
+        carry = (dict(state.params), dict(state.opt_state), jnp.zeros(4))
         params, opt_state, loss_sum = curriculum.apply_sequentially(optimizer_step, carry, sched)
 
         finite = jnp.stack(
@@ -138,7 +141,8 @@ class Reinforce:
         new = jax.tree.map(lambda old, upd: jnp.where(diverged, old, upd), state, new)
         new = new._replace(diverged=diverged)
         n = jnp.maximum(sched.n_chunks, 1).astype(jnp.float32)
-        info = UpdateInfo(loss_sum[0] / n, loss_sum[1] / n, sched.n_chunks, diverged)
+        mean = loss_sum / n
+        info = UpdateInfo(mean[0], mean[1], sched.n_chunks, mean[2], mean[3], diverged)
         return new, info
 
 

@@ -134,7 +134,7 @@ def make_gymnax(spec: EnvSpec):
     return gymnax.make(spec.name)
 
 
-def make_gymnasium(spec: EnvSpec):
+def make_gymnasium(spec: EnvSpec, **kwargs):
     import gymnasium as gym
 
-    return gym.make(spec.name)
+    return gym.make(spec.name, **kwargs)

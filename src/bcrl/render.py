@@ -1,0 +1,82 @@
+"""Record a saved agent playing: the env's `rgb_array` frames written as a GIF or MP4 (imageio).
+
+Headless: Gymnasium renders `rgb_array` off-screen (pygame without a display). One frame per step
+taken, showing the state in which the agent chose its action, with the episode, step and return
+so far written in its corner. (The caption also keeps every frame distinct: GIF writers merge
+identical consecutive frames.)
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bcrl import envs
+from bcrl.agent import Policy
+from bcrl.errors import ConfigError
+from bcrl.evaluate import check_compatible, gymnasium_id
+
+FORMATS = (".gif", ".mp4")
+
+
+@dataclass
+class Recording:
+    path: Path
+    returns: list[float]
+    steps: list[int]  # steps per episode; the file holds sum(steps) frames
+
+
+def render(
+    policy: Policy,
+    env_id: str,
+    out: str | Path,
+    episodes: int = 1,
+    deterministic: bool = False,
+    seed: int = 0,
+    fps: int = 30,
+) -> Recording:
+    out = Path(out)
+    if out.suffix.lower() not in FORMATS:
+        raise ConfigError(f"--out {out}: unknown video format; allowed: agent.gif, agent.mp4")
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be a positive integer, got {episodes}")
+    spec = envs.resolve(gymnasium_id(env_id))
+    check_compatible(spec, policy, env_id)
+    import imageio.v2 as imageio
+
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")  # pygame: no sound card, no ALSA noise
+    env = envs.make_gymnasium(spec, render_mode="rgb_array")
+    rng = np.random.default_rng(seed)
+    frames, returns, steps = [], [], []
+    try:
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=seed if ep == 0 else None)
+            total, n, done = 0.0, 0, False
+            while not done:
+                frames.append(_caption(env.render(), f"episode {ep}  step {n}  return {total:.0f}"))
+                obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
+                total, n, done = total + float(r), n + 1, term or trunc
+            returns.append(total)
+            steps.append(n)
+    finally:
+        env.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".gif":
+        imageio.mimsave(out, frames, duration=1000 / fps, loop=0)  # ms per frame, repeat
+    else:
+        with warnings.catch_warnings():  # ffmpeg runs as a subprocess; JAX warns on fork
+            warnings.simplefilter("ignore", RuntimeWarning)
+            imageio.mimsave(out, frames, fps=fps, macro_block_size=1)
+    return Recording(out, returns, steps)
+
+
+def _caption(frame: np.ndarray, text: str) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    ImageDraw.Draw(img).text((6, 4), text, fill=(0, 0, 0) if frame.mean() > 127 else (255,) * 3)
+    return np.asarray(img)
