@@ -25,7 +25,7 @@ import numpy as np
 
 import bcrl
 from bcrl import envs
-from bcrl.algos.reinforce import make_algorithm
+from bcrl.algos import make_algorithm
 from bcrl.provenance import versions
 from bcrl.returns import discounted_returns
 from bcrl.trajectory import Trajectory
@@ -67,6 +67,7 @@ def bcrl_update_fn(n_seeds: int, T: int):
         jnp.tile(rew, (n_seeds, 1)),
         jnp.full(n_seeds, T, jnp.int32),
         jnp.ones(n_seeds, bool),
+        jnp.zeros((n_seeds, 4), jnp.float32),
     )
     update = jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)))
     keys = jax.random.split(jax.random.PRNGKey(1), n_seeds)
@@ -153,6 +154,7 @@ def same_math_check(T: int) -> dict:
         jnp.asarray(rew),
         jnp.int32(T),
         jnp.bool_(True),
+        jnp.zeros(4, jnp.float32),
     )
     new, _ = algo.update(state, traj, jnp.int32(0), jax.random.PRNGKey(0))
     agent = Agent(4, 2, lr=1e-3)

@@ -13,7 +13,9 @@ def tiny_spec(max_steps: int = 8, obs_dim: int = 2, n_actions: int = 2) -> EnvSp
     return EnvSpec("test", "gymnax", "test", obs_dim, n_actions, max_steps, None)
 
 
-def make_traj(obs, actions, rewards, max_len: int) -> Trajectory:
+def make_traj(
+    obs, actions, rewards, max_len: int, terminated: bool = True, last_obs=None
+) -> Trajectory:
     """A trajectory of len(rewards) valid steps zero-padded to max_len."""
     obs, actions, rewards = np.asarray(obs, np.float32), np.asarray(actions), np.asarray(rewards)
     T = len(rewards)
@@ -23,7 +25,8 @@ def make_traj(obs, actions, rewards, max_len: int) -> Trajectory:
         actions=jnp.asarray(np.pad(actions, (0, pad)), jnp.int32),
         rewards=jnp.asarray(np.pad(rewards, (0, pad)), jnp.float32),
         length=jnp.int32(T),
-        terminated=jnp.bool_(True),
+        terminated=jnp.bool_(terminated),
+        last_obs=jnp.asarray(np.zeros(obs.shape[1]) if last_obs is None else last_obs, jnp.float32),
     )
 
 

@@ -6,7 +6,7 @@ import pytest
 from scipy.stats import mannwhitneyu
 
 import bcrl
-from bcrl.algos.reinforce import make_algorithm
+from bcrl.algos import make_algorithm
 from bcrl.cli import main
 
 

@@ -32,6 +32,16 @@ def test_backward_then_forward_switches_at_episode_k():
     assert steps("backward-then-forward:10", 3, episode=10) == [0, 1, 2]
 
 
+def test_anneal_fades_from_backward_to_forward():
+    keys = jax.random.split(KEY, 200)
+
+    def backward_share(episode):
+        return np.mean([steps("anneal:100", 3, episode=episode, key=k) == [2, 1, 0] for k in keys])
+
+    assert backward_share(0) == 1.0 and backward_share(100) == backward_share(150) == 0.0
+    assert 0.35 < backward_share(50) < 0.65  # probability 1/2, 200 draws
+
+
 def rows(order, gran, length, max_len=8):
     s = schedule(
         Order.parse(order), Granularity.parse(gran), jnp.int32(length), max_len, jnp.int32(0), KEY
@@ -77,6 +87,7 @@ def test_apply_sequentially_runs_only_the_real_chunks_in_order():
         "backward:3",
         "backward-then-forward",
         "backward-then-forward:0",
+        "anneal",
         "backward-then-forward:x",
     ],
 )

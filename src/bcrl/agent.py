@@ -24,6 +24,7 @@ from bcrl.errors import ConfigError
 from bcrl.networks import MLP, init_mlp, numpy_forward
 
 FORMAT = "bcrl-agent/1"
+VALUE_BASED = ("dqn", "dqn-ebu")  # their saved network gives action values, not logits
 
 
 def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, seeds=None) -> None:
@@ -48,8 +49,8 @@ def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, s
 
 @dataclass
 class Policy:
-    """A trained categorical policy. act(obs) samples an action; deterministic=True takes the
-    most likely one."""
+    """A trained policy. act(obs) samples an action from the categorical policy;
+    deterministic=True takes the most likely one. A DQN agent always acts greedily."""
 
     config: TrainConfig
     env: envs.EnvSpec
@@ -63,7 +64,7 @@ class Policy:
 
     def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None) -> int:
         z = self.logits(obs)
-        if deterministic:
+        if deterministic or self.config.algo in VALUE_BASED:  # a Q network acts greedily
             return int(np.argmax(z))
         rng = rng if rng is not None else np.random.default_rng()
         p = np.exp(z - z.max())

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from bcrl.config import TrainConfig, parse_hidden, parse_seeds
+from bcrl.config import ADDED_FIELDS, TrainConfig, parse_hidden, parse_seeds
 from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -34,7 +35,11 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
         default=defaults.env,
         help="Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME",
     )
-    p.add_argument("--algo", default=defaults.algo, help="reinforce | reinforce-baseline")
+    p.add_argument(
+        "--algo",
+        default=defaults.algo,
+        help="reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu",
+    )
     p.add_argument(
         "--granularity", default=defaults.granularity, help="step (default) | chunk:K | episode"
     )
@@ -75,6 +80,15 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
         help="seeds per vmapped batch (default: all; 2 is fastest on 2 cores)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in ADDED_FIELDS:
+            kind = int if isinstance(f.default, int) else _float
+            p.add_argument(
+                "--" + f.name.replace("_", "-"),
+                type=kind,
+                default=f.default,
+                help=f.metadata["help"],
+            )
 
 
 def _config(args, **override) -> TrainConfig:
@@ -96,6 +110,7 @@ def _config(args, **override) -> TrainConfig:
         episodes_per_call=args.episodes_per_call,
         seed_batch=args.seed_batch,
     )
+    fields.update({name: getattr(args, name) for name in ADDED_FIELDS})
     fields.update(override)
     return TrainConfig(**fields)
 
@@ -402,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--order",
         default=defaults.order,
-        help="forward | backward | random | backward-then-forward:K",
+        help="forward | backward | random | backward-then-forward:K | anneal:K",
     )
     p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
     p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
@@ -464,7 +479,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_compare, order=defaults.order)
 
     p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")
-    p.add_argument("figure", help="fig2 | fig3 | fig4 | fig5 | all | a spec file")
+    p.add_argument(
+        "figure",
+        help="fig2 | fig3 | fig4 | fig5 | all (the paper) | beyond | beyond-algorithms | "
+        "beyond-sparse | beyond-schedules | a spec file",
+    )
     p.add_argument("--seeds", default=None, help="number of seeds (default 10; --quick: 2)")
     p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
     p.add_argument(

@@ -11,8 +11,12 @@ from bcrl.errors import ConfigError
 from bcrl.networks import ACTIVATIONS
 from bcrl.order import Granularity, Order
 
-ALGOS = ("reinforce", "reinforce-baseline")
+ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
 OPTIMIZERS = ("adam", "sgd")
+
+
+def _option(default, help: str):
+    return dataclasses.field(default=default, metadata={"help": help})
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,24 @@ class TrainConfig:
     # Seeds per vmapped batch (None: all). Batched seeds step in lockstep, so a batch waits for
     # its longest episode; on a 2-core CPU batches of 2 train fastest. Results do not change.
     seed_batch: int | None = None
+
+    # --- A2C, PPO and DQN (issue #5); REINFORCE ignores them. Each is a CLI option too. ---
+    n_steps: int = _option(5, "a2c: bootstrap from V after n steps (0: the whole episode)")
+    entropy_coef: float = _option(0.0, "a2c, ppo: weight of the policy's entropy bonus")
+    gae_lambda: float = _option(0.95, "ppo: lambda of the advantage estimates")
+    clip_eps: float = _option(0.2, "ppo: half-width of the clipped probability ratio")
+    epochs: int = _option(4, "ppo: passes over each episode, each in curriculum order")
+    max_grad_norm: float | None = _option(None, "a2c, ppo, dqn: clip each network's gradient")
+    buffer_episodes: int = _option(100, "dqn: replay memory size, in whole episodes")
+    warmup_episodes: int = _option(10, "dqn: episodes collected before the first update")
+    replay_ratio: int = _option(
+        8, "dqn-ebu: stored episodes swept per episode played (dqn: as many transitions)"
+    )
+    target_every: int = _option(200, "dqn: optimizer steps between target-network copies")
+    epsilon_start: float = _option(1.0, "dqn: exploration rate at the first episode")
+    epsilon_end: float = _option(0.05, "dqn: exploration rate after epsilon-episodes")
+    epsilon_episodes: int = _option(100, "dqn: episodes of linear decay of epsilon")
+    ebu_beta: float = _option(0.5, "dqn-ebu: diffusion factor of the backward update")
 
     def __post_init__(self):
         self.validate()
@@ -95,6 +117,52 @@ class TrainConfig:
             raise ConfigError(f"seeds must be non-negative integers, got {self.seeds!r}")
         if len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"seeds must not repeat, got {self.seeds!r}")
+        self._validate_algo_options()
+
+    def _validate_algo_options(self) -> None:
+        def need(ok: bool, name: str, what: str):
+            if not ok:
+                raise ConfigError(f"{name} must be {what}, got {getattr(self, name)!r}")
+
+        def integer(name, low):
+            v = getattr(self, name)
+            need(isinstance(v, int) and v >= low, name, f"an integer >= {low}")
+
+        def number(name, low, high):
+            v = getattr(self, name)
+            need(isinstance(v, int | float) and low <= v <= high, name, f"in [{low}, {high}]")
+
+        integer("n_steps", 0)
+        for name in (
+            "epochs",
+            "buffer_episodes",
+            "target_every",
+            "epsilon_episodes",
+            "replay_ratio",
+        ):
+            integer(name, 1)
+        integer("warmup_episodes", 0)
+        number("entropy_coef", 0.0, math.inf)
+        for name in ("gae_lambda", "epsilon_start", "epsilon_end", "ebu_beta"):
+            number(name, 0.0, 1.0)
+        number("clip_eps", 1e-6, 1.0)
+        if self.max_grad_norm is not None:
+            number("max_grad_norm", 1e-12, math.inf)
+        reinforce = self.algo.startswith("reinforce")
+        if not reinforce and (self.normalize_returns or self.discount_policy_gradient):
+            raise ConfigError(
+                f"normalize-returns and discount-policy-gradient apply to reinforce and "
+                f"reinforce-baseline only, not to algo {self.algo!r}"
+            )
+        if self.algo == "dqn" and self.order != "forward":
+            raise ConfigError(
+                f"algo dqn samples transitions uniformly, so order {self.order!r} has no "
+                "meaning; use --order forward (or algo dqn-ebu, whose order is the sweep's)"
+            )
+        if self.algo == "dqn" and self.granularity == "episode":
+            raise ConfigError(
+                "algo dqn needs a minibatch size: granularity step or chunk:K, not episode"
+            )
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -116,12 +184,27 @@ class TrainConfig:
                 d[key] = tuple(d[key])
         return cls(**d)
 
+    def key_fields(self) -> dict:
+        """The fields that name a run in a store: result_fields, without the options added
+        after the first runs were stored while they hold their defaults (so adding an option
+        never renames the runs already on disk)."""
+        d = self.result_fields().to_dict()
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in ADDED_FIELDS:
+            if d[name] == defaults[name]:
+                del d[name]
+        return d
+
     def result_fields(self) -> TrainConfig:
         """The config with the fields that cannot change results set to their defaults."""
         return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None)
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
+
+
+# Fields added after the first stored runs (the reproduction's): those with a help text.
+ADDED_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig) if "help" in f.metadata)
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:

@@ -31,8 +31,12 @@ class Evaluation:
 
 
 def gymnasium_id(env_id: str) -> str:
-    """A gymnax id evaluates on the Gymnasium env of the same name (same dynamics, float64)."""
-    return envs.canonical_id(env_id).removeprefix(envs.GYMNAX_PREFIX)
+    """A gymnax id evaluates on the Gymnasium env of the same name (same dynamics, float64);
+    a sparse variant on its dense original (the same episode return)."""
+    from bcrl.envs.sparse import SPARSE_GYMNAX
+
+    name = envs.canonical_id(env_id).removeprefix(envs.GYMNAX_PREFIX)
+    return SPARSE_GYMNAX.get(name, name)
 
 
 def check_compatible(spec: envs.EnvSpec, policy: Policy, env_id: str) -> None:

@@ -20,7 +20,8 @@ import jax.numpy as jnp
 
 from bcrl.errors import ConfigError
 
-ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward")
+ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward", "anneal")
+_COUNTED = ("backward-then-forward", "anneal")  # kinds that take an episode count
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,8 @@ class Order:
 
     forward: t = 0 .. T-1.  backward: t = T-1 .. 0 (the paper).  random: a fresh permutation of
     the valid steps every episode.  backward-then-forward:K: backward for episodes 0 .. K-1, then
-    forward (a curriculum that is switched off).
+    forward (a curriculum that is switched off). anneal:K: each episode is backward with
+    probability max(0, 1 - episode / K), else forward (a curriculum that fades out).
     """
 
     kind: str
@@ -41,13 +43,11 @@ class Order:
         if name not in ORDER_KINDS:
             raise ConfigError(
                 f"unknown order {text!r}; allowed: forward, backward, random, "
-                "backward-then-forward:K"
+                "backward-then-forward:K, anneal:K"
             )
-        if name == "backward-then-forward":
+        if name in _COUNTED:
             if not arg.isdigit() or int(arg) < 1:
-                raise ConfigError(
-                    f"order {text!r} needs a positive episode count, e.g. backward-then-forward:500"
-                )
+                raise ConfigError(f"order {text!r} needs a positive episode count, e.g. {name}:500")
             return cls(name, int(arg))
         if arg:
             raise ConfigError(f"order {text!r} takes no ':' argument")
@@ -112,6 +112,9 @@ def ordered_steps(
         idx = backward
     elif order.kind == "backward-then-forward":
         idx = jnp.where(episode < order.switch_episode, backward, forward)
+    elif order.kind == "anneal":
+        p_backward = jnp.maximum(0.0, 1.0 - episode / order.switch_episode)
+        idx = jnp.where(jax.random.uniform(key) < p_backward, backward, forward)
     else:  # random: sort random keys, with padding sorted last
         u = jnp.where(valid, jax.random.uniform(key, (max_len,)), 2.0)
         idx = jnp.argsort(u).astype(jnp.int32)

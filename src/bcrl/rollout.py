@@ -4,6 +4,9 @@ gymnax: a compiled `while_loop` over the env's own step function, ending at the 
 end (no wasted steps after `done`; gymnax's auto-reset is bypassed by calling `step_env`).
 Gymnasium: a host loop over one env per seed; the policy runs in NumPy for all seeds at once, so
 an env step costs no dispatch into XLA.
+
+Actions: sampled from softmax(logits) (policy-gradient methods) or, given an `epsilon`,
+epsilon-greedy on the network's outputs read as action values (DQN).
 """
 
 from __future__ import annotations
@@ -18,18 +21,35 @@ from bcrl.networks import numpy_forward
 from bcrl.trajectory import Trajectory
 
 
+def epsilon_greedy_logits(q: jax.Array, epsilon) -> jax.Array:
+    """Log-probabilities of epsilon-greedy on q: categorical sampling from them is exactly
+    epsilon-greedy (uniform with probability epsilon, else the argmax)."""
+    n = q.shape[-1]
+    greedy = jax.nn.one_hot(jnp.argmax(q, axis=-1), n)
+    return jnp.log((1.0 - epsilon) * greedy + epsilon / n)
+
+
 def gymnax_rollout(
-    env, env_params, logits_fn: Callable, policy_params, key: jax.Array, max_len: int, obs_dim: int
+    env,
+    env_params,
+    logits_fn: Callable,
+    policy_params,
+    key: jax.Array,
+    max_len: int,
+    obs_dim: int,
+    epsilon=None,
 ) -> Trajectory:
     """One episode of one seed, traceable (vmap it over seeds)."""
     k_reset, k_run = jax.random.split(key)
     obs, env_state = env.reset_env(k_reset, env_params)
+    obs = obs.reshape(-1).astype(jnp.float32)  # grid observations (DeepSea) are flattened
     buf = Trajectory(
         obs=jnp.zeros((max_len, obs_dim), jnp.float32),
         actions=jnp.zeros(max_len, jnp.int32),
         rewards=jnp.zeros(max_len, jnp.float32),
         length=jnp.int32(0),
         terminated=jnp.bool_(False),
+        last_obs=jnp.zeros(obs_dim, jnp.float32),
     )
 
     def running(c):
@@ -39,23 +59,27 @@ def gymnax_rollout(
     def env_step(c):
         t, _, obs, env_state, buf = c
         k_act, k_env = jax.random.split(jax.random.fold_in(k_run, t))
-        action = jax.random.categorical(k_act, logits_fn(policy_params, obs)).astype(jnp.int32)
+        logits = logits_fn(policy_params, obs)
+        if epsilon is not None:
+            logits = epsilon_greedy_logits(logits, epsilon)
+        action = jax.random.categorical(k_act, logits).astype(jnp.int32)
         next_obs, env_state, reward, terminated, _ = env.step_env(
             k_env, env_state, action, env_params
         )
+        next_obs = next_obs.reshape(-1).astype(jnp.float32)
         truncated = env.is_truncated(env_state, env_params)
         buf = buf._replace(
-            obs=buf.obs.at[t].set(obs.astype(jnp.float32)),
+            obs=buf.obs.at[t].set(obs),
             actions=buf.actions.at[t].set(action),
             rewards=buf.rewards.at[t].set(reward.astype(jnp.float32)),
             terminated=jnp.asarray(terminated, bool),
         )
         return t + 1, terminated | truncated, next_obs, env_state, buf
 
-    t, _, _, _, buf = jax.lax.while_loop(
+    t, _, last_obs, _, buf = jax.lax.while_loop(
         running, env_step, (jnp.int32(0), jnp.bool_(False), obs, env_state, buf)
     )
-    return buf._replace(length=t)
+    return buf._replace(length=t, last_obs=last_obs)
 
 
 class GymnasiumRollout:
@@ -72,7 +96,7 @@ class GymnasiumRollout:
         self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
         self.first = True
 
-    def collect(self, policy_params) -> Trajectory:
+    def collect(self, policy_params, epsilon: float | None = None) -> Trajectory:
         """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays."""
         n = len(self.envs)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
@@ -80,6 +104,7 @@ class GymnasiumRollout:
         rewards = np.zeros((n, self.max_len), np.float32)
         length = np.zeros(n, np.int32)
         terminated = np.zeros(n, bool)
+        last_obs = np.zeros((n, self.obs_dim), np.float32)
         current = np.stack(
             [
                 env.reset(seed=s if self.first else None)[0]
@@ -95,7 +120,11 @@ class GymnasiumRollout:
                 else jax.tree.map(lambda x, a=active: x[a], policy_params)
             )
             logits = numpy_forward(params_active, current[active], self.activation)
-            probs = np.exp(logits - logits.max(axis=1, keepdims=True))
+            if epsilon is None:
+                probs = np.exp(logits - logits.max(axis=1, keepdims=True))
+            else:
+                k = logits.shape[1]
+                probs = (1.0 - epsilon) * np.eye(k)[logits.argmax(axis=1)] + epsilon / k
             cdf = np.cumsum(probs, axis=1)
             still = []
             for j, i in enumerate(active):
@@ -105,14 +134,15 @@ class GymnasiumRollout:
                 obs[i, t], actions[i, t], rewards[i, t] = current[i], a, r
                 current[i] = o
                 if term or trunc:
-                    length[i], terminated[i] = t + 1, term
+                    length[i], terminated[i], last_obs[i] = t + 1, term, o
                 else:
                     still.append(i)
             active = np.array(still, dtype=int)
             if len(active) == 0:
                 break
         length[active] = self.max_len  # hit our cap without the env's own time limit
-        return Trajectory(obs, actions, rewards, length, terminated)
+        last_obs[active] = current[active]
+        return Trajectory(obs, actions, rewards, length, terminated, last_obs)
 
     def rng_state(self) -> dict:
         """The RNG states of the action samplers and envs, JSON-serializable (checkpoints)."""

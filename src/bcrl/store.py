@@ -55,10 +55,10 @@ def config_key(cfg) -> str:
     """A readable, stable folder name for a config (its seeds excluded)."""
     import hashlib
 
-    d = cfg.result_fields().to_dict()
+    d = cfg.key_fields()
     d.pop("seeds")
     digest = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:10]
-    env = cfg.env.replace("gymnax:", "").split("-")[0].lower()
+    env = cfg.env.replace("gymnax:", "").replace("bcrl/", "").split("-")[0].lower()
     return f"{env}-{cfg.algo}-{cfg.order}-{cfg.granularity}-lr{cfg.lr:g}-{digest}".replace(":", "")
 
 

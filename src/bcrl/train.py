@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl import envs, store
-from bcrl.algos.reinforce import TrainState, make_algorithm
+from bcrl.algos import TrainState, make_algorithm
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.metrics import solved_episode
@@ -203,6 +203,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
                 k_roll,
                 spec.max_steps,
                 spec.obs_dim,
+                algo.epsilon(episode),
             )
             state, info = algo.update(state, traj, episode, k_order)
             return state, (traj.rewards.sum(), traj.length, *info)
@@ -266,7 +267,8 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
     try:
         for episode in range(start.episodes_done, cfg.episodes):
             policy = jax.tree.map(np.asarray, state.params["policy"])
-            traj = rollout.collect(policy)
+            eps = algo.epsilon(episode)
+            traj = rollout.collect(policy, None if eps is None else float(eps))
             state, info = update(state, traj, jnp.int32(episode), _order_keys(run_keys, episode))
             out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info)]
             out = [x[:, None] for x in out]

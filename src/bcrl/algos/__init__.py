@@ -1,2 +1,26 @@
 """Algorithms: pure update functions of (state, trajectory, episode, key) that train on the
 episode's steps in the order and granularity given by `bcrl.order`."""
+
+from __future__ import annotations
+
+from bcrl.algos.common import Algorithm, TrainState, UpdateInfo
+
+
+def make_algorithm(cfg, spec) -> Algorithm:
+    from bcrl.algos.a2c import A2C
+    from bcrl.algos.dqn import DQN
+    from bcrl.algos.ppo import PPO
+    from bcrl.algos.reinforce import Reinforce
+
+    by_name = {
+        "reinforce": Reinforce,
+        "reinforce-baseline": Reinforce,
+        "a2c": A2C,
+        "ppo": PPO,
+        "dqn": DQN,
+        "dqn-ebu": DQN,
+    }
+    return by_name[cfg.algo](cfg, spec)
+
+
+__all__ = ["Algorithm", "TrainState", "UpdateInfo", "make_algorithm"]

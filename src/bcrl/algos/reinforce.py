@@ -11,13 +11,19 @@ makes the order matter.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
-import optax
 
 from bcrl import order as curriculum
+from bcrl.algos.common import (
+    Algorithm,
+    TrainState,
+    UpdateInfo,
+    apply_gradients,
+    episode_info,
+    guard_divergence,
+    make_optimizer,
+)
 from bcrl.config import TrainConfig
 from bcrl.envs import EnvSpec
 from bcrl.networks import MLP, init_mlp
@@ -25,52 +31,17 @@ from bcrl.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.trajectory import Trajectory
 
 
-class TrainState(NamedTuple):
-    params: dict  # {"policy": ..., "value": ...}; "value" only with a baseline
-    opt_state: dict
-    diverged: jax.Array  # () bool: a non-finite loss or parameter was seen; updates stop
-
-
-class UpdateInfo(NamedTuple):
-    policy_loss: jax.Array  # mean over the episode's optimizer steps, before each step
-    value_loss: jax.Array
-    updates: jax.Array  # number of optimizer steps taken
-    policy_grad_norm: jax.Array  # mean over the optimizer steps of the global gradient norm
-    value_grad_norm: jax.Array
-    diverged: jax.Array
-
-
-class Reinforce:
+class Reinforce(Algorithm):
     """REINFORCE (algo='reinforce') or REINFORCE with a learned baseline ('reinforce-baseline')."""
 
     def __init__(self, cfg: TrainConfig, spec: EnvSpec):
-        self.cfg = cfg
-        self.max_len = spec.max_steps
-        self.obs_dim = spec.obs_dim
+        super().__init__(cfg, spec)
         self.baseline = cfg.algo == "reinforce-baseline"
-        self.order = cfg.parsed_order
-        self.granularity = cfg.parsed_granularity
         self.policy = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
         self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
-        make_tx = optax.adam if cfg.optimizer == "adam" else optax.sgd
-        self.optimizers = {"policy": make_tx(cfg.lr)}
+        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
         if self.baseline:
-            self.optimizers["value"] = make_tx(cfg.critic_lr)
-
-    def _key(self):
-        # What the compiled program depends on: not the seeds, not the episode budget.
-        return (
-            self.cfg.result_fields().replace(episodes=1),
-            self.max_len,
-            self.obs_dim,
-            self.policy.out,
-        )
-
-    def __hash__(self):
-        return hash(self._key())
-
-    def __eq__(self, other):
-        return isinstance(other, Reinforce) and self._key() == other._key()
+            self.optimizers["value"] = make_optimizer(cfg, cfg.critic_lr)
 
     def init(self, key: jax.Array) -> TrainState:
         k_pi, k_v = jax.random.split(key)
@@ -122,29 +93,11 @@ class Reinforce:
                 valid,
             )
             (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
-            for name, tx in self.optimizers.items():
-                upd, opt_state[name] = tx.update(grads[name], opt_state[name], params[name])
-                params[name] = optax.apply_updates(params[name], upd)
-            norms = [optax.tree.norm(grads.get(name, {})) for name in ("policy", "value")]
+            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
             return params, opt_state, loss_sum + jnp.stack([*losses, *norms])
 
         carry = (dict(state.params), dict(state.opt_state), jnp.zeros(4))
         params, opt_state, loss_sum = curriculum.apply_sequentially(optimizer_step, carry, sched)
 
-        finite = jnp.stack(
-            [jnp.isfinite(loss_sum).all()]
-            + [jnp.isfinite(leaf).all() for leaf in jax.tree.leaves(params)]
-        ).all()
-        diverged = state.diverged | ~finite
-        # A diverged seed keeps its last finite parameters and takes no further steps.
-        new = TrainState(params, opt_state, diverged)
-        new = jax.tree.map(lambda old, upd: jnp.where(diverged, old, upd), state, new)
-        new = new._replace(diverged=diverged)
-        n = jnp.maximum(sched.n_chunks, 1).astype(jnp.float32)
-        mean = loss_sum / n
-        info = UpdateInfo(mean[0], mean[1], sched.n_chunks, mean[2], mean[3], diverged)
-        return new, info
-
-
-def make_algorithm(cfg: TrainConfig, spec: EnvSpec) -> Reinforce:
-    return Reinforce(cfg, spec)
+        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
+        return new, episode_info(loss_sum, sched.n_chunks, new.diverged)

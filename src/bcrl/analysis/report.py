@@ -53,6 +53,11 @@ class PanelRun:
         return np.array([m["return"].to_numpy()[-WINDOW:].mean() for m in self.metrics])
 
     @property
+    def mean_return(self) -> np.ndarray:
+        """Mean return over all episodes trained (the area under the learning curve)."""
+        return np.array([m["return"].to_numpy().mean() for m in self.metrics])
+
+    @property
     def diverged(self) -> np.ndarray:
         return np.array([len(m) < self.config.episodes for m in self.metrics])
 
@@ -225,13 +230,60 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
     return lines + [""]
 
 
+COMPARISON_RULE = (
+    "each run labelled '<name> backward' against every other run '<name> <other>' of its "
+    "panel, on the mean return over all episodes (the area under the learning curve, which "
+    "also ranks runs that never reach the threshold): **backward better** when the 95% "
+    "bootstrap CI of IQM(backward) - IQM(other) lies above 0, **backward worse** when below 0, "
+    "else **no clear difference**. P(backward > other) is rliable's probability of "
+    "improvement on the same scores."
+)
+
+
+def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
+    """One table row per (backward, other) pair of the panel, by the rule above."""
+    runs = dict(data.panel_runs(exp.name, panel.id))
+    rows = []
+    for label, bwd in runs.items():
+        if not (label == "backward" or label.endswith(" backward")):
+            continue
+        prefix = label[: -len("backward")]
+        for other_label, other in runs.items():
+            if other_label == label or not other_label.startswith(prefix):
+                continue
+            d = stats.difference_ci(bwd.mean_return, other.mean_return)
+            solve = stats.difference_ci(bwd.solve, other.solve)
+            poi = stats.probability_of_improvement(bwd.mean_return, other.mean_return)
+            verdict = (
+                "backward better"
+                if d[1] > 0
+                else "backward worse"
+                if d[2] < 0
+                else "no clear difference"
+            )
+            rows.append(
+                f"| {panel.title} | {label} vs {other_label[len(prefix) :]} | {_fmt(*d, 1)} | "
+                f"{_fmt(*poi, 2)} | {_fmt(*solve)} | **{verdict}** |"
+            )
+    return rows
+
+
 def write_report(
     root: Path, experiments: list[Experiment], seeds, timings: dict | None = None
 ) -> Path:
+    from bcrl.experiments.spec import FIGURES
+
     root = Path(root)
     data = StoreData(root, experiments, seeds)
+    paper = any(e.name in FIGURES for e in experiments)
+    title = (
+        "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
+        if paper
+        else "# Beyond the paper: backward ordering for A2C, PPO and DQN, order schedules, "
+        "sparse rewards"
+    )
     out = [
-        "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning",
+        title,
         "",
         f"Store: `{root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
         "seeds of the 100-episode moving average with a 95% bootstrap band; dotted: the "
@@ -254,7 +306,7 @@ def write_report(
             "Run `bcrl reproduce` again on this folder to finish them.",
             "",
         ]
-    present = []
+    present, compared = [], []
     for exp in experiments:
         try:
             png = root / f"{exp.name}.png"
@@ -268,6 +320,23 @@ def write_report(
             out += [f"Wall time of its runs: {timings[exp.name]:.0f} s.", ""]
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
+            compared += comparison_rows(data, exp, panel)
+    if compared:
+        out += [
+            "## Backward against the other orders",
+            "",
+            f"Rule: {COMPARISON_RULE}",
+            "",
+            "| panel | comparison | mean-return difference, IQM [95% CI] | "
+            "P(backward > other) | episodes-to-solve difference | verdict |",
+            "|---|---|---|---|---|---|",
+            *compared,
+            "",
+        ]
+    if not paper:
+        path = root / "report.md"
+        store.write_text(path, "\n".join(out) + "\n")
+        return path
     out += [
         "## Claims",
         "",

@@ -2,7 +2,9 @@
 
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
 a Gymnasium env stepped from the host. Only discrete actions and flat vector observations are
-supported, since the algorithms are categorical-policy REINFORCE variants.
+supported (gymnax grid observations, as DeepSea's, are flattened), since the policies are
+categorical. gymnax constructor options follow a '?': `gymnax:DeepSea-bsuite?size=10`.
+Sparse-reward variants are in `bcrl.envs.sparse`.
 """
 
 from __future__ import annotations
@@ -15,6 +17,9 @@ from bcrl.errors import ConfigError
 
 GYMNAX_PREFIX = "gymnax:"
 ALIASES = {"LunarLander-v2": "LunarLander-v3"}  # Gymnasium 1.x removed v2
+# Solve thresholds of envs Gymnasium does not know. DeepSea: the treasure pays 1 minus a move
+# cost of 0.01 in all; an average of 0.9 means it is found in about 90% of the episodes.
+THRESHOLDS = {"DeepSea-bsuite": 0.9}
 _SUPPORTED = (
     "supported: Gymnasium ids with a Discrete action space and a flat Box observation "
     "(e.g. CartPole-v1, LunarLander-v3, Acrobot-v1) or gymnax ids written "
@@ -45,6 +50,10 @@ def canonical_id(env_id: str) -> str:
 def _gymnasium_threshold(name: str) -> float | None:
     import gymnasium as gym
 
+    from bcrl.envs import sparse
+
+    sparse.register_gymnasium()
+    name = sparse.SPARSE_GYMNAX.get(name, name)
     try:
         return gym.spec(name).reward_threshold
     except gym.error.Error:
@@ -77,6 +86,9 @@ def resolve(env_id: str) -> EnvSpec:
 def _resolve_gymnasium(env_id: str) -> EnvSpec:
     import gymnasium as gym
 
+    from bcrl.envs import sparse
+
+    sparse.register_gymnasium()
     try:
         env = gym.make(env_id)
     except gym.error.Error as e:
@@ -106,17 +118,60 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
         env.close()
 
 
+def _gymnax_options(env_id: str, text: str) -> dict:
+    """'size=10,seed=3' -> {'size': 10, 'seed': 3} (integers, floats or words)."""
+    options = {}
+    for part in filter(None, text.split(",")):
+        key, sep, value = part.partition("=")
+        if not sep or not key.isidentifier():
+            raise ConfigError(f"bad option {part!r} in env {env_id!r}; write e.g. ?size=10")
+        for parse in (int, float):
+            try:
+                value = parse(value)
+                break
+            except ValueError:
+                pass
+        options[key] = value
+    return options
+
+
+def make_gymnax(spec: EnvSpec):
+    """(env, params) for a gymnax id: registered gymnax envs, with options, or bcrl's sparse
+    variants."""
+    import gymnax
+
+    from bcrl.envs import sparse
+
+    base, _, opts = spec.name.partition("?")
+    options = _gymnax_options(spec.id, opts)
+    if base in sparse.SPARSE_GYMNAX:
+        env, params = gymnax.make(sparse.SPARSE_GYMNAX[base], **options)
+        return sparse.SparseRewardGymnax(env), params
+    return gymnax.make(base, **options)
+
+
 def _resolve_gymnax(env_id: str) -> EnvSpec:
     import gymnax
     from gymnax.environments import spaces
 
+    from bcrl.envs import sparse
+
     name = env_id[len(GYMNAX_PREFIX) :]
-    if name not in gymnax.registered_envs:
+    base = name.partition("?")[0]
+    if base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
         raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
-    env, params = gymnax.make(name)
+    spec = EnvSpec(env_id, "gymnax", name, 0, 0, 0, None)
+    try:
+        env, params = make_gymnax(spec)
+    except TypeError as e:  # an option the env's constructor does not take
+        raise ConfigError(f"env {env_id!r}: {e}") from None
     act_space = env.action_space(params)
     obs_shape = tuple(env.observation_space(params).shape)
-    obs_dim = _check_spaces(env_id, act_space, obs_shape, isinstance(act_space, spaces.Discrete))
+    discrete = isinstance(act_space, spaces.Discrete)
+    if len(obs_shape) == 2:
+        obs_shape = (obs_shape[0] * obs_shape[1],)  # a grid, flattened by the rollout
+    obs_dim = _check_spaces(env_id, act_space, obs_shape, discrete)
+    threshold = THRESHOLDS.get(base, _gymnasium_threshold(base))
     return EnvSpec(
         env_id,
         "gymnax",
@@ -124,17 +179,14 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
         obs_dim,
         int(act_space.n),
         int(params.max_steps_in_episode),
-        _gymnasium_threshold(name),
+        threshold,
     )
-
-
-def make_gymnax(spec: EnvSpec):
-    import gymnax
-
-    return gymnax.make(spec.name)
 
 
 def make_gymnasium(spec: EnvSpec, **kwargs):
     import gymnasium as gym
 
+    from bcrl.envs import sparse
+
+    sparse.register_gymnasium()
     return gym.make(spec.name, **kwargs)

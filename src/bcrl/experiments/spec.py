@@ -2,7 +2,8 @@
 
 A panel may name a `reference`: the same algorithm with one optimizer step per episode
 (granularity `episode`, where order cannot matter), trained at each rate of REFERENCE_LRS; the
-report shows it at its best rate.
+report shows it at its best rate. A panel may set its own `env`; `[presets.NAME]` tables hold
+field sets that runs pick with `preset = "NAME"` (an algorithm and its hyperparameters).
 """
 
 from __future__ import annotations
@@ -16,6 +17,9 @@ from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5")
+# Issue #5's experiments beyond the paper; `bcrl reproduce beyond` runs them all.
+BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
+GROUPS = {"all": FIGURES, "beyond": BEYOND}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
 DEFAULT_SEEDS = 10
 QUICK = {"seeds": 2, "episodes": 12, "reference_lrs": (1e-3,)}
@@ -74,24 +78,32 @@ def _config(where: str, fields: dict) -> TrainConfig:
 
 
 def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
-    _check_fields(source, doc, {"name", "title", "env", "defaults", "panels"})
+    _check_fields(source, doc, {"name", "title", "env", "defaults", "presets", "panels"})
     for key in ("name", "env", "panels"):
         if key not in doc:
             raise ConfigError(f"{source}: missing field {key!r}")
     defaults = dict(doc.get("defaults", {}))
     _check_fields(f"{source} [defaults]", defaults, _RUN_FIELDS - {"label"})
-    base = {"env": doc["env"], **defaults}
+    presets = dict(doc.get("presets", {}))
+    for name, fields in presets.items():
+        _check_fields(f"{source} [presets.{name}]", fields, _RUN_FIELDS - {"label"})
     panels = []
     for i, p in enumerate(doc["panels"]):
         where = f"{source} panel {p.get('id', i)}"
-        _check_fields(where, p, {"id", "title", "episodes", "runs", "reference"})
+        _check_fields(where, p, {"id", "title", "env", "episodes", "runs", "reference"})
         if not p.get("runs"):
             raise ConfigError(f"{where}: no runs")
         episodes = p.get("episodes", 1000)
+        base = {"env": p.get("env", doc["env"]), **defaults}
         runs = []
         for r in p["runs"]:
-            _check_fields(where, r, _RUN_FIELDS)
-            fields = {"episodes": episodes, **base, **{k: v for k, v in r.items() if k != "label"}}
+            _check_fields(where, r, _RUN_FIELDS | {"preset"})
+            if r.get("preset", "") not in presets and "preset" in r:
+                raise ConfigError(
+                    f"{where}: unknown preset {r['preset']!r}; defined: {', '.join(presets)}"
+                )
+            own = {k: v for k, v in r.items() if k not in ("label", "preset")}
+            fields = {"episodes": episodes, **base, **presets.get(r.get("preset"), {}), **own}
             if quick:
                 fields["episodes"] = min(fields["episodes"], QUICK["episodes"])
             runs.append(Run(r.get("label", f"run {len(runs)}"), _config(where, fields)))
@@ -118,7 +130,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
 
 def load(name_or_path: str, quick: bool = False) -> Experiment:
     """A packaged figure ('fig2') or a spec file path."""
-    if name_or_path in FIGURES:
+    if name_or_path in FIGURES + BEYOND:
         text = resources.files("bcrl.experiments").joinpath(f"specs/{name_or_path}.toml")
         source, raw = f"{name_or_path}.toml", text.read_text()
     else:
@@ -126,7 +138,7 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
         if not path.is_file():
             raise ConfigError(
                 f"unknown experiment {name_or_path!r}; allowed: "
-                f"{', '.join(FIGURES)}, all, or a spec file"
+                f"{', '.join(FIGURES + BEYOND)}, all, beyond, or a spec file"
             )
         source, raw = path.name, path.read_text()
     try:
@@ -137,5 +149,5 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
 
 
 def select(which: str, quick: bool = False) -> list[Experiment]:
-    names = FIGURES if which == "all" else (which,)
+    names = GROUPS.get(which, (which,))
     return [load(n, quick) for n in names]

@@ -1,0 +1,104 @@
+"""A2C: synchronous advantage actor-critic over one episode, trained in curriculum order.
+
+    R_t, boot_t, coef_t = n-step sums of the episode's rewards          (returns.n_step_targets)
+    for each chunk of steps, in the order the curriculum gives (t = T-1 .. 0 for backward):
+        y_t = R_t + coef_t * V(s_{t+n})     (a constant for the gradient; 0 at a terminal s_T)
+        A_t = y_t - V(s_t)
+        theta <- step on -sum A_t log pi(a_t | s_t) - c_H H(pi(. | s_t))
+        phi   <- step on  sum (y_t - V(s_t))^2 / 2
+V is evaluated with the current parameters at every chunk, targets included: with backward
+order and per-step updates, V(s_{t+1}) was just trained when y_t is formed, so one sweep
+carries the end of the episode back to its start (with forward order it cannot).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from bcrl import order as curriculum
+from bcrl.algos.common import (
+    Algorithm,
+    TrainState,
+    UpdateInfo,
+    apply_gradients,
+    episode_info,
+    guard_divergence,
+    make_optimizer,
+)
+from bcrl.networks import MLP, init_mlp
+from bcrl.returns import n_step_targets
+from bcrl.trajectory import Trajectory
+
+
+class A2C(Algorithm):
+    def __init__(self, cfg, spec):
+        super().__init__(cfg, spec)
+        self.policy = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
+        self.optimizers = {
+            "policy": make_optimizer(cfg, cfg.lr),
+            "value": make_optimizer(cfg, cfg.critic_lr),
+        }
+
+    def init(self, key: jax.Array) -> TrainState:
+        k_pi, k_v = jax.random.split(key)
+        params = {
+            "policy": init_mlp(k_pi, self.policy, self.obs_dim),
+            "value": init_mlp(k_v, self.value, self.obs_dim),
+        }
+        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
+        return TrainState(params, opt_state, jnp.bool_(False))
+
+    def logits(self, policy_params, obs):
+        return self.policy.apply(policy_params, obs)
+
+    def v(self, value_params, obs):
+        return self.value.apply(value_params, obs)[..., 0]
+
+    def chunk_loss(self, params, obs, actions, boot_obs, r_sum, coef, valid):
+        v = self.v(params["value"], obs)
+        y = r_sum + coef * jax.lax.stop_gradient(self.v(params["value"], boot_obs))
+        adv = jax.lax.stop_gradient(y - v)
+        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
+        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
+        entropy = -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+        policy_loss = -jnp.sum(jnp.where(valid, adv * logp_a + self.cfg.entropy_coef * entropy, 0))
+        value_loss = 0.5 * jnp.sum(jnp.where(valid, (y - v) ** 2, 0.0))
+        return policy_loss + value_loss, (policy_loss, value_loss)
+
+    def update(
+        self, state: TrainState, traj: Trajectory, episode: jax.Array, key: jax.Array
+    ) -> tuple[TrainState, UpdateInfo]:
+        valid = traj.valid()
+        r_sum, boot, coef = n_step_targets(
+            traj.rewards, valid, traj.terminated, self.cfg.gamma, self.cfg.n_steps
+        )
+        # s_0 .. s_T: the episode's states and the one after its last step
+        states = (
+            jnp.concatenate([traj.obs, jnp.zeros((1, self.obs_dim))])
+            .at[traj.length]
+            .set(traj.last_obs)
+        )
+        sched = curriculum.schedule(
+            self.order, self.granularity, traj.length, self.max_len, episode, key
+        )
+
+        def optimizer_step(carry, idx, ok):
+            params, opt_state, stats = carry
+            batch = (
+                traj.obs[idx],
+                traj.actions[idx],
+                states[boot[idx]],
+                r_sum[idx],
+                coef[idx],
+                ok,
+            )
+            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
+            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
+            return params, opt_state, stats + jnp.stack([*losses, *norms])
+
+        carry = (state.params, state.opt_state, jnp.zeros(4))
+        params, opt_state, stats = curriculum.apply_sequentially(optimizer_step, carry, sched)
+        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
+        return new, episode_info(stats, sched.n_chunks, new.diverged)

@@ -1,0 +1,96 @@
+"""What every algorithm shares: its state, optimizers, the divergence guard, per-step info."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from bcrl.config import TrainConfig
+
+
+class TrainState(NamedTuple):
+    params: dict  # {"policy": ..., "value": ...}; the rollout acts with params["policy"]
+    opt_state: dict
+    diverged: jax.Array  # () bool: a non-finite loss or parameter was seen; updates stop
+
+
+class UpdateInfo(NamedTuple):
+    policy_loss: jax.Array  # mean over the episode's optimizer steps, before each step
+    value_loss: jax.Array
+    updates: jax.Array  # number of optimizer steps taken
+    policy_grad_norm: jax.Array  # mean over the optimizer steps of the global gradient norm
+    value_grad_norm: jax.Array
+    diverged: jax.Array
+
+
+def make_optimizer(cfg: TrainConfig, lr: float) -> optax.GradientTransformation:
+    tx = optax.adam(lr) if cfg.optimizer == "adam" else optax.sgd(lr)
+    if cfg.max_grad_norm is not None:
+        tx = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), tx)
+    return tx
+
+
+def apply_gradients(optimizers: dict, params: dict, opt_state: dict, grads: dict):
+    """One optimizer step per network; returns (params, opt_state, gradient norms)."""
+    params, opt_state = dict(params), dict(opt_state)
+    for name, tx in optimizers.items():
+        upd, opt_state[name] = tx.update(grads[name], opt_state[name], params[name])
+        params[name] = optax.apply_updates(params[name], upd)
+    norms = [optax.tree.norm(grads.get(name, {})) for name in ("policy", "value")]
+    return params, opt_state, norms
+
+
+def guard_divergence(old, new, stats: jax.Array):
+    """A non-finite statistic or parameter marks the seed diverged; a diverged seed keeps its
+    last finite state and takes no further steps."""
+    finite = jnp.stack(
+        [jnp.isfinite(stats).all()] + [jnp.isfinite(x).all() for x in jax.tree.leaves(new.params)]
+    ).all()
+    diverged = old.diverged | ~finite
+    kept = jax.tree.map(lambda o, n: jnp.where(diverged, o, n), old, new)
+    return kept._replace(diverged=diverged)
+
+
+def episode_info(stat_sum: jax.Array, n_steps: jax.Array, diverged: jax.Array) -> UpdateInfo:
+    """stat_sum: [policy loss, value loss, policy grad norm, value grad norm] summed over the
+    optimizer steps of an episode."""
+    mean = stat_sum / jnp.maximum(n_steps, 1).astype(jnp.float32)
+    return UpdateInfo(mean[0], mean[1], n_steps, mean[2], mean[3], diverged)
+
+
+class Algorithm:
+    """Base of the algorithms: networks sized for the env, hashable by what the compiled
+    program depends on (not the seeds, not the episode budget), so jit caches are shared
+    across `train` calls.
+
+    Subclasses provide init(key) -> state and update(state, traj, episode, key) ->
+    (state, UpdateInfo); the rollout acts with `logits(state.params["policy"], obs)`, by
+    softmax sampling, or epsilon-greedy where `epsilon(episode)` is not None.
+    """
+
+    def __init__(self, cfg: TrainConfig, spec):
+        self.cfg = cfg
+        self.max_len, self.obs_dim, self.n_actions = spec.max_steps, spec.obs_dim, spec.n_actions
+        self.order = cfg.parsed_order
+        self.granularity = cfg.parsed_granularity
+
+    def _key(self):
+        return (
+            type(self),
+            self.cfg.result_fields().replace(episodes=1),
+            self.max_len,
+            self.obs_dim,
+            self.n_actions,
+        )
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __eq__(self, other):
+        return isinstance(other, Algorithm) and self._key() == other._key()
+
+    def epsilon(self, episode):
+        return None  # sample from softmax(logits)

@@ -1,0 +1,203 @@
+"""DQN with uniform replay (algo 'dqn', the control) and with the episodic backward update of
+Lee et al., NeurIPS 2019 (algo 'dqn-ebu').
+
+After each episode it is stored in a replay memory of whole episodes; then, once
+`warmup_episodes` are stored:
+
+    dqn-ebu:  replay_ratio times: sample one stored episode; with the target network Q~
+              at s_1 .. s_T:
+                  y_{T-1} = r_{T-1} + gamma max_a Q~(s_T, a)      (0 bootstrap if terminal)
+                  for k = T-2 .. 0:
+                      Q~(s_{k+1}, a_{k+1}) <- beta y_{k+1} + (1 - beta) Q~(s_{k+1}, a_{k+1})
+                      y_k = r_k + gamma max_a Q~(s_{k+1}, a)
+              then one optimizer step per chunk of (s_t, a_t, y_t), in curriculum order
+              (backward: the episode's last transitions first, as in the paper)
+    dqn:      ceil(replay_ratio T / B) optimizer steps (T: the episode just played; B: the
+              chunk size), each on B transitions drawn uniformly from the memory,
+              y = r + gamma max_a Q~(s', a)
+
+Loss: Huber(y - Q(s, a)). Q~ is copied from Q every `target_every` optimizer steps. Acting is
+epsilon-greedy on Q, epsilon linear from epsilon_start to epsilon_end over epsilon_episodes.
+The Q network is params["policy"] (it is what acts and what `--save` keeps); its TD loss is
+reported as policy_loss.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from bcrl import order as curriculum
+from bcrl.algos.common import (
+    Algorithm,
+    UpdateInfo,
+    apply_gradients,
+    episode_info,
+    guard_divergence,
+    make_optimizer,
+)
+from bcrl.networks import MLP, init_mlp
+from bcrl.trajectory import Trajectory
+
+
+class DQNState(NamedTuple):
+    params: dict  # {"policy": Q network}
+    opt_state: dict
+    diverged: jax.Array
+    target: dict  # target network parameters
+    memory: Trajectory  # leaves with a leading axis of buffer_episodes
+    stored: jax.Array  # () int32: episodes stored so far (the ring's write position)
+    steps: jax.Array  # () int32: optimizer steps so far
+
+
+def next_states(traj: Trajectory) -> jax.Array:
+    """s_{t+1} for every step t: the next row of obs, and last_obs after the last step."""
+    shifted = jnp.concatenate([traj.obs[1:], traj.obs[:1] * 0])
+    t = jnp.arange(traj.obs.shape[0])
+    return jnp.where((t == traj.length - 1)[:, None], traj.last_obs, shifted)
+
+
+def ebu_targets(q_next: jax.Array, traj: Trajectory, gamma: float, beta: float) -> jax.Array:
+    """The episodic backward update's targets y_t for t < T (0 beyond); q_next[t] = Q~(s_{t+1})."""
+    valid = traj.valid()
+    length = traj.length
+    t_all = jnp.arange(q_next.shape[0])
+    next_action = jnp.concatenate([traj.actions[1:], traj.actions[:1]])
+
+    def back(y_next, x):
+        t, q, r, a_next = x
+        last = t == length - 1
+        diffused = q.at[a_next].set(beta * y_next + (1.0 - beta) * q[a_next])
+        boot = jnp.where(last, jnp.where(traj.terminated, 0.0, q.max()), diffused.max())
+        y = jnp.where(t < length, r + gamma * boot, 0.0)
+        return y, y
+
+    _, y = jax.lax.scan(
+        back, jnp.zeros(()), (t_all, q_next, traj.rewards, next_action), reverse=True
+    )
+    return jnp.where(valid, y, 0.0)
+
+
+class DQN(Algorithm):
+    def __init__(self, cfg, spec):
+        super().__init__(cfg, spec)
+        self.ebu = cfg.algo == "dqn-ebu"
+        self.q = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
+        self.batch = self.granularity.chunk_size or spec.max_steps
+
+    def init(self, key: jax.Array) -> DQNState:
+        params = {"policy": init_mlp(key, self.q, self.obs_dim)}
+        n, T = self.cfg.buffer_episodes, self.max_len
+        memory = Trajectory(
+            obs=jnp.zeros((n, T, self.obs_dim), jnp.float32),
+            actions=jnp.zeros((n, T), jnp.int32),
+            rewards=jnp.zeros((n, T), jnp.float32),
+            length=jnp.zeros(n, jnp.int32),
+            terminated=jnp.zeros(n, bool),
+            last_obs=jnp.zeros((n, self.obs_dim), jnp.float32),
+        )
+        opt_state = {"policy": self.optimizers["policy"].init(params["policy"])}
+        return DQNState(
+            params,
+            opt_state,
+            jnp.bool_(False),
+            jax.tree.map(jnp.copy, params["policy"]),  # its own buffers (donation)
+            memory,
+            jnp.int32(0),
+            jnp.int32(0),
+        )
+
+    def logits(self, policy_params, obs):
+        return self.q.apply(policy_params, obs)  # action values; acting is epsilon-greedy
+
+    def epsilon(self, episode):
+        c = self.cfg
+        frac = jnp.minimum(episode / c.epsilon_episodes, 1.0)
+        return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
+
+    def td_loss(self, q_params, obs, actions, targets, valid):
+        q = jnp.take_along_axis(self.q.apply(q_params, obs), actions[:, None], axis=-1)[:, 0]
+        return jnp.sum(jnp.where(valid, optax.huber_loss(q, targets), 0.0))
+
+    def _step(self, carry, obs, actions, targets, valid):
+        """One optimizer step on a minibatch; the target network follows every target_every."""
+        state, stats = carry
+        loss, grads = jax.value_and_grad(self.td_loss)(
+            state.params["policy"], obs, actions, targets, valid
+        )
+        params, opt_state, norms = apply_gradients(
+            self.optimizers, state.params, state.opt_state, {"policy": grads}
+        )
+        steps = state.steps + 1
+        copy = steps % self.cfg.target_every == 0
+        target = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params["policy"], state.target)
+        state = state._replace(params=params, opt_state=opt_state, target=target, steps=steps)
+        return state, stats + jnp.stack([loss, 0.0, norms[0], 0.0])
+
+    def _backward_sweep(self, state, key, episode, ready):
+        """dqn-ebu: EBU targets of one sampled episode, then its chunks in curriculum order."""
+        k_pick, k_order = jax.random.split(key)
+        n_stored = jnp.minimum(state.stored, self.cfg.buffer_episodes)
+        pick = jax.random.randint(k_pick, (), 0, n_stored)
+        ep = jax.tree.map(lambda x: x[pick], state.memory)
+        q_next = self.q.apply(state.target, next_states(ep))
+        y = ebu_targets(q_next, ep, self.cfg.gamma, self.cfg.ebu_beta)
+        sched = curriculum.schedule(
+            self.order, self.granularity, ep.length, self.max_len, episode, k_order
+        )
+        sched = sched._replace(n_chunks=jnp.where(ready, sched.n_chunks, 0))
+
+        def step(carry, idx, ok):
+            return self._step(carry, ep.obs[idx], ep.actions[idx], y[idx], ok)
+
+        carry = curriculum.apply_sequentially(step, (state, jnp.zeros(4)), sched)
+        return carry, sched.n_chunks
+
+    def _uniform_replay(self, state, key, n_updates):
+        """dqn: n_updates steps on minibatches drawn uniformly over the stored transitions."""
+        mem = state.memory
+        weights = jnp.log(mem.length.astype(jnp.float32))  # -inf for empty slots
+
+        def step(u, carry):
+            k_ep, k_t = jax.random.split(jax.random.fold_in(key, u))
+            e = jax.random.categorical(k_ep, weights, shape=(self.batch,))
+            t = jnp.floor(jax.random.uniform(k_t, (self.batch,)) * mem.length[e]).astype(int)
+            t = jnp.minimum(t, mem.length[e] - 1)
+            obs, actions, rewards = mem.obs[e, t], mem.actions[e, t], mem.rewards[e, t]
+            last = t == mem.length[e] - 1
+            nxt = jnp.where(
+                last[:, None], mem.last_obs[e], mem.obs[e, jnp.minimum(t + 1, self.max_len - 1)]
+            )
+            q_next = self.q.apply(carry[0].target, nxt).max(axis=-1)
+            alive = ~(last & mem.terminated[e])
+            y = rewards + self.cfg.gamma * jnp.where(alive, q_next, 0.0)
+            return self._step(carry, obs, actions, y, jnp.ones(self.batch, bool))
+
+        carry = jax.lax.fori_loop(0, n_updates, step, (state, jnp.zeros(4)))
+        return carry, n_updates
+
+    def update(
+        self, state: DQNState, traj: Trajectory, episode: jax.Array, key: jax.Array
+    ) -> tuple[DQNState, UpdateInfo]:
+        slot = state.stored % self.cfg.buffer_episodes
+        memory = jax.tree.map(lambda m, x: m.at[slot].set(x), state.memory, traj)
+        stored = state.stored + 1
+        before = state._replace(memory=memory, stored=stored)
+        ready = stored >= jnp.maximum(self.cfg.warmup_episodes, 1)
+        if self.ebu:
+
+            def sweep(carry, k):
+                (state, stats), n = self._backward_sweep(carry[0], k, episode, ready)
+                return (state, carry[1] + stats, carry[2] + n), None
+
+            keys = jax.random.split(key, self.cfg.replay_ratio)
+            (new, stats, n), _ = jax.lax.scan(sweep, (before, jnp.zeros(4), jnp.int32(0)), keys)
+        else:
+            n_updates = jnp.where(ready, -(-self.cfg.replay_ratio * traj.length // self.batch), 0)
+            (new, stats), n = self._uniform_replay(before, key, n_updates)
+        new = guard_divergence(before, new, stats)
+        return new, episode_info(stats, n, new.diverged)

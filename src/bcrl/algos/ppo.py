@@ -1,0 +1,84 @@
+"""PPO on one episode at a time, its minibatches taken in curriculum order.
+
+    with the parameters that collected the episode:
+        log pi_old(a_t | s_t), V_old(s_t), GAE advantages A_t, returns R_t = A_t + V_old(s_t)
+        A_t normalized over the episode's steps
+    for epoch = 1 .. E:
+        for each minibatch (a chunk of the granularity), in the order the curriculum gives:
+            forward: t = 0 .. T-1 in consecutive chunks; backward: the latest steps first;
+            random: a fresh permutation every epoch (the usual shuffled PPO)
+            rho = pi(a_t | s_t) / pi_old(a_t | s_t)
+            theta <- step on -sum min(rho A_t, clip(rho, 1 - eps, 1 + eps) A_t) - c_H H
+            phi   <- step on  sum (R_t - V(s_t))^2 / 2
+The advantages are fixed for the episode, so order acts only through which parameters each
+minibatch sees; it is the weakest coupling of the algorithms here, and a fair test of the claim
+that backward ordering helps "any" algorithm.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from bcrl import order as curriculum
+from bcrl.algos.a2c import A2C
+from bcrl.algos.common import (
+    TrainState,
+    UpdateInfo,
+    apply_gradients,
+    episode_info,
+    guard_divergence,
+)
+from bcrl.returns import gae, normalize_returns
+from bcrl.trajectory import Trajectory
+
+
+class PPO(A2C):
+    """The networks, optimizers and init of A2C; the update differs."""
+
+    def chunk_loss(self, params, obs, actions, logp_old, adv, returns, valid):
+        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
+        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
+        ratio = jnp.exp(logp_a - logp_old)
+        eps = self.cfg.clip_eps
+        clipped = jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - eps, 1.0 + eps) * adv)
+        entropy = -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+        policy_loss = -jnp.sum(jnp.where(valid, clipped + self.cfg.entropy_coef * entropy, 0.0))
+        v = self.v(params["value"], obs)
+        value_loss = 0.5 * jnp.sum(jnp.where(valid, (returns - v) ** 2, 0.0))
+        return policy_loss + value_loss, (policy_loss, value_loss)
+
+    def advantages(self, params, traj: Trajectory):
+        """(log pi_old(a_t|s_t), normalized GAE advantages, returns) under `params`."""
+        valid = traj.valid()
+        logp = jax.nn.log_softmax(self.logits(params["policy"], traj.obs))
+        logp_old = jnp.take_along_axis(logp, traj.actions[:, None], axis=-1)[:, 0]
+        values = self.v(params["value"], traj.obs)
+        last = jnp.where(traj.terminated, 0.0, self.v(params["value"], traj.last_obs))
+        adv = gae(traj.rewards, values, last, valid, self.cfg.gamma, self.cfg.gae_lambda)
+        returns = jnp.where(valid, adv + values, 0.0)
+        return logp_old, normalize_returns(adv, valid), returns
+
+    def update(
+        self, state: TrainState, traj: Trajectory, episode: jax.Array, key: jax.Array
+    ) -> tuple[TrainState, UpdateInfo]:
+        logp_old, adv, returns = self.advantages(state.params, traj)
+
+        def optimizer_step(carry, idx, ok):
+            params, opt_state, stats = carry
+            batch = (traj.obs[idx], traj.actions[idx], logp_old[idx], adv[idx], returns[idx], ok)
+            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
+            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
+            return params, opt_state, stats + jnp.stack([*losses, *norms])
+
+        def epoch(carry, epoch_key):
+            sched = curriculum.schedule(
+                self.order, self.granularity, traj.length, self.max_len, episode, epoch_key
+            )
+            return curriculum.apply_sequentially(optimizer_step, carry, sched), sched.n_chunks
+
+        carry = (state.params, state.opt_state, jnp.zeros(4))
+        keys = jax.random.split(key, self.cfg.epochs)
+        (params, opt_state, stats), n_chunks = jax.lax.scan(epoch, carry, keys)
+        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
+        return new, episode_info(stats, n_chunks.sum(), new.diverged)
