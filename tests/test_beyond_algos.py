@@ -108,7 +108,8 @@ def test_order_matters_per_step_and_not_for_one_summed_step(name):
     fwd, info = train("forward", "chunk:2")
     bwd, _ = train("backward", "chunk:2")
     assert tree_max_diff(fwd, bwd) > 1e-6
-    assert int(info.updates) == {"ppo": 4 * 3, "dqn-ebu": 2 * 3}.get(name, 3)
+    # 3 chunks per pass: PPO makes 4 passes (epochs), DQN-EBU 8 (replay ratio)
+    assert int(info.updates) == {"ppo": 4 * 3, "dqn-ebu": 8 * 3}.get(name, 3)
     one_f, _ = train("forward", "episode")
     one_b, _ = train("backward", "episode")
     assert tree_equal(one_f, one_b)
@@ -136,7 +137,9 @@ def test_next_states_end_with_the_observation_after_the_last_step():
 
 
 def test_dqn_waits_for_its_warmup_and_fills_its_memory_as_a_ring():
-    dqn = algo("dqn-ebu", warmup_episodes=2, buffer_episodes=2, granularity="chunk:2")
+    dqn = algo(
+        "dqn-ebu", warmup_episodes=2, buffer_episodes=2, granularity="chunk:2", replay_ratio=2
+    )
     state = dqn.init(KEY)
     updates = []
     for i in range(3):  # episodes of 3, 4, 5 steps
@@ -192,3 +195,19 @@ def test_learns_cartpole_clearly_beyond_its_start(name):
     first = returns.apply(lambda r: r.iloc[:20].mean()).mean()
     last = returns.apply(lambda r: r.iloc[-20:].mean()).mean()
     assert last > 2 * first, (first, last)
+
+
+@pytest.mark.parametrize("env", ["LunarLander-v3", "CartPole-v1"])
+@pytest.mark.parametrize("name", ["a2c", "ppo", "dqn-ebu"])
+def test_trains_on_gymnasium_envs_in_both_orders_from_the_cli(tmp_path, capsys, name, env):
+    import pandas as pd
+
+    from bcrl.cli import main
+
+    for order in ("forward", "backward"):
+        out = tmp_path / order
+        args = f"train --env {env} --algo {name} --order {order} --granularity chunk:8"
+        extra = ["--episodes", "3", "--hidden", "16", "--warmup-episodes", "1"]
+        assert main([*args.split(), *extra, "--out", str(out), "--no-progress"]) == 0
+        m = pd.read_parquet(out / "metrics.parquet")
+        assert len(m) == 3 and (m["updates"].iloc[1:] > 0).all()

@@ -48,7 +48,9 @@ def render(
     check_compatible(spec, policy, env_id)
     import imageio.v2 as imageio
 
-    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")  # pygame: no sound card, no ALSA noise
+    # pygame off-screen: no sound card, no display (and none of their warnings)
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     env = envs.make_gymnasium(spec, render_mode="rgb_array")
     rng = np.random.default_rng(seed)
     frames, returns, steps = [], [], []

@@ -21,7 +21,6 @@ from bcrl.algos.common import (
     Algorithm,
     TrainState,
     UpdateInfo,
-    apply_gradients,
     episode_info,
     guard_divergence,
     make_optimizer,
@@ -84,21 +83,17 @@ class A2C(Algorithm):
             self.order, self.granularity, traj.length, self.max_len, episode, key
         )
 
-        def optimizer_step(carry, idx, ok):
-            params, opt_state, stats = carry
-            batch = (
+        def gather(idx, valid):
+            return (
                 traj.obs[idx],
                 traj.actions[idx],
                 states[boot[idx]],
                 r_sum[idx],
                 coef[idx],
-                ok,
+                valid,
             )
-            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
-            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
-            return params, opt_state, stats + jnp.stack([*losses, *norms])
 
         carry = (state.params, state.opt_state, jnp.zeros(4))
-        params, opt_state, stats = curriculum.apply_sequentially(optimizer_step, carry, sched)
+        params, opt_state, stats = self.sequential_steps(carry, sched, gather)
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
         return new, episode_info(stats, sched.n_chunks, new.diverged)

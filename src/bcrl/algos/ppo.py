@@ -25,7 +25,6 @@ from bcrl.algos.a2c import A2C
 from bcrl.algos.common import (
     TrainState,
     UpdateInfo,
-    apply_gradients,
     episode_info,
     guard_divergence,
 )
@@ -64,18 +63,14 @@ class PPO(A2C):
     ) -> tuple[TrainState, UpdateInfo]:
         logp_old, adv, returns = self.advantages(state.params, traj)
 
-        def optimizer_step(carry, idx, ok):
-            params, opt_state, stats = carry
-            batch = (traj.obs[idx], traj.actions[idx], logp_old[idx], adv[idx], returns[idx], ok)
-            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
-            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
-            return params, opt_state, stats + jnp.stack([*losses, *norms])
+        def gather(idx, valid):
+            return traj.obs[idx], traj.actions[idx], logp_old[idx], adv[idx], returns[idx], valid
 
         def epoch(carry, epoch_key):
             sched = curriculum.schedule(
                 self.order, self.granularity, traj.length, self.max_len, episode, epoch_key
             )
-            return curriculum.apply_sequentially(optimizer_step, carry, sched), sched.n_chunks
+            return self.sequential_steps(carry, sched, gather), sched.n_chunks
 
         carry = (state.params, state.opt_state, jnp.zeros(4))
         keys = jax.random.split(key, self.cfg.epochs)

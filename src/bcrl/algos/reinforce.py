@@ -19,7 +19,6 @@ from bcrl.algos.common import (
     Algorithm,
     TrainState,
     UpdateInfo,
-    apply_gradients,
     episode_info,
     guard_divergence,
     make_optimizer,
@@ -83,21 +82,11 @@ class Reinforce(Algorithm):
             self.order, self.granularity, traj.length, self.max_len, episode, key
         )
 
-        def optimizer_step(carry, idx, valid):
-            params, opt_state, loss_sum = carry
-            batch = (
-                traj.obs[idx],
-                traj.actions[idx],
-                g[idx],
-                jnp.where(valid, w_t[idx], 0.0),
-                valid,
-            )
-            (_, losses), grads = jax.value_and_grad(self.chunk_loss, has_aux=True)(params, *batch)
-            params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
-            return params, opt_state, loss_sum + jnp.stack([*losses, *norms])
+        def gather(idx, valid):
+            return traj.obs[idx], traj.actions[idx], g[idx], jnp.where(valid, w_t[idx], 0.0), valid
 
-        carry = (dict(state.params), dict(state.opt_state), jnp.zeros(4))
-        params, opt_state, loss_sum = curriculum.apply_sequentially(optimizer_step, carry, sched)
+        carry = (state.params, state.opt_state, jnp.zeros(4))
+        params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather)
 
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
         return new, episode_info(loss_sum, sched.n_chunks, new.diverged)
