@@ -1,5 +1,7 @@
 """Saved agents: save -> load, evaluate, plot."""
 
+import json
+
 import jax
 import numpy as np
 import pytest
@@ -119,3 +121,16 @@ def test_render_writes_one_gif_frame_per_step(trained, tmp_path, capsys):
     steps = int(capsys.readouterr().out.split(": ")[1].split(" frames")[0])
     assert frames.shape[0] == steps > 20 and frames.shape[-1] in (3, 4)
     assert main(["render", str(trained / "agent"), "--out", str(tmp_path / "a.avi")]) == 2
+
+
+def test_snapshots_of_seed_batches_share_one_agent_folder(tmp_path):
+    args = "train --env gymnax:CartPole-v1 --episodes 20 --seeds 0,1 --seed-batch 1 --hidden 16"
+    extra = ["--save", str(tmp_path / "agent"), "--save-every", "10", "--no-progress"]
+    assert main([*args.split(), "--out", str(tmp_path / "run"), *extra]) == 0
+    for folder in ("episode_10", "episode_20", "."):
+        meta = json.loads((tmp_path / "agent" / folder / "agent.json").read_text())
+        assert meta["seeds"] == [0, 1]
+        assert {p.name for p in (tmp_path / "agent" / folder).glob("seed_*")} == {
+            "seed_0",
+            "seed_1",
+        }

@@ -30,3 +30,27 @@ def test_roofline_counts_by_hand():
     assert macs == 4 * 128 + 128 * 128 + 128 * 2
     cost = roofline.update_cost()
     assert cost["parameters"] == params + roofline.mlp_sizes(4, (128, 128), 1)[0]
+
+
+def test_floor_sums_steps_and_size_weighted_updates_of_a_store(tmp_path):
+    import bcrl
+    from benchmarks import floor
+    from bcrl import store
+    from bcrl.experiments import runner
+
+    small = bcrl.TrainConfig(env="gymnax:CartPole-v1", episodes=4, hidden=(128, 128))
+    wide = small.replace(hidden=(256, 256, 256), granularity="chunk:4")
+    for cfg in (small, wide):
+        runner.run_config(tmp_path, cfg, [0, 1])
+    t = floor.store_totals(tmp_path)["gymnax:CartPole-v1"]
+    ms = {c: [store.read_metrics(tmp_path, c, s) for s in (0, 1)] for c in (small, wide)}
+    weight = (
+        roofline.update_cost(hidden=(256, 256, 256))["parameters"]
+        / roofline.update_cost()["parameters"]
+    )
+    assert t["runs"] == 4
+    assert t["steps"] == sum(int(m["length"].sum()) for v in ms.values() for m in v)
+    want = sum(m["updates"].sum() for m in ms[small]) + weight * sum(
+        m["updates"].sum() for m in ms[wide]
+    )
+    assert t["updates"] == pytest.approx(want) and weight > 7
