@@ -33,8 +33,9 @@ def test_roofline_counts_by_hand():
 
 
 def test_floor_sums_steps_and_size_weighted_updates_of_a_store(tmp_path):
-    import bcrl
     from benchmarks import floor
+
+    import bcrl
     from bcrl import store
     from bcrl.experiments import runner
 
