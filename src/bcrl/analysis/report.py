@@ -219,9 +219,11 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
     ref = data.reference(exp.name, panel.id)
     rows = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
     for label, r in rows:
+        final = stats.iqm_ci(r.final)
+        digits = 3 if max(map(abs, final)) < 1 else 1
         lines.append(
             f"| {label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
-            f"{r.solved_fraction:.0%} | {_fmt(*stats.iqm_ci(r.final), 1)} | "
+            f"{r.solved_fraction:.0%} | {_fmt(*final, digits)} | "
             f"{int(r.diverged.sum())} |"
         )
     if "backward" in runs and "forward" in runs:
@@ -261,8 +263,9 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
                 if d[2] < 0
                 else "no clear difference"
             )
+            digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
             rows.append(
-                f"| {panel.title} | {label} vs {other_label[len(prefix) :]} | {_fmt(*d, 1)} | "
+                f"| {panel.title} | {label} vs {other_label[len(prefix) :]} | {_fmt(*d, digits)} | "
                 f"{_fmt(*poi, 2)} | {_fmt(*solve)} | **{verdict}** |"
             )
     return rows
