@@ -171,7 +171,7 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     n = len(exp.panels)
-    fig, axes = plt.subplots(2, n, figsize=(5 * n, 7.5), squeeze=False)
+    fig, axes = plt.subplots(2, n, figsize=(max(5 * n, 8), 7.5), squeeze=False)
     for j, panel in enumerate(exp.panels):
         runs = dict(data.panel_runs(exp.name, panel.id))
         ref = data.reference(exp.name, panel.id)
