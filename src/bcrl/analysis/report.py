@@ -265,7 +265,8 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
             )
             digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
             rows.append(
-                f"| {panel.title} | {label} vs {other_label[len(prefix) :]} | {_fmt(*d, digits)} | "
+                f"| {exp.name} {panel.title} | {label} vs {other_label[len(prefix) :]} | "
+                f"{_fmt(*d, digits)} | "
                 f"{_fmt(*poi, 2)} | {_fmt(*solve)} | **{verdict}** |"
             )
     return rows
