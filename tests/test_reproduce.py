@@ -185,3 +185,36 @@ def test_two_workers_give_the_same_store_as_one(tmp_path):
             a = store.read_metrics(tmp_path / "one", cfg, seed).drop(columns="wall_time_s")
             b = store.read_metrics(tmp_path / "two", cfg, seed).drop(columns="wall_time_s")
             assert a.equals(b)
+
+
+def test_backward_comparisons_follow_the_stated_rule_and_pair_by_label_prefix():
+    import types
+
+    import pandas as pd
+
+    from bcrl.analysis.report import PanelRun, comparison_rows
+    from bcrl.config import TrainConfig
+
+    def run(mean, seeds=10):
+        rng = np.random.default_rng(int(mean))
+        ms = [pd.DataFrame({"return": rng.normal(mean, 1.0, 50)}) for _ in range(seeds)]
+        return PanelRun("x", TrainConfig(episodes=50), ms, 100.0)
+
+    runs = {
+        "A backward": run(20),
+        "A forward": run(10),
+        "A random": run(20),
+        "B backward": run(5),
+        "B forward": run(15),
+    }
+    data = types.SimpleNamespace(panel_runs=lambda fig, panel: runs)
+    exp = types.SimpleNamespace(name="figX")
+    panel = types.SimpleNamespace(id="a", title="(a)")
+    rows = comparison_rows(data, exp, panel)
+    verdicts = {r.split(" | ")[1]: r.split("**")[1] for r in rows}
+    assert verdicts == {
+        "A backward vs forward": "backward better",
+        "A backward vs random": "no clear difference",
+        "B backward vs forward": "backward worse",
+    }
+    assert all(r.startswith("| figX (a) |") for r in rows)
