@@ -218,3 +218,15 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_label_prefix():
         "B backward vs forward": "backward worse",
     }
     assert all(r.startswith("| figX (a) |") for r in rows)
+
+
+def test_bootstrap_intervals_are_reproducible_and_leave_the_global_rng_alone():
+    x = np.random.default_rng(0).normal(size=10)
+    np.random.seed(7)
+    before = np.random.random()
+    np.random.seed(7)
+    assert stats.iqm_ci(x) == stats.iqm_ci(x)
+    assert stats.probability_of_improvement(x, x + 0.3) == stats.probability_of_improvement(
+        x, x + 0.3
+    )
+    assert np.random.random() == before

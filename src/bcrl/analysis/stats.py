@@ -4,6 +4,7 @@ improvement, and the verdict rule of the claims table."""
 from __future__ import annotations
 
 import warnings
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -18,15 +19,29 @@ def _rng(k: int = 0):
     return np.random.RandomState(k)
 
 
+@contextmanager
+def _seeded(k: int = 0):
+    """rliable 1.2 draws its stratified resamples from NumPy's global RNG (not from the
+    random_state it is given), so a report is reproducible only with that RNG seeded; the
+    caller's global state is restored after."""
+    saved = np.random.get_state()
+    np.random.seed(k)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
 def iqm_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, float, float]:
     """IQM of one config's per-seed scores with its 95% stratified bootstrap CI."""
     from rliable import library as rly
     from rliable import metrics
 
     x = np.asarray(scores, float).reshape(-1, 1)
-    point, ci = rly.get_interval_estimates(
-        {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps, random_state=_rng()
-    )
+    with _seeded():
+        point, ci = rly.get_interval_estimates(
+            {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps, random_state=_rng()
+        )
     return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
 
 
@@ -38,12 +53,13 @@ def probability_of_improvement(
     from rliable import metrics
 
     sx, sy = np.asarray(x, float).reshape(-1, 1), np.asarray(y, float).reshape(-1, 1)
-    point, ci = rly.get_interval_estimates(
-        {"p": [sx, sy]},
-        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-        reps=reps,
-        random_state=_rng(),
-    )
+    with _seeded():
+        point, ci = rly.get_interval_estimates(
+            {"p": [sx, sy]},
+            lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+            reps=reps,
+            random_state=_rng(),
+        )
     return float(point["p"][0]), float(ci["p"][0, 0]), float(ci["p"][1, 0])
 
 
