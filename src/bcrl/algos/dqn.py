@@ -55,7 +55,7 @@ class DQNState(NamedTuple):
 
 def next_states(traj: Trajectory) -> jax.Array:
     """s_{t+1} for every step t: the next row of obs, and last_obs after the last step."""
-    shifted = jnp.concatenate([traj.obs[1:], traj.obs[:1] * 0])
+    shifted = jnp.concatenate([traj.obs[1:], jnp.zeros_like(traj.obs[:1])])
     t = jnp.arange(traj.obs.shape[0])
     return jnp.where((t == traj.length - 1)[:, None], traj.last_obs, shifted)
 
