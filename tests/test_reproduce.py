@@ -167,6 +167,44 @@ def test_no_difference():
     assert stats.verdict_no_difference(FAST, SLOW)[0] == stats.CONTRADICTED
 
 
+class _Panel:
+    """Stands in for a store's panel: per-seed first/final 100-episode averages."""
+
+    def __init__(self, runs):
+        self.runs = runs
+
+    def panel_runs(self, figure, panel):
+        return self.runs
+
+
+def _run(first, final, diverged=None, episodes=3000):
+    from types import SimpleNamespace
+
+    first, final = np.asarray(first, float), np.asarray(final, float)
+    d = np.zeros(len(first), bool) if diverged is None else np.asarray(diverged)
+    return SimpleNamespace(
+        first=first, final=final, diverged=d, config=SimpleNamespace(episodes=episodes)
+    )
+
+
+def test_diverges_rule_uses_the_iqm_and_diverged_seeds():
+    from bcrl.analysis import claims
+
+    check = claims.Check("diverges", "fig4", "a", "*")
+    up = _run([-200] * 8, [-100] * 8)
+    # IQM of the final averages falls below the start though the median does not: the two
+    # two highest and two lowest are trimmed, the middle half falls
+    falls = _run([-200] * 8, [500, 500, -600, -600, -500, -200, -200, -150])
+    assert np.median(falls.final) >= np.median(falls.first)
+    assert claims.evaluate_check(check, _Panel({"lr 1e-2": up}))[0] == stats.CONTRADICTED
+    v, text = claims.evaluate_check(check, _Panel({"lr 1e-2": up, "lr 1e-3": falls}))
+    assert (v, text.endswith("lr 1e-3")) == (stats.SUPPORTED, True)
+    nan_seed = _run([-200] * 8, [-100] * 8, diverged=[True] + [False] * 7)
+    assert claims.evaluate_check(check, _Panel({"lr 1e-2": nan_seed}))[0] == stats.SUPPORTED
+    short = _run([-200] * 8, [-100] * 8, episodes=150)
+    assert claims.evaluate_check(check, _Panel({"lr 1e-2": short}))[0] == stats.INCONCLUSIVE
+
+
 def test_probability_of_improvement_matches_its_definition():
     p, lo, hi = stats.probability_of_improvement(SLOW, FAST)
     assert p == 1.0 and lo <= p <= hi

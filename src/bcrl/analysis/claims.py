@@ -162,7 +162,7 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
         bad = [
             label
             for label, r in runs.items()
-            if r.diverged.any() or np.median(r.final) < np.median(r.first)
+            if r.diverged.any() or stats.iqm(r.final) < stats.iqm(r.first)
         ]
         short = min(r.config.episodes for r in runs.values()) < 2 * WINDOW
         v = stats.SUPPORTED if bad else (stats.INCONCLUSIVE if short else stats.CONTRADICTED)

@@ -32,6 +32,13 @@ def _seeded(k: int = 0):
         np.random.set_state(saved)
 
 
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean of per-seed scores (the 25% trimmed mean, as rliable's IQM)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(scores, float), 0.25))
+
+
 def iqm_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, float, float]:
     """IQM of one config's per-seed scores with its 95% stratified bootstrap CI."""
     from rliable import library as rly
