@@ -98,6 +98,25 @@ def test_a_rerun_after_a_partial_run_does_only_the_missing_runs(tmp_path):
     assert runner.plan(exp, root, [0, 1, 2]) == [(c, [2]) for c in cfgs]
 
 
+def test_figure_timings_sum_each_seed_batch_once_from_the_run_records(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    exp = [spec.load(str(path))]
+    root = tmp_path / "store"
+    runner.reproduce(exp, root, [0, 1, 2], log=lambda s: None, seed_batch=2)
+    batches = {}
+    for cfg in exp[0].configs():
+        for seed in (0, 1, 2):
+            rec = store.run_status(root, cfg, seed)
+            batches[store.config_key(cfg), tuple(rec["batch_seeds"])] = rec["batch_wall_time_s"]
+    assert len(batches) == 2 * len(exp[0].configs())  # seeds (0, 1) and (2,) per config
+    total = runner.figure_timings(root, exp)[exp[0].name]
+    assert total == pytest.approx(sum(batches.values())) and total > 0
+    # independent of the runner's own log (which misses configs interrupted and resumed)
+    (root / runner.TIMINGS).unlink()
+    assert runner.figure_timings(root, exp)[exp[0].name] == pytest.approx(total)
+
+
 def test_a_seed_in_the_store_equals_the_seed_trained_alone(tmp_path):
     import bcrl
 
@@ -217,12 +236,16 @@ def test_two_workers_give_the_same_store_as_one(tmp_path):
     path.write_text(SMALL)
     exp = [spec.load(str(path))]
     runner.reproduce(exp, tmp_path / "one", [0, 1], log=lambda s: None)
-    runner.reproduce(exp, tmp_path / "two", [0, 1], log=lambda s: None, workers=2)
+    lines = []
+    runner.reproduce(exp, tmp_path / "two", [0, 1], log=lines.append, workers=2, seed_batch=1)
+    # one task per seed batch: 2 configs x 2 batches, so a config's seeds use both workers
+    assert sum(line.startswith("[") for line in lines) == 4 and "[4/4]" in "".join(lines)
     for cfg in exp[0].configs():
         for seed in (0, 1):
             a = store.read_metrics(tmp_path / "one", cfg, seed).drop(columns="wall_time_s")
             b = store.read_metrics(tmp_path / "two", cfg, seed).drop(columns="wall_time_s")
             assert a.equals(b)
+            assert store.run_status(tmp_path / "two", cfg, seed)["batch_seeds"] == [seed]
 
 
 def test_backward_comparisons_follow_the_stated_rule_and_pair_by_label_prefix():

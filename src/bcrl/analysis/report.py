@@ -321,7 +321,12 @@ def write_report(
         present.append(exp.name)
         out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
         if timings and exp.name in timings:
-            out += [f"Wall time of its runs: {timings[exp.name]:.0f} s.", ""]
+            out += [
+                f"Training time of its seed batches, summed: {timings[exp.name]:.0f} s "
+                f"({timings[exp.name] / 3600:.1f} h; batches ran side by side, so the elapsed "
+                "time is about this over the number of workers).",
+                "",
+            ]
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
             compared += comparison_rows(data, exp, panel)

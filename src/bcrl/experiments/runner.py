@@ -77,7 +77,8 @@ MANIFEST = "reproduce.json"
 
 
 def record_timing(root: Path, cfg: TrainConfig, seconds: float) -> None:
-    """Accumulate wall seconds per config across resumed invocations."""
+    """Accumulate the runner's wall seconds per config across invocations (a log: a config
+    interrupted before its end adds nothing; `figure_timings` reads the runs instead)."""
     path = root / TIMINGS
     t = store.read_json(path) if path.is_file() else {}
     t[store.config_key(cfg)] = t.get(store.config_key(cfg), 0.0) + seconds
@@ -85,14 +86,26 @@ def record_timing(root: Path, cfg: TrainConfig, seconds: float) -> None:
 
 
 def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float]:
-    """Wall seconds per figure; a config shared by figures counts for the first that lists it."""
-    path = Path(root) / TIMINGS
-    t = store.read_json(path) if path.is_file() else {}
+    """Training seconds per figure: the wall time of each finished seed batch, from its runs'
+    records (a batch resumed from a checkpoint includes the time before it, so runs spread
+    over several invocations count in full), summed over the figure's batches. Batches run
+    side by side add up: with W workers the elapsed time is about this over W. A config shared
+    by figures counts for the first that lists it."""
     out, seen = {}, set()
     for exp in experiments:
-        keys = [store.config_key(c) for c in exp.configs()]
-        out[exp.name] = sum(t.get(k, 0.0) for k in keys if k not in seen)
-        seen |= set(keys)
+        total = 0.0
+        for cfg in exp.configs():
+            key = store.config_key(cfg)
+            if key in seen:
+                continue
+            seen.add(key)
+            batches = {}
+            for path in sorted((Path(root) / store.RUNS / key).glob("seed_*/run.json")):
+                rec = store.read_json(path)
+                batch = tuple(rec.get("batch_seeds", [rec["seed"]]))
+                batches[batch] = rec.get("batch_wall_time_s", 0.0)
+            total += sum(batches.values())
+        out[exp.name] = total
     return out
 
 
@@ -123,6 +136,16 @@ def _init_worker() -> None:
 CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a marker file path
 
 
+def _seed_batches(todo, seed_batch: int | None) -> list[tuple[TrainConfig, list[int]]]:
+    """(config, missing seeds) -> (config, one batch of them): the batches `run_config` would
+    train one after the other, so a resumed batch finds its checkpoint."""
+    return [
+        (cfg, missing[j : j + (seed_batch or len(missing))])
+        for cfg, missing in todo
+        for j in range(0, len(missing), seed_batch or len(missing))
+    ]
+
+
 def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -> float:
     marker = os.environ.get(CRASH_ONCE_ENV)
     if marker and not os.path.exists(marker):
@@ -134,9 +157,9 @@ def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -
 
 
 def _run_on_ray(todo, root, seed_batch, workers, address, finished, failed) -> None:
-    """One Ray task per config (its seed batches inside). A task whose worker dies is retried
-    by Ray; it resumes from its checkpoints, and finished seeds are never redone. On a cluster,
-    DIR must be a filesystem every node sees."""
+    """One Ray task per seed batch of a config. A task whose worker dies is retried by Ray; it
+    resumes from its checkpoints, and finished seeds are never redone. On a cluster, DIR must
+    be a filesystem every node sees."""
     import ray
 
     env = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false"}
@@ -184,8 +207,9 @@ def reproduce(
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
 
-    workers > 1 trains that many configs at once in separate processes (each config's seeds
-    still one batch); the results are the same as with one worker. The processes are spawned,
+    workers > 1 trains that many seed batches at once in separate processes (a config's
+    batches may run side by side, so a config with many seeds keeps every worker busy); the
+    results are the same as with one worker. The processes are spawned,
     so a script calling this with workers > 1 needs an `if __name__ == "__main__":` guard.
     """
     root = Path(root)
@@ -198,15 +222,18 @@ def reproduce(
     )
     t0, done = time.perf_counter(), 0
     times, failures = {}, {}
+    # parallel backends take one task per seed batch, the serial loop one per config
+    tasks = todo if workers == 1 and backend != "ray" else _seed_batches(todo, seed_batch)
 
     def finished(i, cfg, missing, seconds):
         nonlocal done
         key = store.config_key(cfg)
-        times[key] = seconds
+        times[key] = times.get(key, 0.0) + seconds
         record_timing(root, cfg, seconds)
-        (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
+        if key not in failures:  # another batch of the config may have failed
+            (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
         done += len(missing)
-        log(f"[{i}/{len(todo)}] {key} x{len(missing)}: {seconds:.1f}s")
+        log(f"[{i}/{len(tasks)}] {key} x{len(missing)}: {seconds:.1f}s")
 
     def failed(i, cfg, error: BaseException):
         # Recorded beside the runs but not as run.json: a later call retries it.
@@ -216,10 +243,10 @@ def reproduce(
             root / store.RUNS / key / "failed.json",
             {"config": cfg.to_dict(), "error": failures[key]},
         )
-        log(f"[{i}/{len(todo)}] {key}: FAILED ({failures[key]})")
+        log(f"[{i}/{len(tasks)}] {key}: FAILED ({failures[key]})")
 
     if backend == "ray":
-        _run_on_ray(todo, root, seed_batch, workers, address, finished, failed)
+        _run_on_ray(tasks, root, seed_batch, workers, address, finished, failed)
     elif workers > 1:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -228,7 +255,7 @@ def reproduce(
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
             futures = {
                 pool.submit(_run_in_worker, root, cfg, missing, seed_batch): (i, cfg, missing)
-                for i, (cfg, missing) in enumerate(todo, 1)
+                for i, (cfg, missing) in enumerate(tasks, 1)
             }
             for f in as_completed(futures):
                 i, cfg, missing = futures[f]
