@@ -59,7 +59,7 @@ def test_train_writes_metrics_and_config_and_prints_solve_episodes(tmp_path):
     [
         (["--env", "NoSuchEnv-v0"], "unknown env 'NoSuchEnv-v0'"),
         (["--env", "gymnax:NoSuchEnv-v0"], "unknown env 'gymnax:NoSuchEnv-v0'"),
-        (["--env", "Pendulum-v1"], "only discrete actions"),
+        (["--env", "Pendulum-v1", "--algo", "dqn-ebu"], "--algo dqn-ebu needs discrete actions"),
         (["--env", "gymnax:Breakout-MinAtar"], "only flat vector observations"),
         (["--lr", "0"], "lr must be a positive number, got 0.0"),
         (["--lr=-1e-3"], "lr must be a positive number"),

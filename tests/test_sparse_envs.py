@@ -17,7 +17,14 @@ def rollout(env_id, seed=0):
     state = algo.init(jax.random.PRNGKey(seed))
     key = jax.random.PRNGKey(seed + 1)
     return gymnax_rollout(
-        env, params, algo.logits, state.params["policy"], key, spec.max_steps, spec.obs_dim
+        env,
+        params,
+        algo.logits,
+        algo.dist,
+        state.params["policy"],
+        key,
+        spec.max_steps,
+        spec.obs_dim,
     )
 
 

@@ -18,10 +18,10 @@ import jax
 import numpy as np
 from flax import serialization
 
-from bcrl import envs, store
+from bcrl import envs, policies, store
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.networks import MLP, init_mlp, numpy_forward
+from bcrl.networks import MLP, init_mlp, numpy_forward, policy_network
 
 FORMAT = "bcrl-agent/1"
 VALUE_BASED = ("dqn", "dqn-ebu")  # their saved network gives action values, not logits
@@ -49,8 +49,9 @@ def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, s
 
 @dataclass
 class Policy:
-    """A trained policy. act(obs) samples an action from the categorical policy;
-    deterministic=True takes the most likely one. A DQN agent always acts greedily."""
+    """A trained policy. act(obs) samples an action from the policy's distribution;
+    deterministic=True takes the most likely one (a Gaussian's mean, clipped to the bounds).
+    A DQN agent always acts greedily."""
 
     config: TrainConfig
     env: envs.EnvSpec
@@ -62,13 +63,20 @@ class Policy:
         batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
         return numpy_forward(batched, x, self.config.activation)[0]
 
-    def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None) -> int:
-        z = self.logits(obs)
+    @property
+    def dist(self):
+        return policies.for_env(self.env)
+
+    def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None):
+        """An action the env takes: an int for discrete actions, a clipped float32 array for
+        continuous ones."""
+        z = self.logits(obs)[None]
         if deterministic or self.config.algo in VALUE_BASED:  # a Q network acts greedily
-            return int(np.argmax(z))
-        rng = rng if rng is not None else np.random.default_rng()
-        p = np.exp(z - z.max())
-        return int(rng.choice(len(p), p=p / p.sum()))
+            a = self.dist.np_mode(z)[0]
+        else:
+            rng = rng if rng is not None else np.random.default_rng()
+            a = self.dist.np_sample([rng], z)[0]
+        return self.dist.np_env_action(a)
 
 
 def load(path: str | Path, seed: int | None = None) -> Policy:
@@ -91,9 +99,12 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         )
     cfg = TrainConfig.from_dict(meta["config"])
     spec = envs.EnvSpec(**meta["env"])
-    template = init_mlp(
-        jax.random.PRNGKey(0), MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation), spec.obs_dim
+    net = (
+        MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        if cfg.algo in VALUE_BASED
+        else policy_network(cfg, policies.for_env(spec))
     )
+    template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
     raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
     params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)
     return Policy(cfg, spec, seed, params)

@@ -40,12 +40,17 @@ def gymnasium_id(env_id: str) -> str:
 
 
 def check_compatible(spec: envs.EnvSpec, policy: Policy, env_id: str) -> None:
-    if (spec.obs_dim, spec.n_actions) != (policy.env.obs_dim, policy.env.n_actions):
+    if (spec.obs_dim, spec.actions_shape()) != (policy.env.obs_dim, policy.env.actions_shape()):
         raise ConfigError(
-            f"env {env_id!r} has {spec.obs_dim} observations and {spec.n_actions} "
-            f"actions; the agent was trained on {policy.env.id} "
-            f"({policy.env.obs_dim}, {policy.env.n_actions})"
+            f"env {env_id!r} has {spec.obs_dim} observations and {_actions(spec)}; the agent "
+            f"was trained on {policy.env.id} ({policy.env.obs_dim}, {_actions(policy.env)})"
         )
+
+
+def _actions(spec: envs.EnvSpec) -> str:
+    if spec.action_dim:
+        return f"{spec.action_dim} continuous actions"
+    return f"{spec.n_actions} actions"
 
 
 def evaluate(

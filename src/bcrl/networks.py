@@ -1,4 +1,5 @@
-"""MLPs for the policy (logits) and the value function; the paper's default is 2x128."""
+"""MLPs for the policy (the parameters of its action distribution, `bcrl.policies`) and the
+value function; the paper's default is 2x128."""
 
 from __future__ import annotations
 
@@ -20,13 +21,26 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     activation: str = "relu"
+    # a Gaussian policy's log standard deviations: parameters independent of the state,
+    # appended to the output (initially 0, a standard deviation of 1)
+    log_std_dims: int = 0
 
     @nn.compact
     def __call__(self, x):
         act = ACTIVATIONS[self.activation]
         for width in self.hidden:
             x = act(nn.Dense(width)(x))
-        return nn.Dense(self.out)(x)
+        y = nn.Dense(self.out)(x)
+        if self.log_std_dims:
+            log_std = self.param("log_std", nn.initializers.zeros, (self.log_std_dims,))
+            y = jnp.concatenate([y, jnp.broadcast_to(log_std, y.shape[:-1] + log_std.shape)], -1)
+        return y
+
+
+def policy_network(cfg, dist) -> MLP:
+    """The policy MLP of a config for an action distribution (`bcrl.policies`)."""
+    log_std_dims = 0 if dist.discrete else dist.dim
+    return MLP(tuple(cfg.hidden), dist.out_dim, cfg.activation, log_std_dims)
 
 
 def init_mlp(key: jax.Array, module: MLP, in_dim: int):
@@ -41,11 +55,14 @@ def numpy_forward(params, x: np.ndarray, activation: str) -> np.ndarray:
         raise ValueError(f"no NumPy forward for activation {activation!r}")
     act = _NUMPY_ACTIVATIONS[activation]
     layers = params["params"]
-    n = len(layers)
+    n = sum(name.startswith("Dense_") for name in layers)
     h = x[:, None, :]
     for i in range(n):
         layer = layers[f"Dense_{i}"]
         h = h @ layer["kernel"] + layer["bias"][:, None, :]
         if i < n - 1:
             h = act(h)
-    return h[:, 0, :]
+    h = h[:, 0, :]
+    if "log_std" in layers:
+        h = np.concatenate([h, np.broadcast_to(layers["log_std"], h.shape)], axis=1)
+    return h

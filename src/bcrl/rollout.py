@@ -5,8 +5,10 @@ end (no wasted steps after `done`; gymnax's auto-reset is bypassed by calling `s
 Gymnasium: a host loop over one env per seed; the policy runs in NumPy for all seeds at once, so
 an env step costs no dispatch into XLA.
 
-Actions: sampled from softmax(logits) (policy-gradient methods) or, given an `epsilon`,
-epsilon-greedy on the network's outputs read as action values (DQN).
+Actions: sampled from the policy's action distribution (`bcrl.policies`: categorical for
+discrete actions, Gaussian for continuous ones, whose samples are clipped to the bounds only at
+the env) or, given an `epsilon`, epsilon-greedy on the network's outputs read as action values
+(DQN).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from bcrl.networks import numpy_forward
+from bcrl.policies import Categorical, DiagGaussian
 from bcrl.trajectory import Trajectory
 
 
@@ -33,19 +36,21 @@ def gymnax_rollout(
     env,
     env_params,
     logits_fn: Callable,
+    dist: Categorical | DiagGaussian,
     policy_params,
     key: jax.Array,
     max_len: int,
     obs_dim: int,
     epsilon=None,
 ) -> Trajectory:
-    """One episode of one seed, traceable (vmap it over seeds)."""
+    """One episode of one seed, traceable (vmap it over seeds); `logits_fn` gives the
+    parameters of `dist`."""
     k_reset, k_run = jax.random.split(key)
     obs, env_state = env.reset_env(k_reset, env_params)
     obs = obs.reshape(-1).astype(jnp.float32)  # grid observations (DeepSea) are flattened
     buf = Trajectory(
         obs=jnp.zeros((max_len, obs_dim), jnp.float32),
-        actions=jnp.zeros(max_len, jnp.int32),
+        actions=jnp.zeros((max_len, *dist.action_shape), dist.action_dtype),
         rewards=jnp.zeros(max_len, jnp.float32),
         length=jnp.int32(0),
         terminated=jnp.bool_(False),
@@ -62,9 +67,9 @@ def gymnax_rollout(
         logits = logits_fn(policy_params, obs)
         if epsilon is not None:
             logits = epsilon_greedy_logits(logits, epsilon)
-        action = jax.random.categorical(k_act, logits).astype(jnp.int32)
+        action = dist.sample(k_act, logits)
         next_obs, env_state, reward, terminated, _ = env.step_env(
-            k_env, env_state, action, env_params
+            k_env, env_state, dist.env_action(action), env_params
         )
         next_obs = next_obs.reshape(-1).astype(jnp.float32)
         truncated = env.is_truncated(env_state, env_params)
@@ -89,8 +94,17 @@ class GymnasiumRollout:
     drawn from `np.random.default_rng(seed)`. A seed's episodes never depend on other seeds.
     """
 
-    def __init__(self, make_env: Callable, seeds, max_len: int, obs_dim: int, activation: str):
+    def __init__(
+        self,
+        make_env: Callable,
+        seeds,
+        max_len: int,
+        obs_dim: int,
+        activation: str,
+        dist: Categorical | DiagGaussian,
+    ):
         self.envs = [make_env() for _ in seeds]
+        self.dist = dist
         self.rngs = [np.random.default_rng(s) for s in seeds]
         self.seeds = list(seeds)
         self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
@@ -100,7 +114,7 @@ class GymnasiumRollout:
         """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays."""
         n = len(self.envs)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
-        actions = np.zeros((n, self.max_len), np.int32)
+        actions = np.zeros((n, self.max_len, *self.dist.action_shape), self.dist.action_dtype)
         rewards = np.zeros((n, self.max_len), np.float32)
         length = np.zeros(n, np.int32)
         terminated = np.zeros(n, bool)
@@ -120,17 +134,11 @@ class GymnasiumRollout:
                 else jax.tree.map(lambda x, a=active: x[a], policy_params)
             )
             logits = numpy_forward(params_active, current[active], self.activation)
-            if epsilon is None:
-                probs = np.exp(logits - logits.max(axis=1, keepdims=True))
-            else:
-                k = logits.shape[1]
-                probs = (1.0 - epsilon) * np.eye(k)[logits.argmax(axis=1)] + epsilon / k
-            cdf = np.cumsum(probs, axis=1)
+            drawn = self.dist.np_sample([self.rngs[i] for i in active], logits, epsilon)
             still = []
             for j, i in enumerate(active):
-                u = self.rngs[i].random() * cdf[j, -1]
-                a = min(int(np.searchsorted(cdf[j], u, side="right")), cdf.shape[1] - 1)
-                o, r, term, trunc, _ = self.envs[i].step(a)
+                a = drawn[j]
+                o, r, term, trunc, _ = self.envs[i].step(self.dist.np_env_action(a))
                 obs[i, t], actions[i, t], rewards[i, t] = current[i], a, r
                 current[i] = o
                 if term or trunc:

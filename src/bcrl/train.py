@@ -199,6 +199,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
                 env,
                 env_params,
                 algo.logits,
+                algo.dist,
                 state.params["policy"],
                 k_roll,
                 spec.max_steps,
@@ -257,7 +258,12 @@ def _batched_update(algo):
 def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, hooks):
     update = _batched_update(algo)
     rollout = GymnasiumRollout(
-        partial(envs.make_gymnasium, spec), seeds, spec.max_steps, spec.obs_dim, cfg.activation
+        partial(envs.make_gymnasium, spec),
+        seeds,
+        spec.max_steps,
+        spec.obs_dim,
+        cfg.activation,
+        algo.dist,
     )
     state, rows = start.state, list(start.rows)
     t0 -= start.wall_s

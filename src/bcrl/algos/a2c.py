@@ -25,7 +25,7 @@ from bcrl.algos.common import (
     guard_divergence,
     make_optimizer,
 )
-from bcrl.networks import MLP, init_mlp
+from bcrl.networks import MLP, init_mlp, policy_network
 from bcrl.returns import n_step_targets
 from bcrl.trajectory import Trajectory
 
@@ -33,7 +33,7 @@ from bcrl.trajectory import Trajectory
 class A2C(Algorithm):
     def __init__(self, cfg, spec):
         super().__init__(cfg, spec)
-        self.policy = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        self.policy = policy_network(cfg, self.dist)
         self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
         self.optimizers = {
             "policy": make_optimizer(cfg, cfg.lr),
@@ -59,9 +59,8 @@ class A2C(Algorithm):
         v = self.v(params["value"], obs)
         y = r_sum + coef * jax.lax.stop_gradient(self.v(params["value"], boot_obs))
         adv = jax.lax.stop_gradient(y - v)
-        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
-        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
-        entropy = -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+        out = self.logits(params["policy"], obs)
+        logp_a, entropy = self.dist.log_prob(out, actions), self.dist.entropy(out)
         policy_loss = -jnp.sum(jnp.where(valid, adv * logp_a + self.cfg.entropy_coef * entropy, 0))
         value_loss = 0.5 * jnp.sum(jnp.where(valid, (y - v) ** 2, 0.0))
         return policy_loss + value_loss, (policy_loss, value_loss)

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import optax
 
 from bcrl import order as curriculum
+from bcrl import policies
 from bcrl.config import TrainConfig
 
 
@@ -69,13 +70,15 @@ class Algorithm:
     across `train` calls.
 
     Subclasses provide init(key) -> state and update(state, traj, episode, key) ->
-    (state, UpdateInfo); the rollout acts with `logits(state.params["policy"], obs)`, by
-    softmax sampling, or epsilon-greedy where `epsilon(episode)` is not None.
+    (state, UpdateInfo); the rollout acts with `logits(state.params["policy"], obs)` (the
+    parameters of `self.dist`, the action distribution), by sampling from `self.dist`, or
+    epsilon-greedy where `epsilon(episode)` is not None.
     """
 
     def __init__(self, cfg: TrainConfig, spec):
         self.cfg = cfg
         self.max_len, self.obs_dim, self.n_actions = spec.max_steps, spec.obs_dim, spec.n_actions
+        self.dist = policies.for_env(spec)
         self.order = cfg.parsed_order
         self.granularity = cfg.parsed_granularity
 
@@ -85,7 +88,7 @@ class Algorithm:
             self.cfg.result_fields().replace(episodes=1),
             self.max_len,
             self.obs_dim,
-            self.n_actions,
+            self.dist,
         )
 
     def __hash__(self):

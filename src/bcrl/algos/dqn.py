@@ -39,6 +39,7 @@ from bcrl.algos.common import (
     guard_divergence,
     make_optimizer,
 )
+from bcrl.errors import ConfigError
 from bcrl.networks import MLP, init_mlp
 from bcrl.trajectory import Trajectory
 
@@ -84,6 +85,11 @@ def ebu_targets(q_next: jax.Array, traj: Trajectory, gamma: float, beta: float) 
 class DQN(Algorithm):
     def __init__(self, cfg, spec):
         super().__init__(cfg, spec)
+        if not self.dist.discrete:
+            raise ConfigError(
+                f"--algo {cfg.algo} needs discrete actions; {spec.id} has {spec.action_dim} "
+                "continuous ones (use reinforce, reinforce-baseline, a2c or ppo)"
+            )
         self.ebu = cfg.algo == "dqn-ebu"
         self.q = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
         self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}

@@ -36,12 +36,11 @@ class PPO(A2C):
     """The networks, optimizers and init of A2C; the update differs."""
 
     def chunk_loss(self, params, obs, actions, logp_old, adv, returns, valid):
-        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
-        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
+        out = self.logits(params["policy"], obs)
+        logp_a, entropy = self.dist.log_prob(out, actions), self.dist.entropy(out)
         ratio = jnp.exp(logp_a - logp_old)
         eps = self.cfg.clip_eps
         clipped = jnp.minimum(ratio * adv, jnp.clip(ratio, 1.0 - eps, 1.0 + eps) * adv)
-        entropy = -jnp.sum(jnp.exp(logp) * logp, axis=-1)
         policy_loss = -jnp.sum(jnp.where(valid, clipped + self.cfg.entropy_coef * entropy, 0.0))
         v = self.v(params["value"], obs)
         value_loss = 0.5 * jnp.sum(jnp.where(valid, (returns - v) ** 2, 0.0))
@@ -50,8 +49,7 @@ class PPO(A2C):
     def advantages(self, params, traj: Trajectory):
         """(log pi_old(a_t|s_t), normalized GAE advantages, returns) under `params`."""
         valid = traj.valid()
-        logp = jax.nn.log_softmax(self.logits(params["policy"], traj.obs))
-        logp_old = jnp.take_along_axis(logp, traj.actions[:, None], axis=-1)[:, 0]
+        logp_old = self.dist.log_prob(self.logits(params["policy"], traj.obs), traj.actions)
         values = self.v(params["value"], traj.obs)
         last = jnp.where(traj.terminated, 0.0, self.v(params["value"], traj.last_obs))
         adv = gae(traj.rewards, values, last, valid, self.cfg.gamma, self.cfg.gae_lambda)

@@ -25,7 +25,7 @@ from bcrl.algos.common import (
 )
 from bcrl.config import TrainConfig
 from bcrl.envs import EnvSpec
-from bcrl.networks import MLP, init_mlp
+from bcrl.networks import MLP, init_mlp, policy_network
 from bcrl.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.trajectory import Trajectory
 
@@ -36,7 +36,7 @@ class Reinforce(Algorithm):
     def __init__(self, cfg: TrainConfig, spec: EnvSpec):
         super().__init__(cfg, spec)
         self.baseline = cfg.algo == "reinforce-baseline"
-        self.policy = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
+        self.policy = policy_network(cfg, self.dist)
         self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
         self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
         if self.baseline:
@@ -55,8 +55,7 @@ class Reinforce(Algorithm):
 
     def chunk_loss(self, params, obs, actions, returns, weights, valid):
         """Losses of one optimizer step on a chunk of steps (masked by `valid`)."""
-        logp = jax.nn.log_softmax(self.logits(params["policy"], obs))
-        logp_a = jnp.take_along_axis(logp, actions[:, None], axis=-1)[:, 0]
+        logp_a = self.dist.log_prob(self.logits(params["policy"], obs), actions)
         if self.baseline:
             v = self.value.apply(params["value"], obs)[:, 0]
             delta = returns - v

@@ -1,9 +1,10 @@
 """Environment registry: an id names a backend and an environment.
 
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
-a Gymnasium env stepped from the host. Only discrete actions and flat vector observations are
-supported (gymnax grid observations, as DeepSea's, are flattened), since the policies are
-categorical. gymnax constructor options follow a '?': `gymnax:DeepSea-bsuite?size=10`.
+a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
+Box (a diagonal Gaussian policy, `bcrl.policies`); observations are flat vectors (gymnax grid
+observations, as DeepSea's, are flattened). gymnax constructor options follow a '?':
+`gymnax:DeepSea-bsuite?size=10`.
 Sparse-reward variants are in `bcrl.envs.sparse`.
 """
 
@@ -21,8 +22,8 @@ ALIASES = {"LunarLander-v2": "LunarLander-v3"}  # Gymnasium 1.x removed v2
 # cost of 0.01 in all; an average of 0.9 means it is found in about 90% of the episodes.
 THRESHOLDS = {"DeepSea-bsuite": 0.9}
 _SUPPORTED = (
-    "supported: Gymnasium ids with a Discrete action space and a flat Box observation "
-    "(e.g. CartPole-v1, LunarLander-v3, Acrobot-v1) or gymnax ids written "
+    "supported: Gymnasium ids with a Discrete or 1-D Box action space and a flat Box "
+    "observation (e.g. CartPole-v1, LunarLander-v3, Pendulum-v1) or gymnax ids written "
     "gymnax:NAME (e.g. gymnax:CartPole-v1)"
 )
 
@@ -33,9 +34,16 @@ class EnvSpec:
     backend: str  # "gymnax" | "gymnasium"
     name: str  # id without the backend prefix
     obs_dim: int
-    n_actions: int
+    n_actions: int  # discrete actions; 0 for a continuous action space
     max_steps: int  # episode length cap (time limit), the size of a padded trajectory
     solve_threshold: float | None  # 100-episode moving average that counts as solved
+    action_dim: int = 0  # continuous (Box) actions: their number; 0 for discrete
+    action_low: tuple[float, ...] = ()  # Box bounds, one per action dimension
+    action_high: tuple[float, ...] = ()
+
+    def actions_shape(self) -> tuple[int, int]:
+        """(discrete actions, continuous action dimensions): what a saved policy must match."""
+        return self.n_actions, self.action_dim
 
 
 def canonical_id(env_id: str) -> str:
@@ -61,10 +69,12 @@ def _gymnasium_threshold(name: str) -> float | None:
 
 
 def _check_spaces(env_id: str, action_space, obs_shape: tuple[int, ...], discrete: bool) -> int:
-    if not discrete:
+    box = type(action_space).__name__ == "Box" and len(action_space.shape) == 1
+    if not (discrete or box):
+        shape = getattr(action_space, "shape", None)
         raise ConfigError(
-            f"env {env_id!r} has a {type(action_space).__name__} action space; "
-            f"only discrete actions are supported ({_SUPPORTED})"
+            f"env {env_id!r} has a {type(action_space).__name__} action space of shape "
+            f"{shape}; only Discrete and 1-D Box actions are supported ({_SUPPORTED})"
         )
     if len(obs_shape) != 1:
         raise ConfigError(
@@ -72,6 +82,28 @@ def _check_spaces(env_id: str, action_space, obs_shape: tuple[int, ...], discret
             f"grid); only flat vector observations are supported ({_SUPPORTED})"
         )
     return obs_shape[0]
+
+
+def _actions(env_id: str, action_space, discrete: bool) -> dict:
+    """EnvSpec fields of an action space (Gymnasium's or gymnax's)."""
+    import numpy as np
+
+    if discrete:
+        return {"n_actions": int(action_space.n)}
+    shape = action_space.shape
+    low = np.broadcast_to(np.asarray(action_space.low, float), shape)
+    high = np.broadcast_to(np.asarray(action_space.high, float), shape)
+    if not (np.isfinite(low).all() and np.isfinite(high).all()):
+        raise ConfigError(
+            f"env {env_id!r} has unbounded Box actions (low {low}, high {high}); "
+            "a Gaussian policy here needs finite bounds to clip to"
+        )
+    return {
+        "n_actions": 0,
+        "action_dim": int(shape[0]),
+        "action_low": tuple(map(float, low)),
+        "action_high": tuple(map(float, high)),
+    }
 
 
 @lru_cache(maxsize=64)
@@ -106,13 +138,13 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
         obs_dim = _check_spaces(env_id, act_space, obs_space.shape, discrete)
         max_steps = env.spec.max_episode_steps or 10_000
         return EnvSpec(
-            env_id,
-            "gymnasium",
-            env_id,
-            obs_dim,
-            int(act_space.n),
-            int(max_steps),
-            _gymnasium_threshold(env_id),
+            id=env_id,
+            backend="gymnasium",
+            name=env_id,
+            obs_dim=obs_dim,
+            max_steps=int(max_steps),
+            solve_threshold=_gymnasium_threshold(env_id),
+            **_actions(env_id, act_space, discrete),
         )
     finally:
         env.close()
@@ -173,13 +205,13 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
     obs_dim = _check_spaces(env_id, act_space, obs_shape, discrete)
     threshold = THRESHOLDS.get(base, _gymnasium_threshold(base))
     return EnvSpec(
-        env_id,
-        "gymnax",
-        name,
-        obs_dim,
-        int(act_space.n),
-        int(params.max_steps_in_episode),
-        threshold,
+        id=env_id,
+        backend="gymnax",
+        name=name,
+        obs_dim=obs_dim,
+        max_steps=int(params.max_steps_in_episode),
+        solve_threshold=threshold,
+        **_actions(env_id, act_space, discrete),
     )
 
 

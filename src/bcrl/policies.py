@@ -1,0 +1,134 @@
+"""Action distributions: how a policy network's output becomes actions and log-probabilities.
+
+The network outputs the distribution's parameters; the algorithms see only `log_prob`,
+`entropy` and (in the rollout) `sample`, so each algorithm reads the same for discrete and
+continuous actions.
+
+- `Categorical(n)`: the output is n logits (Discrete action spaces).
+- `DiagGaussian(low, high)`: the output is the mean of each action dimension followed by a
+  state-independent log standard deviation (a parameter of the network, initially 0), the
+  usual choice for on-policy methods (as in CleanRL's and SB3's continuous PPO). Samples are
+  stored unclipped (their log-probability is exact) and clipped to the bounds only when sent
+  to the env.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Categorical:
+    n: int
+
+    discrete = True
+
+    @property
+    def out_dim(self) -> int:
+        return self.n
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return ()
+
+    action_dtype = jnp.int32
+
+    def log_prob(self, out: jax.Array, actions: jax.Array) -> jax.Array:
+        logp = jax.nn.log_softmax(out)
+        return jnp.take_along_axis(logp, actions[..., None], axis=-1)[..., 0]
+
+    def entropy(self, out: jax.Array) -> jax.Array:
+        logp = jax.nn.log_softmax(out)
+        return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
+
+    def sample(self, key: jax.Array, out: jax.Array) -> jax.Array:
+        return jax.random.categorical(key, out).astype(jnp.int32)
+
+    def env_action(self, action):
+        return action
+
+    # NumPy, for host rollouts and saved agents
+    def np_sample(self, rngs, out: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        """One action per row of `out`, row j drawn with `rngs[j]` (one uniform number each).
+        With `epsilon`, `out` are action values and the draw is epsilon-greedy."""
+        if epsilon is None:
+            probs = np.exp(out - out.max(axis=1, keepdims=True))
+        else:
+            k = out.shape[1]
+            probs = (1.0 - epsilon) * np.eye(k)[out.argmax(axis=1)] + epsilon / k
+        cdf = np.cumsum(probs, axis=1)
+        actions = np.zeros(len(out), np.int32)
+        for j, rng in enumerate(rngs):
+            u = rng.random() * cdf[j, -1]
+            actions[j] = min(int(np.searchsorted(cdf[j], u, side="right")), cdf.shape[1] - 1)
+        return actions
+
+    def np_mode(self, out: np.ndarray) -> np.ndarray:
+        return np.argmax(out, axis=-1).astype(np.int32)
+
+    def np_env_action(self, action):
+        return int(action)
+
+
+@dataclass(frozen=True)
+class DiagGaussian:
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    discrete = False
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def out_dim(self) -> int:
+        return self.dim  # the means; the network appends its log standard deviations
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return (self.dim,)
+
+    action_dtype = jnp.float32
+
+    def _split(self, out):
+        return out[..., : self.dim], out[..., self.dim :]
+
+    def log_prob(self, out: jax.Array, actions: jax.Array) -> jax.Array:
+        mean, log_std = self._split(out)
+        z = (actions - mean) * jnp.exp(-log_std)
+        return jnp.sum(-0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi), axis=-1)
+
+    def entropy(self, out: jax.Array) -> jax.Array:
+        _, log_std = self._split(out)
+        return jnp.sum(log_std + 0.5 * math.log(2 * math.pi * math.e), axis=-1)
+
+    def sample(self, key: jax.Array, out: jax.Array) -> jax.Array:
+        mean, log_std = self._split(out)
+        return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+
+    def env_action(self, action):
+        return jnp.clip(action, jnp.asarray(self.low), jnp.asarray(self.high))
+
+    def np_sample(self, rngs, out: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        mean, log_std = self._split(out)
+        noise = np.stack([rng.standard_normal(self.dim) for rng in rngs])
+        return (mean + np.exp(log_std) * noise).astype(np.float32)
+
+    def np_mode(self, out: np.ndarray) -> np.ndarray:
+        return self._split(out)[0].astype(np.float32)
+
+    def np_env_action(self, action):
+        return np.clip(action, self.low, self.high).astype(np.float32)
+
+
+def for_env(spec) -> Categorical | DiagGaussian:
+    """The action distribution of an env's action space (`EnvSpec`)."""
+    if spec.action_dim:
+        return DiagGaussian(tuple(spec.action_low), tuple(spec.action_high))
+    return Categorical(spec.n_actions)
