@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import bcrl
-from bcrl import envs
+from bcrl import envs, provenance
 from bcrl.algos import make_algorithm
 from bcrl.provenance import versions
 from bcrl.returns import discounted_returns
@@ -173,25 +173,7 @@ def same_math_check(T: int) -> dict:
 
 
 def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-        mem = Path("/proc/meminfo").read_text().splitlines()[0].split()[1]
-        mem_gib = round(int(mem) / 2**20, 1)
-    except OSError:
-        mem_gib = None
-    import os
-
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "memory_gib": mem_gib,
-        "python": platform.python_version(),
-        **versions(),
-    }
+    return {**provenance.machine(), "python": platform.python_version(), **versions()}
 
 
 def peak_memory_mib(seeds: int, episodes: int) -> float:

@@ -144,6 +144,11 @@ def test_reproduce_quick_then_report_end_to_end(tmp_path, monkeypatch):
         assert f"| {cid} |" in text
     assert "P(backward solves sooner than forward)" in text
     assert "reference: one step per episode" in text
+    import os
+
+    runs = sum(1 for _ in (out / "runs").glob("*/seed_*/run.json"))
+    assert f"- {runs} finished runs" in text
+    assert f", {os.cpu_count()} cores, " in text and f" GiB ({runs} runs)" in text
     assert json.loads((out / "reproduce.json").read_text())["quick"] is True
     # a full run may not be mixed into a quick store
     assert main(["reproduce", "fig2", "--out", str(out), "--no-progress"]) == 2

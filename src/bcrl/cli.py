@@ -496,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=1,
-        help="configs trained at once in separate processes (2 uses both cores)",
+        help="seed batches trained at once in separate processes (2 uses both cores)",
     )
     p.add_argument("--out", required=True, help="the run store")
     p.add_argument("--no-progress", action="store_true")

@@ -1,7 +1,9 @@
-"""What is needed to reproduce a run: versions of bcrl and its main libraries, the git commit."""
+"""What is needed to reproduce a run: versions of bcrl and its main libraries, the git commit,
+the machine."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 from importlib import metadata
 from pathlib import Path
@@ -38,3 +40,18 @@ def git_commit() -> str | None:
         return r.stdout.strip() + ("-dirty" if dirty.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def machine() -> dict:
+    """CPU model, cores and memory of this machine (Linux /proc; None where unreadable)."""
+    cpu, mem_gib = None, None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+        mem_kib = Path("/proc/meminfo").read_text().splitlines()[0].split()[1]
+        mem_gib = round(int(mem_kib) / 2**20, 1)
+    except (OSError, IndexError, ValueError):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": mem_gib}

@@ -310,6 +310,7 @@ def write_report(
             "Run `bcrl reproduce` again on this folder to finish them.",
             "",
         ]
+    out += provenance_lines(root, experiments, seeds, timings)
     present, compared = [], []
     for exp in experiments:
         try:
@@ -371,6 +372,51 @@ def write_report(
     path = root / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
+
+
+def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> list[str]:
+    """Where the numbers come from, read from the run records: code commits, library
+    versions, machines, and the summed training time."""
+    from collections import Counter
+
+    commits, libs, machines, n = Counter(), Counter(), Counter(), 0
+    configs = {store.config_key(c): c for exp in experiments for c in exp.configs()}
+    for cfg in configs.values():  # figures share runs: each once
+        for seed in seeds:
+            rec = store.run_status(root, cfg, seed)
+            if rec is None:
+                continue
+            n += 1
+            v = rec.get("versions", {})
+            commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
+            libs[", ".join(f"{k} {v.get(k)}" for k in ("jax", "gymnax", "gymnasium"))] += 1
+            m = rec.get("machine")
+            machines[
+                f"{m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB" if m else "not recorded"
+            ] += 1
+
+    def counted(c: Counter) -> str:
+        return "; ".join(f"{k} ({v} runs)" for k, v in c.most_common())
+
+    out = [
+        "## Provenance",
+        "",
+        f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`.",
+        f"- Code: commit {counted(commits)}.",
+        f"- Libraries: {counted(libs)}.",
+        f"- Machine: {counted(machines)}.",
+    ]
+    if timings:
+        total = sum(timings.values())
+        out.append(
+            f"- Training time of all seed batches, summed: {total:.0f} s ({total / 3600:.1f} h); "
+            "with W workers side by side the elapsed time is about this over W."
+        )
+    return [*out, ""]
+
+
+def _dirty(v: dict) -> str:
+    return "-dirty" if str(v.get("git_commit", "")).endswith("-dirty") else ""
 
 
 def seeds_in_store(root: Path, experiments: list[Experiment]) -> list[int]:

@@ -16,7 +16,7 @@ from bcrl import store
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment
-from bcrl.provenance import versions
+from bcrl.provenance import machine, versions
 from bcrl.train import train
 
 CHECKPOINTS = "checkpoints"
@@ -48,6 +48,7 @@ def run_config(
     kill then loses at most the batch in flight)."""
     k = seed_batch or len(seeds)
     info, status = versions(), {}
+    host = machine()
     # A batch killed mid-way resumes from its last checkpoint, with the same metrics.
     ckpt = Checkpointer(root / CHECKPOINTS / store.config_key(cfg), CHECKPOINT_EVERY)
     for i in range(0, len(seeds), k):
@@ -66,6 +67,7 @@ def run_config(
                 "batch_wall_time_s": result.wall_time_s,
                 "batch_seeds": batch,
                 "versions": info,
+                "machine": host,
             }
             store.write_run(root, cfg, seed, m, record)
         status.update(result.status)
