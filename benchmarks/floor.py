@@ -27,9 +27,10 @@ CORES = 2
 
 
 def store_totals(root: Path) -> dict:
-    """{env id: {"steps", "updates" (2x128-equivalent), "wall_s"}} over the finished runs."""
+    """{env id: {"steps", "updates" (2x128-equivalent), "runs", "batches" (seed batch ->
+    its wall seconds)}} over the finished runs."""
     base = update_cost()["parameters"]
-    totals = defaultdict(lambda: {"steps": 0, "updates": 0.0, "runs": 0})
+    totals = defaultdict(lambda: {"steps": 0, "updates": 0.0, "runs": 0, "batches": {}})
     for run_json in sorted(Path(root).glob("runs/*/seed_*/run.json")):
         rec = json.loads(run_json.read_text())
         cfg, env = rec["config"], rec["env"]
@@ -39,6 +40,8 @@ def store_totals(root: Path) -> dict:
         t["steps"] += int(m["length"].sum())
         t["updates"] += float(m["updates"].sum()) * weight
         t["runs"] += 1
+        batch = (run_json.parent.parent.name, tuple(rec.get("batch_seeds", [rec["seed"]])))
+        t["batches"][batch] = rec.get("batch_wall_time_s", 0.0)
     return dict(totals)
 
 
@@ -102,14 +105,13 @@ def main() -> None:
             f"({env_s:,.0f} s), {t['updates']:.3g} updates (2x128-equivalent) at "
             f"{update_rate:,.0f}/s ({upd_s:,.0f} s)"
         )
-    timings = Path(args.store) / "timings.json"
-    achieved = sum(json.loads(timings.read_text()).values()) if timings.is_file() else None
+    # each seed batch's wall time (resumed batches include the time before their checkpoint)
+    achieved = sum(sum(t["batches"].values()) for t in totals.values())
     print(f"floor on {CORES} cores: {floor_s / 60:,.1f} min")
-    if achieved is not None:
-        print(
-            f"achieved: {achieved / 60:,.1f} min of training summed over configs "
-            f"({achieved / CORES / 60:,.1f} min if both cores were always busy)"
-        )
+    print(
+        f"achieved: {achieved / 60:,.1f} min of training summed over seed batches "
+        f"({achieved / CORES / 60:,.1f} min if both cores were always busy)"
+    )
 
 
 if __name__ == "__main__":

@@ -55,3 +55,6 @@ def test_floor_sums_steps_and_size_weighted_updates_of_a_store(tmp_path):
         m["updates"].sum() for m in ms[wide]
     )
     assert t["updates"] == pytest.approx(want) and weight > 7
+    # one batch of seeds 0-1 per config, its wall time counted once
+    walls = {c: store.run_status(tmp_path, c, 0)["batch_wall_time_s"] for c in (small, wide)}
+    assert sorted(t["batches"].values()) == sorted(walls.values()) and len(t["batches"]) == 2

@@ -209,7 +209,7 @@ def _fmt(p, lo, hi, digits=0):
 
 def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
     lines = [
-        f"**{panel.title}** (episode budget {panel.runs[0].config.episodes})",
+        f"**{panel.title}** (episode budget {_budgets(panel)})",
         "",
         "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | final 100-ep avg, "
         "IQM [95% CI] | diverged |",
@@ -372,6 +372,14 @@ def write_report(
     path = root / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
+
+
+def _budgets(panel) -> str:
+    """'3000', or each run's own budget where they differ (Figure 5(b))."""
+    budgets = {r.label: r.config.episodes for r in panel.runs}
+    if len(set(budgets.values())) == 1:
+        return str(next(iter(budgets.values())))
+    return ", ".join(f"{label} {b}" for label, b in budgets.items())
 
 
 def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> list[str]:
