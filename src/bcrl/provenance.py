@@ -30,8 +30,10 @@ def git_commit() -> str | None:
         )
         if r.returncode != 0:
             return None
+        # "-dirty": the package's own code differs from the commit (not data files elsewhere
+        # in the tree, such as a run store being written under docs/)
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
             cwd=here,
             capture_output=True,
             text=True,

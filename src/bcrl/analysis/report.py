@@ -410,7 +410,9 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
         "## Provenance",
         "",
         f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`.",
-        f"- Code: commit {counted(commits)}.",
+        f"- Code: commit {counted(commits)}. (-dirty: the code differed from the commit; "
+        "records written before 2026-12-14 also say so when only data files, such as this "
+        "store, had changed.)",
         f"- Libraries: {counted(libs)}.",
         f"- Machine: {counted(machines)}.",
     ]
