@@ -12,6 +12,7 @@ Layout of a folder given to `bcrl train --save DIR`:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import jax
@@ -21,7 +22,7 @@ from flax import serialization
 from bcrl import envs, policies, store
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.networks import MLP, init_mlp, numpy_forward, policy_network
+from bcrl.networks import init_mlp, numpy_forward, policy_network
 
 FORMAT = "bcrl-agent/1"
 VALUE_BASED = ("dqn", "dqn-ebu")  # their saved network gives action values, not logits
@@ -63,7 +64,7 @@ class Policy:
         batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
         return numpy_forward(batched, x, self.config.activation)[0]
 
-    @property
+    @cached_property
     def dist(self):
         return policies.for_env(self.env)
 
@@ -99,11 +100,8 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         )
     cfg = TrainConfig.from_dict(meta["config"])
     spec = envs.EnvSpec(**meta["env"])
-    net = (
-        MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
-        if cfg.algo in VALUE_BASED
-        else policy_network(cfg, policies.for_env(spec))
-    )
+    # a Q network has the shape of a categorical policy's (one output per action)
+    net = policy_network(cfg, policies.for_env(spec))
     template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
     raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
     params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)

@@ -141,11 +141,11 @@ CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a mar
 def _seed_batches(todo, seed_batch: int | None) -> list[tuple[TrainConfig, list[int]]]:
     """(config, missing seeds) -> (config, one batch of them): the batches `run_config` would
     train one after the other, so a resumed batch finds its checkpoint."""
-    return [
-        (cfg, missing[j : j + (seed_batch or len(missing))])
-        for cfg, missing in todo
-        for j in range(0, len(missing), seed_batch or len(missing))
-    ]
+    tasks = []
+    for cfg, missing in todo:
+        k = seed_batch or len(missing)
+        tasks += [(cfg, missing[j : j + k]) for j in range(0, len(missing), k)]
+    return tasks
 
 
 def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -> float:
