@@ -280,10 +280,15 @@ def cmd_reproduce(args) -> int:
         if args.seeds
         else tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
     )
-    runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
-    make = None if args.no_progress else _progress_bar
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    if args.seed_batch is not None and args.seed_batch < 1:
+        raise ConfigError(f"--seed-batch must be at least 1, got {args.seed_batch}")
+    for exp in exps:
+        if exp.tune:
+            exp.tune.check_disjoint(seeds)
+    runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
+    make = None if args.no_progress else _progress_bar
     summary = runner.reproduce(
         exps, out, seeds, make_progress=make, workers=args.workers, seed_batch=args.seed_batch
     )

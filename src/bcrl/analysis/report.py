@@ -275,11 +275,19 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
 def write_report(
     root: Path, experiments: list[Experiment], seeds, timings: dict | None = None
 ) -> Path:
-    from bcrl.experiments.spec import FIGURES
+    from bcrl.analysis import tuning_report
+    from bcrl.experiments import tuning
+    from bcrl.experiments.spec import FIGURES, TUNED
 
     root = Path(root)
+    tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
+    resolved = {n: tuning.resolve(e, tunings[n]) for n, e in _by_name(experiments, tunings)}
+    pending = [e for e in experiments if e.name in resolved and resolved[e.name] is None]
+    originals = {e.name: e for e in experiments}  # a tuned spec's arms, before resolution
+    order = [resolved.get(e.name) or e for e in experiments]
+    experiments = [e for e in order if e.resolved]
     data = StoreData(root, experiments, seeds)
-    paper = any(e.name in FIGURES for e in experiments)
+    paper = any(e.name in FIGURES + TUNED for e in experiments + pending)
     title = (
         "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
         if paper
@@ -312,6 +320,8 @@ def write_report(
         ]
     out += provenance_lines(root, experiments, seeds, timings)
     present, compared = [], []
+    for exp in pending:
+        out += [f"## {exp.title}", "", tuning_report.progress_line(exp, tunings[exp.name]), ""]
     for exp in experiments:
         try:
             png = root / f"{exp.name}.png"
@@ -331,6 +341,10 @@ def write_report(
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
             compared += comparison_rows(data, exp, panel)
+        if exp.name in tunings:
+            png = root / f"{exp.name}-tuning.png"
+            tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
+            out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png)
     if compared:
         out += [
             "## Backward against the other orders",
@@ -372,6 +386,10 @@ def write_report(
     path = root / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
+
+
+def _by_name(experiments, tunings):
+    return [(e.name, e) for e in experiments if e.name in tunings]
 
 
 def _budgets(panel) -> str:
@@ -430,13 +448,17 @@ def _dirty(v: dict) -> str:
 
 
 def seeds_in_store(root: Path, experiments: list[Experiment]) -> list[int]:
+    """The evaluation seeds with a finished run (tuning seeds are not evaluation seeds)."""
+    from bcrl.experiments.tuning import stored_configs
+
     found = set()
     for exp in experiments:
-        for cfg in exp.configs():
+        for cfg in stored_configs(root, exp):
             d = Path(root) / store.RUNS / store.config_key(cfg)
             found |= {
                 int(p.name.split("_")[1]) for p in d.glob("seed_*") if (p / "run.json").is_file()
             }
+    found -= {s for e in experiments if e.tune for s in e.tune.seeds}
     if not found:
         raise ConfigError(f"no finished runs in {root}; run `bcrl reproduce ... --out {root}`")
     return sorted(found)

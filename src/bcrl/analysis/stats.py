@@ -85,6 +85,18 @@ def difference_ci(
     return float(trim_mean(x, 0.25) - trim_mean(y, 0.25)), float(lo), float(hi)
 
 
+def bootstrap_iqm(x: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0):
+    """IQM of per-seed scores with a 95% percentile bootstrap CI over seeds (for one task the
+    same resampling as rliable's stratified bootstrap, in NumPy: the tuning tables need
+    hundreds of them)."""
+    from scipy.stats import trim_mean
+
+    x = np.asarray(x, float)
+    boot = trim_mean(np.random.default_rng(k).choice(x, (reps, len(x))), 0.25, axis=1)
+    lo, hi = np.quantile(boot, [(1 - CI) / 2, 1 - (1 - CI) / 2])
+    return float(trim_mean(x, 0.25)), float(lo), float(hi)
+
+
 SUPPORTED, CONTRADICTED, INCONCLUSIVE = "supported", "contradicted", "inconclusive"
 
 

@@ -93,10 +93,12 @@ def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float
     over several invocations count in full), summed over the figure's batches. Batches run
     side by side add up: with W workers the elapsed time is about this over W. A config shared
     by figures counts for the first that lists it."""
+    from bcrl.experiments.tuning import stored_configs
+
     out, seen = {}, set()
     for exp in experiments:
         total = 0.0
-        for cfg in exp.configs():
+        for cfg in stored_configs(root, exp):
             key = store.config_key(cfg)
             if key in seen:
                 continue
@@ -209,14 +211,71 @@ def reproduce(
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
 
+    Tuned experiments (a `[tune]` table) first train their tuning runs on the tuning seeds,
+    grid extensions included, then each arm at its chosen rate on `seeds`.
+
     workers > 1 trains that many seed batches at once in separate processes (a config's
     batches may run side by side, so a config with many seeds keeps every worker busy); the
     results are the same as with one worker. The processes are spawned,
     so a script calling this with workers > 1 needs an `if __name__ == "__main__":` guard.
     """
+    from bcrl.experiments import tuning
+
     root = Path(root)
+    tuned = [e for e in experiments if not e.resolved]
+    for exp in tuned:
+        exp.tune.check_disjoint(seeds)
     store.remove_stale_temp_files(root)
-    todo = plan(experiments, root, seeds)
+    opts = dict(
+        log=log,
+        make_progress=make_progress,
+        workers=workers,
+        seed_batch=seed_batch,
+        backend=backend,
+        address=address,
+    )
+    t0 = time.perf_counter()
+    total = {"configs_run": 0, "runs": 0, "config_wall_time_s": {}, "failures": {}}
+
+    def add(summary):
+        total["configs_run"] += summary["configs_run"]
+        total["runs"] += summary["runs"]
+        total["failures"].update(summary["failures"])
+        for k, v in summary["config_wall_time_s"].items():
+            total["config_wall_time_s"][k] = total["config_wall_time_s"].get(k, 0.0) + v
+
+    for exp in tuned:  # panel by panel, so a cheap panel is evaluated before the next tunes
+        for panel in exp.panels:
+            arms = list(dict.fromkeys(r.config for r in panel.runs + panel.reference))
+            while True:  # each pass trains what the store says is missing, extensions included
+                todo = []
+                for arm in arms:
+                    t = tuning.tune_arm(root, arm, exp.tune)
+                    todo += [(c, list(m)) for c, m in t.missing]
+                    if t.chosen is not None:
+                        cfg = t.config()
+                        if missing := missing_seeds(root, cfg, seeds):
+                            todo.append((cfg, missing))
+                todo = [(c, m) for c, m in todo if store.config_key(c) not in total["failures"]]
+                if not todo:
+                    break
+                log(f"bcrl reproduce: {exp.name} panel {panel.id}: {len(todo)} configs")
+                add(_execute(todo, root, **opts))
+    resolved = []
+    for exp in tuned:
+        r = tuning.resolve(exp, tuning.tune_experiment(root, exp))
+        if r is None:
+            log(f"bcrl reproduce: {exp.name}: tuning unfinished (failed configs); not evaluated")
+        else:
+            resolved.append(r)
+    plain = [e for e in experiments if e.resolved] + resolved
+    add(_execute(plan(plain, root, seeds), root, **opts))
+    total["wall_time_s"] = time.perf_counter() - t0
+    return total
+
+
+def _execute(todo, root, log, make_progress, workers, seed_batch, backend, address) -> dict:
+    """Train (config, missing seeds) tasks; a config that raises is recorded, the rest go on."""
     total = sum(len(s) for _, s in todo)
     log(
         f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"

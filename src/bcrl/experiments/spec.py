@@ -4,25 +4,32 @@ A panel may name a `reference`: the same algorithm with one optimizer step per e
 (granularity `episode`, where order cannot matter), trained at each rate of REFERENCE_LRS; the
 report shows it at its best rate. A panel may set its own `env`; `[presets.NAME]` tables hold
 field sets that runs pick with `preset = "NAME"` (an algorithm and its hyperparameters).
+
+A `[tune]` table makes every run and the reference an *arm* tuned over its learning rates on
+seeds disjoint from the evaluation seeds (`bcrl.experiments.tuning`); `tunes = "fig2"` names
+the paper figure such a spec re-runs at tuned rates, so the claims get a column for it.
 """
 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
+from bcrl.experiments.tuning import Tune, with_lr
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5")
+# #8: the paper's comparisons with every arm at its own tuned rate.
+TUNED = ("fig2-tuned",)
 # Issue #5's experiments beyond the paper; `bcrl reproduce beyond` runs them all.
 BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
-GROUPS = {"all": FIGURES, "beyond": BEYOND}
+GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
 DEFAULT_SEEDS = 10
-QUICK = {"seeds": 2, "episodes": 12, "reference_lrs": (1e-3,)}
+QUICK = {"seeds": 2, "episodes": 12, "reference_lrs": (1e-3,), "tune_lrs": 2, "tune_seeds": 2}
 
 _RUN_FIELDS = {"label"} | {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
 _REF_FIELDS = _RUN_FIELDS - {"label", "granularity", "order", "lr", "value_lr"}
@@ -48,8 +55,21 @@ class Experiment:
     title: str
     env: str
     panels: tuple[Panel, ...]
+    tune: Tune | None = None
+    tunes: str | None = None  # the paper figure a tuned spec re-runs
+    resolved: bool = True  # False: a tuned spec before its rates are chosen
+
+    def arms(self) -> list[TrainConfig]:
+        """Each distinct run config once (a tuned spec: at its grid's first rate)."""
+        seen = {}
+        for p in self.panels:
+            for r in p.runs + p.reference:
+                seen.setdefault(r.config, None)
+        return list(seen)
 
     def configs(self) -> list[TrainConfig]:
+        if not self.resolved:
+            raise ValueError(f"{self.name}: rates not chosen yet (tuning.resolve first)")
         seen = {}
         for p in self.panels:
             for r in p.runs + p.reference:
@@ -78,7 +98,18 @@ def _config(where: str, fields: dict) -> TrainConfig:
 
 
 def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
-    _check_fields(source, doc, {"name", "title", "env", "defaults", "presets", "panels"})
+    _check_fields(
+        source, doc, {"name", "title", "env", "defaults", "presets", "panels", "tune", "tunes"}
+    )
+    tune = None
+    if "tune" in doc:
+        if not isinstance(doc["tune"], dict):
+            raise ConfigError(f"{source}: [tune] must be a table, got {doc['tune']!r}")
+        tune = Tune.parse(source, doc["tune"])
+        if quick:
+            tune = replace(
+                tune, lrs=tune.lrs[: QUICK["tune_lrs"]], seeds=tune.seeds[: QUICK["tune_seeds"]]
+            )
     for key in ("name", "env", "panels"):
         if key not in doc:
             raise ConfigError(f"{source}: missing field {key!r}")
@@ -111,7 +142,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         if "reference" in p:
             _check_fields(f"{where} reference", p["reference"], _REF_FIELDS)
             lrs = QUICK["reference_lrs"] if quick else REFERENCE_LRS
-            for lr in lrs:
+            for lr in tune.lrs[:1] if tune else lrs:  # a tuned reference is one arm
                 fields = {
                     "episodes": episodes,
                     **base,
@@ -124,13 +155,28 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
                 if quick:
                     fields["episodes"] = min(fields["episodes"], QUICK["episodes"])
                 reference.append(Run(f"one step per episode, lr {lr:g}", _config(where, fields)))
+        if tune:  # each arm starts at the grid's first rate; tuning.resolve picks its own
+            runs = [Run(r.label, with_lr(r.config, tune.lrs[0])) for r in runs]
         panels.append(Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference)))
-    return Experiment(doc["name"], doc.get("title", doc["name"]), doc["env"], tuple(panels))
+    tunes = doc.get("tunes")
+    if tunes is not None and (tune is None or tunes not in FIGURES):
+        raise ConfigError(
+            f"{source}: tunes = {tunes!r} needs a [tune] table and one of {', '.join(FIGURES)}"
+        )
+    return Experiment(
+        doc["name"],
+        doc.get("title", doc["name"]),
+        doc["env"],
+        tuple(panels),
+        tune=tune,
+        tunes=tunes,
+        resolved=tune is None,
+    )
 
 
 def load(name_or_path: str, quick: bool = False) -> Experiment:
     """A packaged figure ('fig2') or a spec file path."""
-    if name_or_path in FIGURES + BEYOND:
+    if name_or_path in FIGURES + BEYOND + TUNED:
         text = resources.files("bcrl.experiments").joinpath(f"specs/{name_or_path}.toml")
         source, raw = f"{name_or_path}.toml", text.read_text()
     else:
@@ -138,7 +184,7 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
         if not path.is_file():
             raise ConfigError(
                 f"unknown experiment {name_or_path!r}; allowed: "
-                f"{', '.join(FIGURES + BEYOND)}, all, beyond, or a spec file"
+                f"{', '.join(FIGURES + BEYOND + TUNED)}, all, beyond, tuned, or a spec file"
             )
         source, raw = path.name, path.read_text()
     try:

@@ -1,0 +1,202 @@
+"""Learning-rate tuning inside an experiment spec: every arm of a panel gets the same grid and
+budget, is tuned on seeds it is never scored on, and is evaluated at its own best rate.
+
+Protocol (one definition, used by the runner and the report):
+  1. each arm trains at every rate of the grid on the tuning seeds;
+  2. a run's score is SCORES[score] of its returns; a rate's score is the IQM of its runs'
+     scores across the tuning seeds; a rate at which a tuning seed diverged is not chosen
+     unless every rate diverged;
+  3. the arm's rate is the argmax (ties: the smaller rate); when it is the largest or the
+     smallest rate tried, the grid is extended one step on the 1-3-10 ladder in that
+     direction, trained on the tuning seeds and the choice made again, at most
+     `extend` times per arm;
+  4. the arm trains at its chosen rate on the evaluation seeds, which the tuning seeds never
+     overlap.
+Every step reads the store only, so a killed tuning resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from bcrl import store
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+
+DEFAULT_SEEDS = (100, 101, 102, 103, 104)
+SCORES = {
+    # the area under the learning curve: also ranks runs that never reach the threshold
+    "mean_return": lambda r: float(np.mean(r)),
+    "final_return": lambda r: float(np.mean(r[-100:])),
+}
+
+
+@dataclass(frozen=True)
+class Tune:
+    lrs: tuple[float, ...]
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    score: str = "mean_return"
+    extend: int = 1  # grid steps an arm may add at an edge of the grid
+
+    @classmethod
+    def parse(cls, where: str, d: dict) -> Tune:
+        allowed = {"lrs", "seeds", "score", "extend"}
+        unknown = sorted(set(d) - allowed)
+        if unknown:
+            raise ConfigError(
+                f"{where} [tune]: unknown field {unknown[0]!r}; "
+                f"allowed: {', '.join(sorted(allowed))}"
+            )
+        lrs = d.get("lrs")
+        if not isinstance(lrs, list) or not lrs:
+            raise ConfigError(f"{where} [tune]: lrs must be a non-empty list of rates, got {lrs!r}")
+        for lr in lrs:
+            if isinstance(lr, bool) or not isinstance(lr, int | float) or not lr > 0:
+                raise ConfigError(f"{where} [tune]: rates must be positive numbers, got {lr!r}")
+            if not math.isfinite(lr):
+                raise ConfigError(f"{where} [tune]: rates must be finite, got {lr!r}")
+        if len(set(lrs)) != len(lrs):
+            raise ConfigError(f"{where} [tune]: lrs repeat a rate: {lrs!r}")
+        seeds = d.get("seeds", list(DEFAULT_SEEDS))
+        if (
+            not isinstance(seeds, list)
+            or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+            or len(set(seeds)) != len(seeds)
+        ):
+            raise ConfigError(
+                f"{where} [tune]: seeds must be a list of distinct non-negative integers, "
+                f"got {seeds!r}"
+            )
+        score = d.get("score", "mean_return")
+        if score not in SCORES:
+            raise ConfigError(
+                f"{where} [tune]: unknown score {score!r}; allowed: {', '.join(SCORES)}"
+            )
+        extend = d.get("extend", 1)
+        if isinstance(extend, bool) or not isinstance(extend, int) or not 0 <= extend <= 4:
+            raise ConfigError(
+                f"{where} [tune]: extend must be an integer in [0, 4], got {extend!r}"
+            )
+        return cls(tuple(float(x) for x in sorted(lrs)), tuple(seeds), score, extend)
+
+    def check_disjoint(self, eval_seeds) -> None:
+        both = sorted(set(self.seeds) & set(eval_seeds))
+        if both:
+            raise ConfigError(
+                f"evaluation seeds {both} are also tuning seeds {list(self.seeds)}; "
+                "an arm must not be scored on the seeds its rate was chosen on"
+            )
+
+
+def with_lr(cfg: TrainConfig, lr: float) -> TrainConfig:
+    """An arm at another rate: lr and, where the arm sets one, value_lr move together."""
+    return cfg.replace(lr=lr, value_lr=None if cfg.value_lr is None else lr)
+
+
+def ladder_step(lr: float, up: bool) -> float:
+    """The next rate on the 1-3-10 ladder (1e-4 -> 3e-4 -> 1e-3), rounded to 3 digits."""
+    k = math.floor(math.log10(lr) + 1e-9)
+    m = lr / 10**k
+    if up:
+        nxt = 3 * 10**k if m < 2 else 10 ** (k + 1)
+    else:
+        nxt = 10 ** (k - 1) * 3 if m < 2 else 10**k
+    return float(f"{nxt:.3g}")
+
+
+@dataclass(frozen=True)
+class ArmTuning:
+    """One arm's tuning as read from the store."""
+
+    arm: TrainConfig  # the arm's config at its spec rate (the rate is replaced)
+    rates: tuple[float, ...]  # tried so far, ascending
+    scores: dict  # rate -> per-seed scores (np.ndarray) of the finished tuning runs
+    diverged: dict  # rate -> any tuning seed diverged
+    missing: tuple[tuple[TrainConfig, tuple[int, ...]], ...]  # tuning runs still to train
+    chosen: float | None  # None while runs are missing or an extension is due
+
+    def config(self) -> TrainConfig:
+        return with_lr(self.arm, self.chosen)
+
+
+def rate_score(per_seed: np.ndarray) -> float:
+    from bcrl.analysis.stats import iqm
+
+    return iqm(per_seed)
+
+
+def choose(rates, scores: dict, diverged: dict) -> float:
+    """argmax of the rate scores (ties: the smaller rate), diverged rates last."""
+    ok = [r for r in rates if not diverged[r]] or list(rates)
+    return max(sorted(ok), key=lambda r: (rate_score(scores[r]), -r))
+
+
+def run_score(root, cfg: TrainConfig, seed: int, score: str) -> tuple[float, bool] | None:
+    rec = store.run_status(root, cfg, seed)
+    if rec is None:
+        return None
+    returns = store.read_metrics(root, cfg, seed)["return"].to_numpy()
+    return SCORES[score](returns), rec["status"] == "diverged"
+
+
+def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
+    rates = list(tune.lrs)
+    extensions = 0
+    while True:
+        scores, diverged, missing = {}, {}, []
+        for lr in rates:
+            cfg = with_lr(arm, lr)
+            got = {s: run_score(root, cfg, s, tune.score) for s in tune.seeds}
+            todo = tuple(s for s, v in got.items() if v is None)
+            if todo:
+                missing.append((cfg, todo))
+                continue
+            scores[lr] = np.array([got[s][0] for s in tune.seeds])
+            diverged[lr] = any(got[s][1] for s in tune.seeds)
+        if missing:
+            return ArmTuning(arm, tuple(rates), scores, diverged, tuple(missing), None)
+        best = choose(rates, scores, diverged)
+        edge = best == rates[-1] or best == rates[0]
+        if edge and len(rates) > 1 and extensions < tune.extend:
+            rates = sorted([*rates, ladder_step(best, up=best == rates[-1])])
+            extensions += 1
+            continue
+        return ArmTuning(arm, tuple(rates), scores, diverged, (), best)
+
+
+def tune_experiment(root, exp) -> dict:
+    """arm config -> its ArmTuning, for every arm of a tuned experiment (each arm once)."""
+    return {arm: tune_arm(root, arm, exp.tune) for arm in exp.arms()}
+
+
+def resolve(exp, tunings: dict):
+    """The experiment with every arm at its chosen rate, or None while any arm is pending."""
+    if any(t.chosen is None for t in tunings.values()):
+        return None
+    panels = []
+    for p in exp.panels:
+        runs = tuple(replace(r, config=tunings[r.config].config()) for r in p.runs)
+        ref = tuple(
+            type(r)(
+                f"one step per episode, lr {tunings[r.config].chosen:g}", tunings[r.config].config()
+            )
+            for r in p.reference
+        )
+        panels.append(replace(p, runs=runs, reference=ref))
+    return replace(exp, panels=tuple(panels), resolved=True)
+
+
+def stored_configs(root, exp) -> list[TrainConfig]:
+    """Every config an experiment trains: a tuned one's grid rates tried so far (its chosen
+    configs among them), a plain one's runs."""
+    if exp.resolved:
+        return exp.configs()
+    out = {}
+    for t in tune_experiment(root, exp).values():
+        for lr in t.rates:
+            out.setdefault(with_lr(t.arm, lr), None)
+    return list(out)

@@ -1,0 +1,163 @@
+"""The tuning protocol of #8: same grid and budget per arm, disjoint seeds, argmax of the
+stated score, grid extension at an edge, resumable."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import trim_mean
+
+from bcrl import store
+from bcrl.cli import main
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+from bcrl.experiments import runner, spec, tuning
+
+TUNED = """
+name = "tiny-tuned"
+env = "gymnax:CartPole-v1"
+[tune]
+lrs = [1e-3, 1e-2]
+seeds = [100, 101]
+extend = 0
+[defaults]
+hidden = [8]
+[[panels]]
+id = "a"
+episodes = 5
+runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
+reference = { algo = "reinforce-baseline" }
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TUNED)
+    return spec.load(str(path))
+
+
+def _mean_return(root, cfg, seeds):
+    return np.array([store.read_metrics(root, cfg, s)["return"].to_numpy().mean() for s in seeds])
+
+
+def _finished(root, cfg):
+    return sorted(
+        int(p.parent.name.split("_")[1])
+        for p in (root / store.RUNS / store.config_key(cfg)).glob("seed_*/run.json")
+    )
+
+
+def test_tuning_then_evaluation_on_disjoint_seeds(tiny, tmp_path):
+    root = tmp_path / "store"
+    summary = runner.reproduce([tiny], root, [0, 1], log=lambda s: None)
+    # 3 arms x 2 rates x 2 tuning seeds, then 3 arms x 2 evaluation seeds
+    assert summary["runs"] == 12 + 6
+    tunings = tuning.tune_experiment(root, tiny)
+    assert len(tunings) == 3
+    for arm, t in tunings.items():
+        # the same grid and budget for every arm
+        assert t.rates == (1e-3, 1e-2) and arm.episodes == 5
+        scores = {lr: _mean_return(root, tuning.with_lr(arm, lr), [100, 101]) for lr in t.rates}
+        best = max(t.rates, key=lambda lr: (trim_mean(scores[lr], 0.25), -lr))
+        assert t.chosen == best  # the argmax of the stated score, by hand
+        for lr in t.rates:
+            cfg = tuning.with_lr(arm, lr)
+            seeds = _finished(root, cfg)
+            # evaluation seeds only at the chosen rate; tuning seeds never evaluated
+            assert seeds == ([0, 1, 100, 101] if lr == best else [100, 101])
+    resolved = tuning.resolve(tiny, tunings)
+    assert {r.config.lr for p in resolved.panels for r in p.runs + p.reference} <= {1e-3, 1e-2}
+    # a rerun trains nothing new
+    assert runner.reproduce([tiny], root, [0, 1], log=lambda s: None)["runs"] == 0
+
+
+def test_killed_between_tuning_and_evaluation_resumes(tiny, tmp_path):
+    root = tmp_path / "store"
+    runner.reproduce([tiny], root, [0, 1], log=lambda s: None)
+    arm = tiny.panels[0].runs[1].config
+    chosen = tuning.tune_arm(root, arm, tiny.tune).config()
+    before = store.read_metrics(root, chosen, 0)
+    for s in (0, 1):  # as if killed after tuning, before the evaluation runs
+        for f in store.seed_dir(root, chosen, s).iterdir():
+            f.unlink()
+    assert runner.reproduce([tiny], root, [0, 1], log=lambda s: None)["runs"] == 2
+    after = store.read_metrics(root, chosen, 0)
+    pd.testing.assert_frame_equal(
+        after.drop(columns="wall_time_s"), before.drop(columns="wall_time_s")
+    )
+
+
+def _fake_run(root, cfg, seed, mean):
+    m = pd.DataFrame({"return": np.full(cfg.episodes, float(mean))})
+    rec = {"config": cfg.to_dict(), "seed": seed, "status": "done"}
+    store.write_run(root, cfg, seed, m, rec)
+
+
+def test_a_best_rate_at_the_edge_extends_the_grid(tmp_path):
+    arm = TrainConfig(env="gymnax:CartPole-v1", episodes=3, hidden=(8,))
+    tune = tuning.Tune(lrs=(1e-4, 3e-4), seeds=(100, 101), extend=1)
+    for lr, score in ((1e-4, 10), (3e-4, 20)):
+        for s in tune.seeds:
+            _fake_run(tmp_path, tuning.with_lr(arm, lr), s, score + s)
+    t = tuning.tune_arm(tmp_path, arm, tune)
+    assert t.chosen is None  # 3e-4 is at the top edge: 1e-3 is tried first
+    assert [(c.lr, s) for c, s in t.missing] == [(1e-3, (100, 101))]
+    for s in tune.seeds:
+        _fake_run(tmp_path, tuning.with_lr(arm, 1e-3), s, 15)
+    t = tuning.tune_arm(tmp_path, arm, tune)
+    assert t.rates == (1e-4, 3e-4, 1e-3) and t.chosen == 3e-4
+
+
+def test_a_diverged_rate_is_not_chosen(tmp_path):
+    arm = TrainConfig(env="gymnax:CartPole-v1", episodes=3, hidden=(8,))
+    tune = tuning.Tune(lrs=(1e-4, 3e-4), seeds=(100,), extend=0)
+    _fake_run(tmp_path, tuning.with_lr(arm, 1e-4), 100, 5)
+    cfg = tuning.with_lr(arm, 3e-4)
+    m = pd.DataFrame({"return": [50.0]})
+    store.write_run(tmp_path, cfg, 100, m, {"seed": 100, "status": "diverged"})
+    assert tuning.tune_arm(tmp_path, arm, tune).chosen == 1e-4
+
+
+def test_ladder():
+    assert [tuning.ladder_step(x, True) for x in (1e-5, 3e-5, 1e-4)] == [3e-5, 1e-4, 3e-4]
+    assert [tuning.ladder_step(x, False) for x in (1e-5, 3e-5, 1e-4)] == [3e-6, 1e-5, 3e-5]
+
+
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ("lrs = []", "lrs must be a non-empty list"),
+        ("lrs = [1e-3, -1.0]", "rates must be positive"),
+        ("lrs = [1e-3]\nseeds = [1, 1]", "seeds must be a list of distinct"),
+        ("lrs = [1e-3]\nscore = 'luck'", "unknown score 'luck'"),
+        ("lrs = [1e-3]\ncolour = 1", "unknown field 'colour'"),
+    ],
+)
+def test_bad_tune_tables(tmp_path, table, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(TUNED.replace("lrs = [1e-3, 1e-2]\nseeds = [100, 101]\nextend = 0", table))
+    with pytest.raises(ConfigError, match=message):
+        spec.load(str(path))
+
+
+def test_evaluation_seeds_that_are_tuning_seeds_are_refused(tmp_path, capsys):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TUNED)
+    out = tmp_path / "store"
+    assert main(["reproduce", str(path), "--seeds", "99-100", "--out", str(out)]) == 2
+    assert "also tuning seeds" in capsys.readouterr().err
+    assert not (out / "runs").exists()
+
+
+def test_packaged_tuned_spec_gives_every_arm_the_same_grid():
+    exp = spec.load("fig2-tuned")
+    assert exp.tunes == "fig2" and not exp.resolved
+    assert set(exp.tune.seeds).isdisjoint(range(spec.DEFAULT_SEEDS))
+    for p in exp.panels:
+        budgets = {r.config.episodes for r in p.runs + p.reference}
+        assert len(budgets) == 1 or p.id == "c"
+    # at lr 1e-4 the tuned arms are the reproduction's configs: its stored runs are reused
+    fig2 = spec.load("fig2")
+    paper = {store.config_key(c) for c in fig2.configs()}
+    arms = [r.config for r in exp.panels[0].runs if r.label in ("forward", "backward")]
+    assert {store.config_key(tuning.with_lr(a, 1e-4)) for a in arms} <= paper
