@@ -1,4 +1,6 @@
 import dataclasses
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -52,3 +54,22 @@ def tree_max_diff(a, b) -> float:
 @pytest.fixture
 def replace():
     return dataclasses.replace
+
+
+def sweep_process(spec, out, *extra):
+    """`bcrl sweep SPEC --out OUT` as a child process, to be killed."""
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bcrl",
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--no-progress",
+            *extra,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )

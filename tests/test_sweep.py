@@ -13,6 +13,7 @@ import pytest
 from bcrl import store
 from bcrl.cli import main
 from bcrl.experiments import runner, sweep
+from conftest import sweep_process
 
 SPEC = """
 name = "tiny"
@@ -116,32 +117,13 @@ def test_a_diverging_learning_rate_is_recorded_as_diverged(tmp_path):
     assert rec["status"] == "diverged" and rec["episodes"] < 15
 
 
-def sweep_process(spec, out):
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "bcrl",
-            "sweep",
-            str(spec),
-            "--out",
-            str(out),
-            "--seed-batch",
-            "1",
-            "--no-progress",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
 def test_sigkill_at_several_points_then_rerun_completes_every_run_exactly_once(tmp_path):
     spec = write(tmp_path)
     out = tmp_path / "out"
     exp, seeds = sweep.load(spec)
     kills = 0
     for finished_runs in (0, 1, 3):  # kill at start-up, after one run, after three
-        p = sweep_process(spec, out)
+        p = sweep_process(spec, out, "--seed-batch", "1")
         deadline = time.time() + (2 if finished_runs == 0 else 240)
         while time.time() < deadline and p.poll() is None:
             if finished_runs and len(list(out.glob("runs/*/seed_*/run.json"))) >= finished_runs:

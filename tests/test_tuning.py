@@ -161,3 +161,58 @@ def test_packaged_tuned_spec_gives_every_arm_the_same_grid():
     paper = {store.config_key(c) for c in fig2.configs()}
     arms = [r.config for r in exp.panels[0].runs if r.label in ("forward", "backward")]
     assert {store.config_key(tuning.with_lr(a, 1e-4)) for a in arms} <= paper
+
+
+# ---- claims at tuned rates, under both readings of "solved" --------------------------------
+
+
+def _panel_run(curves, threshold=475.0, window=100, episodes=None):
+    from bcrl.analysis.report import PanelRun
+
+    ms = [pd.DataFrame({"return": np.asarray(c, float)}) for c in curves]
+    n = episodes or max(len(c) for c in curves)
+    return PanelRun("x", TrainConfig(env="gymnax:CartPole-v1", episodes=n), ms, threshold, window)
+
+
+def test_the_two_solve_definitions_disagree_where_they_should():
+    from bcrl.analysis import claims
+
+    # one episode scores 500 at episode 50; the 100-episode average reaches 475 at 250
+    curve = np.r_[np.full(49, 100.0), 500.0, np.full(150, 300.0), np.full(300, 500.0)]
+    window, thr = claims.paper_solved("gymnax:CartPole-v1", 475.0)
+    assert (window, thr) == (1, 500.0)
+    assert _panel_run([curve], thr, window).solve[0] == 50
+    ma = _panel_run([curve]).solve[0]
+    assert (
+        ma > 200
+        and ma == 1 + np.argmax(np.convolve(curve, np.ones(100), "valid") / 100 >= 475) + 99
+    )
+    # LunarLander's words are an average: the same rule as the default
+    assert claims.paper_solved("LunarLander-v3", 200.0) == (100, 200.0)
+
+
+def test_better_falls_back_to_the_final_average_when_neither_solves():
+    from bcrl.analysis import claims, stats
+
+    low = [np.full(300, 20.0 + s) for s in range(10)]
+    high = [np.full(300, 200.0 + s) for s in range(10)]
+    data = lambda fig, panel, label: _panel_run(high if label == "with" else low)  # noqa: E731
+    check = claims.Check("better", "fig4", "c", "with", "without")
+    verdict, text = claims.evaluate_check(check, data)
+    assert verdict == stats.SUPPORTED and text.startswith("neither solves; final 100-episode")
+    assert "mean return with - without = 180" in text
+    # the other way round it is contradicted, not inconclusive
+    check = claims.Check("better", "fig4", "c", "without", "with")
+    assert claims.evaluate_check(check, data)[0] == stats.CONTRADICTED
+
+
+def test_tuned_claims_read_the_tuned_figure():
+    from bcrl.analysis import claims
+
+    seen = []
+    data = lambda fig, panel, label: seen.append(fig) or _panel_run([np.full(200, 1.0)])  # noqa: E731
+    view = claims.Retargeted(data, {"fig2": "fig2-tuned"})
+    claims.evaluate(claims.CLAIMS[0], view)
+    assert set(seen) == {"fig2-tuned"}
+    verdict, text = claims.evaluate(claims.CLAIMS[3], view)  # C4: fig3, not tuned
+    assert verdict == "inconclusive" and "no tuned version" in text[0]

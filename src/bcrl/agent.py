@@ -98,11 +98,29 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         raise ConfigError(
             f"seed {seed} was not saved in {path}; saved seeds: {', '.join(map(str, seeds))}"
         )
-    cfg = TrainConfig.from_dict(meta["config"])
-    spec = envs.EnvSpec(**meta["env"])
+    try:
+        cfg = TrainConfig.from_dict(meta["config"])
+        spec = envs.EnvSpec(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in meta["env"].items()}
+        )
+    except (KeyError, TypeError) as e:
+        raise ConfigError(f"{meta_path}: not a valid agent description ({e})") from None
+    envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
     # a Q network has the shape of a categorical policy's (one output per action)
     net = policy_network(cfg, policies.for_env(spec))
     template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
     raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
-    params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)
+    try:
+        params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)
+    except Exception as e:  # noqa: BLE001 - msgpack or structure errors: a damaged file
+        raise ConfigError(
+            f"{path}/seed_{seed}/policy.msgpack is damaged ({type(e).__name__})"
+        ) from None
+    want = jax.tree.map(np.shape, template)
+    got = jax.tree.map(np.shape, params)
+    if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
+        raise ConfigError(
+            f"{path}/seed_{seed}/policy.msgpack does not fit the network agent.json describes "
+            f"(hidden {list(cfg.hidden)}, {spec.obs_dim} inputs): the file was changed or mixed up"
+        )
     return Policy(cfg, spec, seed, params)

@@ -8,6 +8,7 @@ written last, so a kill mid-save leaves the previous checkpoint valid.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import jax
@@ -15,11 +16,29 @@ import numpy as np
 from flax import serialization
 
 from bcrl import store
+from bcrl.errors import ConfigError
+
+
+def differing_fields(a: dict, b: dict) -> list[str]:
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
 class Checkpointer:
-    def __init__(self, directory: str | Path, every: int):
-        self.directory, self.every = Path(directory), int(every)
+    """Saves and restores one config's seed batches. A checkpoint records the config it
+    belongs to (its store-key fields) and the SHA-256 of its files; `load` refuses one of
+    another config (strict: a ConfigError naming the fields; else a warning) and discards a
+    damaged one with a warning, so the batch restarts from scratch."""
+
+    def __init__(self, directory: str | Path, every: int, strict: bool = False):
+        self.directory, self.every, self.strict = Path(directory), int(every), strict
+        self.identity: dict | None = None
+        self.budget: int | None = None
+
+    def bind(self, cfg) -> None:
+        """The config whose batches this checkpointer saves and may restore."""
+        ident = cfg.key_fields()
+        ident.pop("seeds")
+        self.identity, self.budget = ident, cfg.episodes
 
     def _dir(self, seeds) -> Path:
         return self.directory / ("seeds_" + "-".join(map(str, seeds)))
@@ -28,14 +47,27 @@ class Checkpointer:
         return episodes_done % self.every == 0
 
     def save(
-        self, seeds, episodes_done: int, state, rows, wall_s: float, columns, extra=None
+        self,
+        seeds,
+        episodes_done: int,
+        state,
+        rows,
+        wall_s: float,
+        columns,
+        extra=None,
+        finished: bool = False,
     ) -> None:
         """rows: the training loop's [(first episode, [column arrays], wall)] so far; `columns`
-        names the arrays, so a later version with more metrics can still resume."""
+        names the arrays, so a later version with more metrics can still resume. `finished`:
+        the batch is complete (kept until the whole train() call is)."""
         d = self._dir(seeds)
         cols, wall = _flatten_rows(rows)
         data = serialization.to_bytes(jax.tree.map(np.asarray, state))
-        store._atomic(d / f"state_{episodes_done}.msgpack", lambda t: Path(t).write_bytes(data))
+        state_path, rows_path = (
+            d / f"state_{episodes_done}.msgpack",
+            d / f"rows_{episodes_done}.npz",
+        )
+        store._atomic(state_path, lambda t: Path(t).write_bytes(data))
 
         def write_rows(tmp):
             with open(tmp, "wb") as f:
@@ -43,7 +75,7 @@ class Checkpointer:
                     f, wall=wall, **{f"col_{c}": x for c, x in zip(columns, cols, strict=True)}
                 )
 
-        store._atomic(d / f"rows_{episodes_done}.npz", write_rows)
+        store._atomic(rows_path, write_rows)
         store.write_json(
             d / "meta.json",
             {
@@ -51,6 +83,9 @@ class Checkpointer:
                 "wall_s": wall_s,
                 "columns": list(columns),
                 "extra": extra or {},
+                "finished": finished,
+                "config": self.identity,
+                "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
             },
         )
         for old in d.glob("*_*.*"):
@@ -58,21 +93,63 @@ class Checkpointer:
                 old.unlink(missing_ok=True)
 
     def load(self, seeds, template_state, columns):
-        """(episodes_done, state, rows, wall_s, extra), or None when there is no checkpoint.
-        Metrics the checkpoint lacks (written by an older version) come back as NaN."""
+        """(episodes_done, state, rows, wall_s, extra, finished), or None when there is no
+        usable checkpoint. Metrics the checkpoint lacks come back as NaN."""
         d = self._dir(seeds)
         if not (d / "meta.json").is_file():
             return None
-        meta = store.read_json(d / "meta.json")
-        n = meta["episodes_done"]
-        raw = (d / f"state_{n}.msgpack").read_bytes()
-        state = serialization.from_bytes(jax.tree.map(np.asarray, template_state), raw)
-        with np.load(d / f"rows_{n}.npz") as z:
-            saved = {name: z[key] for name, key in _column_keys(meta).items()}
+        try:
+            meta = store.read_json(d / "meta.json")
+            n = int(meta["episodes_done"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            return self._discard(seeds, f"meta.json unreadable ({type(e).__name__})")
+        theirs = meta.get("config")
+        if theirs is not None and self.identity is not None and theirs != self.identity:
+            fields = differing_fields(theirs, self.identity)
+            msg = (
+                f"the checkpoint in {d} is of another config (differs in "
+                + ", ".join(
+                    f"{f}: {theirs.get(f)!r} there, {self.identity.get(f)!r} now" for f in fields
+                )
+                + ")"
+            )
+            if self.strict:
+                raise ConfigError(msg + "; rerun with the same options, or without --resume")
+            return self._discard(seeds, msg)
+        if self.budget is not None and not 0 < n <= self.budget:
+            msg = f"the checkpoint in {d} claims {n} episodes; the budget is {self.budget}"
+            if self.strict:
+                raise ConfigError(msg)
+            return self._discard(seeds, msg)
+        try:
+            state_path, rows_path = d / f"state_{n}.msgpack", d / f"rows_{n}.npz"
+            for p in (state_path, rows_path):
+                want = meta.get("sha256", {}).get(p.name)
+                if want is not None and store.sha256(p) != want:
+                    return self._discard(seeds, f"{p.name} does not match its SHA-256")
+            raw = state_path.read_bytes()
+            state = serialization.from_bytes(jax.tree.map(np.asarray, template_state), raw)
+            with np.load(rows_path) as z:
+                saved = {name: z[key] for name, key in _column_keys(meta).items()}
+                wall = z["wall"]
             shape = saved["return"].shape
-            cols = [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns]
-            rows = [(0, cols, z["wall"])]
-        return n, jax.tree.map(jax.numpy.asarray, state), rows, meta["wall_s"], meta["extra"]
+            if wall.shape != (n,) or shape[1] != n:
+                return self._discard(seeds, f"rows_{n}.npz holds {wall.shape[0]} episodes, not {n}")
+        except Exception as e:  # noqa: BLE001 - any damage: start over rather than fail forever
+            return self._discard(seeds, f"unreadable ({type(e).__name__}: {e})")
+        cols = [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns]
+        state = jax.tree.map(jax.numpy.asarray, state)
+        finished = bool(meta.get("finished", False))
+        return n, state, [(0, cols, wall)], meta["wall_s"], meta["extra"], finished
+
+    def _discard(self, seeds, why: str):
+        print(
+            f"bcrl: warning: checkpoint {self._dir(seeds)} discarded ({why}); "
+            "that batch starts from scratch",
+            file=sys.stderr,
+        )
+        self.clear(seeds)
+        return None
 
     def clear(self, seeds) -> None:
         d = self._dir(seeds)
@@ -88,11 +165,5 @@ def _flatten_rows(rows):
     return cols, wall
 
 
-# Before checkpoints named their columns (bcrl 0.1 of the first session), arrays were positional.
-_V1_COLUMNS = ("return", "length", "policy_loss", "value_loss", "updates", "diverged")
-
-
 def _column_keys(meta: dict) -> dict[str, str]:
-    if "columns" in meta:
-        return {c: f"col_{c}" for c in meta["columns"]}
-    return {c: f"col{i}" for i, c in enumerate(_V1_COLUMNS[: meta["n_cols"]])}
+    return {c: f"col_{c}" for c in meta["columns"]}

@@ -11,6 +11,8 @@ from bcrl.config import ADDED_FIELDS, TrainConfig, parse_hidden, parse_seeds
 from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
+PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+MAX_SWEEP_CONFIGS = 10_000  # a larger grid is most likely a mistake: ask for --max-configs
 
 
 class _Parser(argparse.ArgumentParser):
@@ -130,9 +132,32 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options
             close()
 
 
+def _check_out_dir(path) -> None:
+    """An output folder must be creatable and writable before any training starts."""
+    import os
+    import tempfile
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"output folder {str(p)!r} is a file; choose a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as e:
+        raise ConfigError(f"output folder {str(p)!r} is not writable ({e.strerror})") from None
+    if not os.access(p, os.W_OK):
+        raise ConfigError(f"output folder {str(p)!r} is not writable")
+
+
 def _positive(name: str, value) -> None:
     if value is not None and value < 1:
         raise ConfigError(f"{name} must be a positive integer, got {value}")
+
+
+def _non_negative(name: str, value) -> None:
+    if not 0 <= value <= 2**31 - 1:
+        raise ConfigError(f"{name} must be an integer in [0, 2^31), got {value}")
 
 
 def _solved_text(ep, threshold) -> str:
@@ -150,12 +175,22 @@ def cmd_train(args) -> int:
     if args.save_every and not args.save:
         raise ConfigError("--save-every needs --save DIR (where the policies go)")
     ckpt = (
-        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every)
+        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every, strict=True)
         if args.checkpoint_every
         else None
     )
     if args.resume and ckpt is None:
         raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
+    from bcrl import envs
+    from bcrl.train import check_memory
+
+    check_memory(cfg, envs.resolve(cfg.env))
+    for folder in (args.out, args.save, args.tensorboard):
+        if folder:
+            _check_out_dir(folder)
+    if args.resume and _finished_run(Path(args.out), cfg):
+        print(f"{args.out} holds a finished run of this config; nothing to resume")
+        return 0
     snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
     log = None
     if args.tensorboard:
@@ -197,6 +232,32 @@ def cmd_train(args) -> int:
     return 0
 
 
+def _finished_run(out: Path, cfg: TrainConfig) -> bool:
+    """Whether OUT holds the finished run of this config (a different one: ConfigError)."""
+    from bcrl.checkpoint import differing_fields
+
+    path = out / "config.json"
+    if (
+        not path.is_file()
+        or (out / "checkpoints").is_dir()
+        and any((out / "checkpoints").iterdir())
+    ):
+        return False
+    from bcrl import store
+
+    try:
+        old = TrainConfig.from_dict(store.read_json(path)["config"])
+    except (OSError, ValueError, KeyError, TypeError, ConfigError):
+        return False
+    if old.result_fields() != cfg.result_fields():
+        fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
+        raise ConfigError(
+            f"{out} holds a finished run of another config (differs in {', '.join(fields)}); "
+            "choose another --out"
+        )
+    return old.seeds == cfg.seeds
+
+
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
     from bcrl import agent, envs
     from bcrl.train import Snapshots
@@ -215,6 +276,9 @@ def cmd_compare(args) -> int:
     from bcrl.plots import plot_learning_curves
 
     orders = [o.strip() for o in args.orders.split(",") if o.strip()]
+    if not orders:
+        raise ConfigError(f"--orders names no order, got {args.orders!r}; e.g. forward,backward")
+    _check_out_dir(args.out)
     configs = {o: _config(args, order=o) for o in orders}  # validates every order first
     results = {}
     for o, cfg in configs.items():
@@ -270,6 +334,7 @@ def _progress_bar(label: str, total: int):
 
 
 def cmd_reproduce(args) -> int:
+    from bcrl import store
     from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
 
@@ -287,11 +352,19 @@ def cmd_reproduce(args) -> int:
     for exp in exps:
         if exp.tune:
             exp.tune.check_disjoint(seeds)
-    runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
+    _check_out_dir(out)
     make = None if args.no_progress else _progress_bar
-    summary = runner.reproduce(
-        exps, out, seeds, make_progress=make, workers=args.workers, seed_batch=args.seed_batch
-    )
+    with store.StoreLock(out):
+        runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
+        summary = runner.reproduce(
+            exps,
+            out,
+            seeds,
+            make_progress=make,
+            workers=args.workers,
+            seed_batch=args.seed_batch,
+            lock=False,
+        )
     times = runner.figure_timings(out, exps)
     for name, t in times.items():
         print(f"{name}: {t:.0f} s of training in total")
@@ -313,8 +386,17 @@ def cmd_report(args) -> int:
             f"{root} is not a reproduction store (no {runner.MANIFEST}); "
             "make one with `bcrl reproduce`"
         )
-    m = store.read_json(manifest)
-    exps = [spec.load(n, quick=m["quick"]) for n in m["experiments"]]
+    try:
+        m = store.read_json(manifest)
+        names, quick = list(m["experiments"]), m.get("quick", False)
+        if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
+            raise TypeError("wrong types")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(
+            f"{manifest} is damaged ({type(e).__name__}); it lists the experiments of the store: "
+            "restore it, or rerun `bcrl reproduce NAME --out DIR` to write it again"
+        ) from None
+    exps = [spec.load(n, quick=quick) for n in names]
     seeds = seeds_in_store(root, exps)
     path = write_report(root, exps, seeds, runner.figure_timings(root, exps))
     print(f"wrote {path} and {', '.join(e.name + '.png' for e in exps)}")
@@ -325,8 +407,8 @@ def cmd_evaluate(args) -> int:
     from bcrl.agent import load
     from bcrl.evaluate import evaluate
 
-    if args.episodes < 1:
-        raise ConfigError(f"--episodes must be a positive integer, got {args.episodes}")
+    _positive("--episodes", args.episodes)
+    _non_negative("--eval-seed", args.eval_seed)
     policy = load(args.path, seed=args.seed)
     env_id = args.env or policy.env.id
     ev = evaluate(policy, env_id, args.episodes, args.deterministic, args.eval_seed)
@@ -346,6 +428,12 @@ def cmd_render(args) -> int:
     from bcrl.agent import load
     from bcrl.render import render
 
+    _positive("--episodes", args.episodes)
+    _positive("--fps", args.fps)
+    _non_negative("--eval-seed", args.eval_seed)
+    if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
+        raise ConfigError(f"--out {args.out!r}: write a .gif or an .mp4 file")
+    _check_out_dir(Path(args.out).parent)
     policy = load(args.path, seed=args.seed)
     env_id = args.env or policy.env.id
     rec = render(
@@ -364,6 +452,8 @@ def cmd_plot(args) -> int:
 
     from bcrl.plots import plot_learning_curves
 
+    if Path(args.out).suffix.lower() not in PLOT_FORMATS:
+        raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
     runs = {}
     for d in args.dirs:
         path = Path(d) / "metrics.parquet"
@@ -371,13 +461,17 @@ def cmd_plot(args) -> int:
             raise ConfigError(
                 f"{d} holds no metrics.parquet (a folder given to `bcrl train --out`)"
             )
-        runs[Path(d).name] = pd.read_parquet(path)
+        try:
+            runs[Path(d).name] = pd.read_parquet(path)
+        except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
+            raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
     plot_learning_curves(runs, args.out, title=args.title)
     print(f"wrote {args.out}")
     return 0
 
 
 def cmd_sweep(args) -> int:
+    from bcrl import store
     from bcrl.experiments import runner, sweep
 
     if args.backend not in ("local", "ray"):
@@ -389,19 +483,25 @@ def cmd_sweep(args) -> int:
             raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    exp, seeds = sweep.load(args.spec)
-    sweep.claim_folder(args.out, exp)
+    if args.seed_batch is not None and args.seed_batch < 1:
+        raise ConfigError(f"--seed-batch must be at least 1, got {args.seed_batch}")
+    exp, seeds = sweep.load(args.spec, max_configs=args.max_configs)
+    sweep.claim_folder(args.out, exp, write=False)  # refuse before touching the folder
+    _check_out_dir(args.out)
     make = None if args.no_progress else _progress_bar
-    summary = runner.reproduce(
-        [exp],
-        Path(args.out),
-        seeds,
-        make_progress=make,
-        workers=args.workers,
-        seed_batch=args.seed_batch,
-        backend=args.backend,
-        address=args.address,
-    )
+    with store.StoreLock(args.out):
+        sweep.claim_folder(args.out, exp)
+        summary = runner.reproduce(
+            [exp],
+            Path(args.out),
+            seeds,
+            make_progress=make,
+            workers=args.workers,
+            seed_batch=args.seed_batch,
+            backend=args.backend,
+            address=args.address,
+            lock=False,
+        )
     n = len(exp.configs()) * len(seeds)
     print(
         f"{exp.name}: {summary['runs']} runs trained now, {n} in the sweep, "
@@ -518,6 +618,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--seed-batch", type=int, default=None)
+    p.add_argument(
+        "--max-configs",
+        type=int,
+        default=MAX_SWEEP_CONFIGS,
+        help="refuse a grid of more configs than this (default %(default)s)",
+    )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_sweep)
 

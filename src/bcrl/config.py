@@ -11,6 +11,9 @@ from bcrl.errors import ConfigError
 from bcrl.networks import ACTIVATIONS
 from bcrl.order import Granularity, Order
 
+MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
+MAX_SEEDS = 100_000  # in one command
+MAX_EPISODES = 10**8
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
 OPTIMIZERS = ("adam", "sgd")
 
@@ -82,7 +85,31 @@ class TrainConfig:
     def critic_lr(self) -> float:
         return self.lr if self.value_lr is None else self.value_lr
 
+    def _validate_types(self) -> None:
+        """Each field has its default's type: a TOML or API value like ["no"] for a boolean,
+        or true for a number, is refused rather than read by truthiness."""
+        for f in dataclasses.fields(self):
+            v, d = getattr(self, f.name), f.default
+            if isinstance(d, bool):
+                ok, what = isinstance(v, bool), "true or false"
+            elif isinstance(d, int) and f.name != "seed_batch":
+                ok, what = isinstance(v, int) and not isinstance(v, bool), "an integer"
+            elif isinstance(d, float) or f.name in ("value_lr", "max_grad_norm"):
+                ok = (
+                    v is None
+                    and d is None
+                    or (isinstance(v, int | float) and not isinstance(v, bool))
+                )
+                what = "a number"
+            elif isinstance(d, str):
+                ok, what = isinstance(v, str), "a string"
+            else:
+                continue
+            if not ok:
+                raise ConfigError(f"{f.name.replace('_', '-')} must be {what}, got {v!r}")
+
     def validate(self) -> None:
+        self._validate_types()
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; allowed: {', '.join(ALGOS)}")
         Order.parse(self.order)
@@ -99,7 +126,13 @@ class TrainConfig:
                 raise ConfigError(f"{name.replace('_', '-')} must be a positive number, got {v!r}")
         if not (isinstance(self.gamma, int | float) and 0.0 <= self.gamma <= 1.0):
             raise ConfigError(f"gamma must be in [0, 1], got {self.gamma!r}")
-        if not self.hidden or not all(isinstance(h, int) and h > 0 for h in self.hidden):
+        if (
+            not isinstance(self.hidden, tuple)
+            or not self.hidden
+            or not all(
+                isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in self.hidden
+            )
+        ):
             raise ConfigError(f"hidden sizes must be positive integers, got {self.hidden!r}")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(
@@ -109,12 +142,22 @@ class TrainConfig:
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ConfigError(f"{name.replace('_', '-')} must be a positive integer, got {v!r}")
+        if self.episodes > MAX_EPISODES:
+            raise ConfigError(
+                f"episodes must be at most {MAX_EPISODES:,} (one run would take years), "
+                f"got {self.episodes:,}"
+            )
         if self.seed_batch is not None and (
-            not isinstance(self.seed_batch, int) or self.seed_batch < 1
+            not isinstance(self.seed_batch, int)
+            or isinstance(self.seed_batch, bool)
+            or self.seed_batch < 1
         ):
             raise ConfigError(f"seed-batch must be a positive integer, got {self.seed_batch!r}")
-        if not self.seeds or not all(isinstance(s, int) and s >= 0 for s in self.seeds):
-            raise ConfigError(f"seeds must be non-negative integers, got {self.seeds!r}")
+        if not self.seeds or not all(
+            isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_SEED
+            for s in self.seeds
+        ):
+            raise ConfigError(f"seeds must be integers in [0, {MAX_SEED}], got {self.seeds!r}")
         if len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"seeds must not repeat, got {self.seeds!r}")
         self._validate_algo_options()
@@ -219,6 +262,10 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         hi = int(m.group(2)) if m.group(2) else lo
         if hi < lo:
             raise ConfigError(f"bad seed range {part!r} in {text!r}: end before start")
+        if hi > MAX_SEED:
+            raise ConfigError(f"seed {hi} in {text!r} is too large; seeds lie in [0, {MAX_SEED}]")
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise ConfigError(f"seeds {text!r} name more than {MAX_SEEDS:,} seeds")
         seeds.extend(range(lo, hi + 1))
     if len(set(seeds)) != len(seeds):
         raise ConfigError(f"seeds {text!r} repeat a seed")

@@ -26,3 +26,9 @@ def solved_episode(returns, threshold: float | None, window: int = WINDOW) -> in
     ma = moving_average(returns, window)
     hit = np.nonzero(ma >= threshold)[0]
     return int(hit[0]) + 1 if len(hit) else None
+
+
+def window_for(episodes: int) -> int:
+    """The curves' moving-average window: 100, or a quarter of a run shorter than 200
+    episodes (so short runs still draw a curve; the axis label says which)."""
+    return WINDOW if episodes >= 2 * WINDOW else max(1, episodes // 4)

@@ -1,5 +1,6 @@
-"""Quick learning-curve plots: the 100-episode moving average, IQM across seeds with the
-range between the 25th and 75th percentile as a band."""
+"""Quick learning-curve plots: the moving average of the returns (100 episodes, or a quarter
+of the run when it is shorter than 200), the IQM across seeds (`stats.iqm`, as the reports)
+with the range between the 25th and 75th percentile as a band."""
 
 from __future__ import annotations
 
@@ -8,24 +9,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl.metrics import moving_average
+from bcrl.analysis.stats import iqm
+from bcrl.metrics import WINDOW, moving_average, window_for
 
 
-def curves_by_episode(metrics: pd.DataFrame) -> np.ndarray:
+def curves_by_episode(metrics: pd.DataFrame, window: int = WINDOW) -> np.ndarray:
     """(seeds, episodes) moving averages; a seed that stopped early is NaN after its end."""
     groups = [g.sort_values("episode")["return"].to_numpy() for _, g in metrics.groupby("seed")]
     n = max(len(g) for g in groups)
     out = np.full((len(groups), n), np.nan)
     for i, g in enumerate(groups):
-        out[i, : len(g)] = moving_average(g)
+        out[i, : len(g)] = moving_average(g, window)
     return out
 
 
-def _iqm(x: np.ndarray) -> np.ndarray:
-    """Interquartile mean over axis 0, ignoring NaN."""
-    lo, hi = np.nanpercentile(x, [25, 75], axis=0)
-    inside = np.where((x >= lo) & (x <= hi), x, np.nan)
-    return np.nanmean(inside, axis=0)
+def iqm_by_column(x: np.ndarray) -> np.ndarray:
+    """stats.iqm of each column's finite values (NaN where a column has none)."""
+    return np.array([iqm(c[np.isfinite(c)]) if np.isfinite(c).any() else np.nan for c in x.T])
 
 
 def plot_learning_curves(
@@ -41,16 +41,18 @@ def plot_learning_curves(
     fig, ax = plt.subplots(figsize=(7, 4.2))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns before episode 100
+        longest = max(int(m.groupby("seed").size().max()) for m in runs.values())
+        window = window_for(longest)
         for label, metrics in runs.items():
-            c = curves_by_episode(metrics)
+            c = curves_by_episode(metrics, window)
             x = np.arange(1, c.shape[1] + 1)
-            ax.plot(x, _iqm(c), label=f"{label} (IQM of {c.shape[0]} seeds)")
+            ax.plot(x, iqm_by_column(c), label=f"{label}: IQM of {c.shape[0]} seeds")
             lo, hi = np.nanpercentile(c, [25, 75], axis=0)
-            ax.fill_between(x, lo, hi, alpha=0.2)
+            ax.fill_between(x, lo, hi, alpha=0.2, label=f"{label}: 25th-75th percentile")
     if threshold is not None:
         ax.axhline(threshold, color="k", ls="--", lw=1, label=f"solved ({threshold:g})")
     ax.set_xlabel("episode")
-    ax.set_ylabel("100-episode moving average return")
+    ax.set_ylabel(f"{window}-episode moving average return")
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()

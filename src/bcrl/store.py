@@ -1,28 +1,48 @@
 """Files on disk, written atomically (temp file + rename): a crash never leaves a half-written
-file that looks complete."""
+file that looks complete. Files get the permissions the umask allows (0644 under 022), and a
+temp file's name carries its writer's pid, so cleanup removes only those of dead processes."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
 import pandas as pd
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic(path: Path, write) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(
+        dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp"
+    )
     os.close(fd)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 whatever the umask
         write(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def write_json(path: Path, obj) -> None:
@@ -67,34 +87,158 @@ def seed_dir(root: Path, cfg, seed: int) -> Path:
 
 
 def run_status(root: Path, cfg, seed: int) -> dict | None:
-    """The finished run's record, or None if it is missing or unfinished."""
-    path = seed_dir(root, cfg, seed) / "run.json"
+    """The finished run's record, or None if it is missing, unfinished or fails verification
+    (then it is moved to DIR/quarantine/ with the reason, and counts as missing)."""
+    d = seed_dir(root, cfg, seed)
+    path = d / "run.json"
     if not path.is_file():
         return None
     try:
-        return read_json(path)
-    except (OSError, json.JSONDecodeError):
+        rec = read_json(path)
+        problem = _verify(d, rec)
+    except (OSError, ValueError) as e:  # JSONDecodeError is a ValueError
+        rec, problem = None, f"run.json unreadable ({type(e).__name__}: {e})"
+    if problem:
+        quarantine(root, d, problem)
         return None
+    return rec
+
+
+METRICS = "metrics.parquet"
+_VERIFIED: dict = {}  # (path, size, mtime) of metrics files already checked in this process
+
+
+def _verify(d: Path, rec: dict) -> str | None:
+    """Why the run's files do not match its record, or None. Records list each file's row
+    count and SHA-256; older records (without `files`) are checked by the row count in the
+    Parquet footer against the episodes they claim."""
+    if not isinstance(rec, dict) or "status" not in rec:
+        return "run.json is not a run record"
+    path = d / METRICS
+    if not path.is_file():
+        return f"{METRICS} is missing"
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    if key in _VERIFIED:
+        return None
+    want = rec.get("files", {}).get(METRICS)
+    if want is not None:
+        if sha256(path) != want["sha256"]:
+            return f"{METRICS} does not match the SHA-256 in run.json"
+        rows = want["rows"]
+    else:
+        rows = rec.get("episodes")
+    try:
+        import pyarrow.parquet as pq
+
+        n = pq.read_metadata(path).num_rows
+    except Exception as e:  # noqa: BLE001 - any failure to read the footer means damage
+        return f"{METRICS} unreadable ({type(e).__name__})"
+    if rows is not None and n != rows:
+        return f"{METRICS} has {n} rows, run.json says {rows}"
+    _VERIFIED[key] = True
+    return None
+
+
+QUARANTINE = "quarantine"
+
+
+def quarantine(root: Path, d: Path, reason: str) -> Path:
+    """Move a damaged run folder out of the store, with the reason beside it."""
+    import sys
+
+    dest = Path(root) / QUARANTINE / d.parent.name / d.name
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.move(str(d), str(dest))
+    (dest / "reason.txt").write_text(reason + "\n")
+    print(f"bcrl: warning: {d} failed verification ({reason}); moved to {dest}", file=sys.stderr)
+    return dest
 
 
 def write_run(root: Path, cfg, seed: int, metrics: pd.DataFrame, record: dict) -> None:
     d = seed_dir(root, cfg, seed)
-    write_parquet(d / "metrics.parquet", metrics)
-    write_json(d / "run.json", record)  # last: marks the run as finished
+    write_parquet(d / METRICS, metrics)
+    files = {METRICS: {"rows": len(metrics), "sha256": sha256(d / METRICS)}}
+    write_json(d / "run.json", {**record, "files": files})  # last: marks the run as finished
 
 
 def read_metrics(root: Path, cfg, seed: int) -> pd.DataFrame:
-    return pd.read_parquet(seed_dir(root, cfg, seed) / "metrics.parquet")
+    return pd.read_parquet(seed_dir(root, cfg, seed) / METRICS)
+
+
+def read_run(root: Path, cfg, seed: int) -> tuple[dict, pd.DataFrame] | None:
+    """A finished run's (record, metrics), verified; None (and quarantined) if damaged."""
+    rec = run_status(root, cfg, seed)
+    if rec is None:
+        return None
+    try:
+        return rec, read_metrics(root, cfg, seed)
+    except Exception as e:  # noqa: BLE001 - a file that passed its checks and still fails
+        quarantine(root, seed_dir(root, cfg, seed), f"{METRICS} unreadable ({type(e).__name__})")
+        return None
 
 
 def write_text(path: Path, text: str) -> None:
     _atomic(path, lambda tmp: Path(tmp).write_text(text))
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def remove_stale_temp_files(root: Path) -> int:
-    """Temp files left by a process killed mid-write: never valid, safe to delete."""
+    """Temp files left by a process killed mid-write: never valid, safe to delete once their
+    writer is dead (names without a pid are from older versions: deleted too)."""
     n = 0
-    for p in Path(root).glob(f"{RUNS}/**/.*.tmp"):
+    for p in Path(root).glob("**/.*.tmp"):
+        parts = p.name.rsplit(".", 3)  # .<name>.<pid>.<random>.tmp
+        pid = parts[1] if len(parts) == 4 else ""
+        if pid.isdigit() and _alive(int(pid)):
+            continue
         p.unlink(missing_ok=True)
         n += 1
     return n
+
+
+class StoreLock:
+    """One writer per store: an exclusive flock on DIR/.lock, released when the process
+    ends (however it ends). A second writer gets a ConfigError naming the holder's pid."""
+
+    def __init__(self, root: Path):
+        self.path = Path(root) / ".lock"
+        self.fd = None
+
+    def __enter__(self):
+        import fcntl
+
+        from bcrl.errors import ConfigError
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise ConfigError(
+                f"{self.path.parent} is in use by pid {holder}; wait for it or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+        self.fd = None

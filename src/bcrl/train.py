@@ -7,6 +7,7 @@ one compiled call updates all seeds.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ from bcrl import envs, store
 from bcrl.algos import TrainState, make_algorithm
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
 from bcrl.metrics import solved_episode
 from bcrl.provenance import versions
 from bcrl.rollout import GymnasiumRollout, gymnax_rollout
@@ -113,11 +115,14 @@ def train(
     `log` receives each block of new episode metrics as it is made (TensorBoard); `snapshots`
     sees the state every N episodes."""
     spec = envs.resolve(cfg.env)
+    check_memory(cfg, spec)
     algo = make_algorithm(cfg, spec)
     k = cfg.seed_batch or len(cfg.seeds)
     groups = [cfg.seeds[i : i + k] for i in range(0, len(cfg.seeds), k)]
     t0 = time.perf_counter()
     parts = []
+    if checkpoint:
+        checkpoint.bind(cfg)
     for g, seeds in enumerate(groups):
         offset = g * cfg.episodes
 
@@ -127,12 +132,50 @@ def train(
         bar = group_progress if progress else None
         hooks = _Hooks(tuple(seeds), checkpoint, log, snapshots)
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
+    if checkpoint:  # kept until every batch is done: a resumed call retrains none twice
+        for seeds in groups:
+            checkpoint.clear(seeds)
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
     return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+
+
+def parameter_bytes(cfg: TrainConfig, spec: envs.EnvSpec) -> int:
+    """Memory the networks need for one batch: float32 parameters, their gradients and
+    Adam's two moments, for the policy and the value network, per seed in the batch."""
+
+    def count(out: int) -> int:
+        sizes = [spec.obs_dim, *cfg.hidden, out]
+        return sum((a + 1) * b for a, b in zip(sizes, sizes[1:], strict=False))
+
+    n = count(max(spec.n_actions, 2 * spec.action_dim, 1)) + count(1)
+    batch = max(2, cfg.seed_batch or len(cfg.seeds))  # a lone seed trains beside a copy
+    return n * 4 * 4 * batch
+
+
+def _available_bytes() -> int:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(cfg: TrainConfig, spec: envs.EnvSpec) -> None:
+    """Refuse, before allocating, networks that cannot fit in memory."""
+    need, have = parameter_bytes(cfg, spec), _available_bytes()
+    if need > have:
+        raise ConfigError(
+            f"hidden sizes {','.join(map(str, cfg.hidden))} with {cfg.seed_batch or len(cfg.seeds)}"
+            f" seeds per batch need about {need / 2**30:.1f} GiB for parameters and optimizer "
+            f"state alone; {have / 2**30:.1f} GiB is available"
+        )
 
 
 def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
@@ -142,15 +185,22 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     batch = seeds if len(seeds) > 1 else seeds * 2
     init_keys, run_keys = _seed_keys(batch)
     state = jax.vmap(algo.init)(init_keys)
-    start = _Start(0, state, [], 0.0, {})
+    start = _Start(0, state, [], 0.0, {}, False)
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, METRIC_COLUMNS)
         if saved is not None:
             start = _Start(*saved)
-    loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
-    state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, hooks)
-    if hooks.checkpoint:
-        hooks.checkpoint.clear(seeds)
+    if start.finished:
+        state, rows = start.state, start.rows
+    else:
+        loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
+        state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, hooks)
+        if hooks.checkpoint:
+            done = sum(len(w) for _, _, w in rows)
+            wall = float(rows[-1][2][-1]) if rows else 0.0
+            hooks.checkpoint.save(
+                seeds, done, state, rows, wall, METRIC_COLUMNS, None, finished=True
+            )
     return jax.tree.map(lambda x: x[: len(seeds)], state), rows
 
 
@@ -160,6 +210,7 @@ class _Start(NamedTuple):
     rows: list
     wall_s: float
     extra: dict
+    finished: bool
 
 
 class _Hooks:

@@ -125,7 +125,10 @@ RULES = (
     "inconclusive (unsolved seeds count at the budget). within N: supported when the 95% CI of "
     "the IQM episodes-to-solve lies at or below N, contradicted when it lies above N (unsolved "
     "seeds count as never; a contradiction resting on them needs a budget of at least N). "
-    "beyond N: the mirror image. no_difference: "
+    "beyond N: the mirror image. When neither run of a 'better' check solves a single seed, "
+    "the check compares the final 100-episode averages instead (higher is better, same CI "
+    "rule), and every 'better' check also reports the mean-return (area under the curve) "
+    "difference. no_difference: "
     "contradicted when X is better by the 'better' rule, else supported (10 seeds cannot show "
     "a small effect). diverges: supported when some learning rate has a diverged seed or ends "
     "below its start (final 100-episode IQM lower than that of the first 100 episodes), "
@@ -155,8 +158,17 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
     if check.kind in ("better", "no_difference"):
         y = data(check.figure, check.panel, check.y)
         rule = stats.verdict_better if check.kind == "better" else stats.verdict_no_difference
-        v, (d, lo, hi) = rule(x.solve, y.solve)
-        return v, (f"IQM episodes-to-solve {check.x} - {check.y} = {d:.0f} [{lo:.0f}, {hi:.0f}]")
+        auc = stats.difference_ci(x.mean_return, y.mean_return)
+        auc_text = f"; mean return {check.x} - {check.y} = {_fmt(auc)}"
+        if not x.solved_mask.any() and not y.solved_mask.any():
+            # neither solves: episodes-to-solve are all the budget; compare final averages
+            v, d = rule(-x.final, -y.final)
+            return v, (
+                f"neither solves; final 100-episode average {check.x} - {check.y} = "
+                f"{_fmt((-d[0], -d[2], -d[1]))}{auc_text}"
+            )
+        v, d = rule(x.solve, y.solve)
+        return v, f"IQM episodes-to-solve {check.x} - {check.y} = {_fmt(d)}{auc_text}"
     if check.kind == "diverges":
         runs = data.panel_runs(check.figure, check.panel)
         bad = [
@@ -170,12 +182,23 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
     raise ValueError(f"unknown check kind {check.kind!r}")
 
 
+def _fmt(d) -> str:
+    return f"{d[0]:.0f} [{d[1]:.0f}, {d[2]:.0f}]"
+
+
 def _episodes(v: float) -> str:
     return "never" if v >= stats.NEVER else f"{v:.0f}"
 
 
+def _safe_check(check: Check, data) -> tuple[str, str]:
+    try:
+        return evaluate_check(check, data)
+    except KeyError as e:
+        return stats.INCONCLUSIVE, f"no data ({e})"
+
+
 def evaluate(claim: Claim, data) -> tuple[str, list[str]]:
-    results = [evaluate_check(c, data) for c in claim.checks]
+    results = [_safe_check(c, data) for c in claim.checks]
     verdicts = [v for v, _ in results]
     if all(v == stats.SUPPORTED for v in verdicts):
         overall = stats.SUPPORTED
@@ -184,3 +207,38 @@ def evaluate(claim: Claim, data) -> tuple[str, list[str]]:
     else:
         overall = stats.INCONCLUSIVE
     return overall, [f"{m} ({v})" for v, m in results]
+
+
+# "Solved" as the paper words it: CartPole "reaches a score of 500" (one episode scoring the
+# maximum), LunarLander an "average score" of 200 (the 100-episode average, as in the default
+# rule). Envs not listed keep the default rule.
+PAPER_SOLVED = {"CartPole-v1": (1, 500.0), "LunarLander-v3": (WINDOW, 200.0)}
+SOLVED_RULES = {
+    "ma100": "the 100-episode moving average reaches the env's threshold (475 CartPole-v1, "
+    "200 LunarLander-v3)",
+    "paper": "the paper's words: CartPole, the first episode scoring 500; LunarLander, the "
+    "100-episode average reaching 200",
+}
+
+
+def paper_solved(env: str, threshold):
+    return PAPER_SOLVED.get(env.removeprefix("gymnax:"), (WINDOW, threshold))
+
+
+class Retargeted:
+    """Data whose figure names map to a tuned spec's (fig2 -> fig2-tuned): the same checks
+    then read the tuned runs. A figure without a tuned version raises KeyError."""
+
+    def __init__(self, data, names: dict[str, str]):
+        self.data, self.names = data, names
+
+    def _name(self, figure: str) -> str:
+        if figure not in self.names:
+            raise KeyError(f"{figure} has no tuned version yet")
+        return self.names[figure]
+
+    def __call__(self, figure, panel, label):
+        return self.data(self._name(figure), panel, label)
+
+    def panel_runs(self, figure, panel):
+        return self.data.panel_runs(self._name(figure), panel)

@@ -15,7 +15,7 @@ from bcrl.analysis import claims, stats
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Run
-from bcrl.metrics import WINDOW, moving_average, solved_episode
+from bcrl.metrics import WINDOW, moving_average, solved_episode, window_for
 
 
 @dataclass
@@ -24,21 +24,22 @@ class PanelRun:
     config: TrainConfig
     metrics: list[pd.DataFrame]  # one per seed
     threshold: float | None
+    window: int = WINDOW  # episodes averaged by the "solved" rule (1: a single episode)
+
+    def _solved(self) -> list[int | None]:
+        return [
+            solved_episode(m["return"].to_numpy(), self.threshold, self.window)
+            for m in self.metrics
+        ]
 
     @property
     def solve(self) -> np.ndarray:
         """Episodes-to-solve per seed; an unsolved seed counts at the episode budget."""
-        out = [solved_episode(m["return"].to_numpy(), self.threshold) for m in self.metrics]
-        return np.array([self.config.episodes if e is None else e for e in out], float)
+        return np.array([self.config.episodes if e is None else e for e in self._solved()], float)
 
     @property
     def solved_mask(self) -> np.ndarray:
-        return np.array(
-            [
-                solved_episode(m["return"].to_numpy(), self.threshold) is not None
-                for m in self.metrics
-            ]
-        )
+        return np.array([e is not None for e in self._solved()])
 
     @property
     def solved_fraction(self) -> float:
@@ -65,25 +66,35 @@ class PanelRun:
 class StoreData:
     """The runs of some experiments, read from the store, looked up by figure, panel, label."""
 
-    def __init__(self, root: Path, experiments: list[Experiment], seeds):
+    def __init__(self, root: Path, experiments: list[Experiment], seeds, solved_rule=None):
+        """solved_rule(env id, stored threshold) -> (window, threshold) of "solved"; default:
+        the 100-episode average reaching the env's threshold."""
         self.root, self.experiments = Path(root), {e.name: e for e in experiments}
         self.seeds = list(seeds)
         self.cache: dict = {}
+        self.solved_rule = solved_rule or (lambda env, thr: (WINDOW, thr))
+
+    def with_rule(self, solved_rule) -> StoreData:
+        """The same runs (read once) under another definition of "solved"."""
+        other = StoreData(self.root, list(self.experiments.values()), self.seeds, solved_rule)
+        other.cache = self.cache
+        return other
 
     def run(self, run: Run) -> PanelRun:
         if run.config not in self.cache:
             ms, thr = [], None
             for s in self.seeds:
-                rec = store.run_status(self.root, run.config, s)
-                if rec is None:
+                got = store.read_run(self.root, run.config, s)
+                if got is None:
                     continue
-                thr = rec["env"]["solve_threshold"]
-                ms.append(store.read_metrics(self.root, run.config, s))
+                thr = got[0]["env"]["solve_threshold"]
+                ms.append(got[1])
             if not ms:
                 raise KeyError(f"no finished runs of {store.config_key(run.config)}")
             self.cache[run.config] = (ms, thr)
         ms, thr = self.cache[run.config]
-        return PanelRun(run.label, run.config, ms, thr)
+        window, thr = self.solved_rule(run.config.env, thr)
+        return PanelRun(run.label, run.config, ms, thr, window)
 
     def panel_runs(self, figure: str, panel: str) -> dict[str, PanelRun]:
         p = next(p for p in self.experiments[figure].panels if p.id == panel)
@@ -126,16 +137,11 @@ def _iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
     return point, lo, hi
 
 
-def _window(episodes: int) -> int:
-    """100, or a quarter of the budget for the tiny budgets of `--quick`."""
-    return WINDOW if episodes >= 2 * WINDOW else max(1, episodes // 4)
-
-
 def episode_curves(run: PanelRun, n_points: int = 300):
     """(x, seeds x points) 100-episode moving averages on a grid of episodes. A seed that
     stopped early (diverged) holds its last value."""
     n = run.config.episodes
-    w = _window(n)
+    w = window_for(n)
     x = np.unique(np.linspace(w, n, min(n_points, n - w + 1)).astype(int))
     rows = []
     for m in run.metrics:
@@ -148,7 +154,7 @@ def episode_curves(run: PanelRun, n_points: int = 300):
 def step_curves(run: PanelRun, n_points: int = 300):
     """The same moving averages against environment steps (sample efficiency); each seed is
     interpolated onto a common grid up to the smallest total of steps among the seeds."""
-    w = _window(run.config.episodes)
+    w = window_for(run.config.episodes)
     totals = [m["env_steps"].to_numpy()[-1] for m in run.metrics]
     first = max(m["env_steps"].to_numpy()[min(w, len(m)) - 1] for m in run.metrics)
     x = np.linspace(first, max(min(totals), first), n_points)
@@ -361,31 +367,68 @@ def write_report(
         path = root / "report.md"
         store.write_text(path, "\n".join(out) + "\n")
         return path
-    out += [
+    out += claims_lines(data, experiments, present, seeds)
+    path = root / "report.md"
+    store.write_text(path, "\n".join(out) + "\n")
+    return path
+
+
+def claims_lines(data: StoreData, experiments, present: list[str], seeds) -> list[str]:
+    """The claims C1-C11: one table per definition of "solved", each with the verdict at the
+    paper's rate (the figure specs) and at tuned rates (the tuned spec of that figure)."""
+    tuned = {e.tunes: e.name for e in experiments if e.tunes and e.name in present}
+    out = [
         "## Claims",
         "",
         f"Verdict rule: {claims.RULES}",
         "",
-        "| claim | figure | the paper says | we measured | verdict |",
-        "|---|---|---|---|---|",
+        "At the paper's rate: the figure specs as the paper ran them (per-step arms at lr "
+        "1e-4, or the rates a panel compares). At tuned rates: the tuned spec of the same "
+        "figure, every arm at its own best rate (see its Tuning section); "
+        + (f"tuned so far: {', '.join(sorted(tuned))}." if tuned else "none tuned yet."),
+        "",
     ]
-    for c in claims.CLAIMS:
-        fig = c.checks[0].figure
-        if fig not in data.experiments or fig not in present:
-            out.append(f"| {c.id} | {c.figure} | {c.statement} | not run | - |")
-            continue
-        verdict, measured = claims.evaluate(c, data)
+    for rule, solved_rule in (("ma100", None), ("paper", claims.paper_solved)):
+        view = data.with_rule(solved_rule) if solved_rule else data
+        out += [
+            f"### Solved = {claims.SOLVED_RULES[rule]}",
+            "",
+            "| claim | figure | the paper says | at the paper's rate: measured | verdict | "
+            "at tuned rates: measured | verdict |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for c in claims.CLAIMS:
+            fig = c.checks[0].figure
+            if fig not in data.experiments or fig not in present:
+                left = ("not run", "-")
+            else:
+                left = _claim_cells(c, view, view, seeds)
+            right = (
+                _claim_cells(c, claims.Retargeted(view, tuned), view, seeds)
+                if fig in tuned
+                else ("not tuned yet", "-")
+            )
+            out.append(
+                f"| {c.id} | {c.figure} | {c.statement} | {left[0]} | **{left[1]}** | "
+                f"{right[0]} | **{right[1]}** |"
+            )
+        out.append("")
+    return out
+
+
+def _claim_cells(claim, view, data, seeds) -> tuple[str, str]:
+    verdict, measured = claims.evaluate(claim, view)
+    try:
         fewest = min(
-            len(r.metrics) for ch in c.checks for r in data.panel_runs(ch.figure, ch.panel).values()
+            len(r.metrics)
+            for ch in claim.checks
+            for r in view.panel_runs(ch.figure, ch.panel).values()
         )
-        if fewest < len(seeds):  # no verdict from an unfinished config
-            verdict = f"pending ({fewest} of {len(seeds)} seeds)"
-        out.append(
-            f"| {c.id} | {c.figure} | {c.statement} | {'; '.join(measured)} | **{verdict}** |"
-        )
-    path = root / "report.md"
-    store.write_text(path, "\n".join(out) + "\n")
-    return path
+    except KeyError:
+        fewest = 0
+    if fewest < len(seeds):  # no verdict from an unfinished config
+        verdict = f"pending ({fewest} of {len(seeds)} seeds)"
+    return "; ".join(measured), verdict
 
 
 def _by_name(experiments, tunings):

@@ -115,12 +115,28 @@ def resolve(env_id: str) -> EnvSpec:
     return _resolve_gymnasium(env_id)
 
 
-def _resolve_gymnasium(env_id: str) -> EnvSpec:
+def _registered_gymnasium_id(env_id: str) -> str:
+    """Refuse Gymnasium's 'module:Env' ids: gym.make would import that module (from the
+    working directory, say), so a stored agent or spec could run code."""
     import gymnasium as gym
 
     from bcrl.envs import sparse
 
     sparse.register_gymnasium()
+    if ":" in env_id:
+        raise ConfigError(
+            f"env {env_id!r}: ids of the form module:Env import a module and are refused; "
+            "register your env with gymnasium.register() in your own code and pass its id"
+        )
+    if env_id not in gym.registry:
+        raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
+    return env_id
+
+
+def _resolve_gymnasium(env_id: str) -> EnvSpec:
+    import gymnasium as gym
+
+    _registered_gymnasium_id(env_id)
     try:
         env = gym.make(env_id)
     except gym.error.Error as e:
@@ -218,7 +234,4 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
 def make_gymnasium(spec: EnvSpec, **kwargs):
     import gymnasium as gym
 
-    from bcrl.envs import sparse
-
-    sparse.register_gymnasium()
-    return gym.make(spec.name, **kwargs)
+    return gym.make(_registered_gymnasium_id(spec.name), **kwargs)

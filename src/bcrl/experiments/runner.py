@@ -130,7 +130,22 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
 
 
-def _init_worker() -> None:
+def _die_with_parent(parent: int) -> None:
+    """A worker whose parent is killed (even kill -9) is killed too, not left training
+    (Linux's PR_SET_PDEATHSIG; elsewhere a no-op)."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
+    _die_with_parent(parent)
     # One XLA thread per worker: the workers already use every core.
     os.environ["XLA_FLAGS"] = (
         os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
@@ -208,8 +223,12 @@ def reproduce(
     seed_batch: int | None = None,
     backend: str = "local",
     address: str | None = None,
+    lock: bool = True,
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
+
+    Holds the store's lock (`store.StoreLock`) throughout unless the caller holds it
+    (lock=False): a second writer on the same folder is refused.
 
     Tuned experiments (a `[tune]` table) first train their tuning runs on the tuning seeds,
     grid extensions included, then each arm at its chosen rate on `seeds`.
@@ -219,6 +238,20 @@ def reproduce(
     results are the same as with one worker. The processes are spawned,
     so a script calling this with workers > 1 needs an `if __name__ == "__main__":` guard.
     """
+    if lock:
+        with store.StoreLock(root):
+            return reproduce(
+                experiments,
+                root,
+                seeds,
+                log,
+                make_progress,
+                workers,
+                seed_batch,
+                backend,
+                address,
+                lock=False,
+            )
     from bcrl.experiments import tuning
 
     root = Path(root)
@@ -313,7 +346,9 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+        ) as pool:
             futures = {
                 pool.submit(_run_in_worker, root, cfg, missing, seed_batch): (i, cfg, missing)
                 for i, (cfg, missing) in enumerate(tasks, 1)

@@ -16,6 +16,7 @@ store as the paper's figures.
 from __future__ import annotations
 
 import itertools
+import math
 import tomllib
 from pathlib import Path
 
@@ -26,6 +27,8 @@ from bcrl.experiments.spec import Experiment, Panel, Run
 
 _FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
 _TOP = {"name", "seeds", "base", "grid"}
+# Fields that change how a run is computed, not its numbers (TrainConfig.result_fields).
+_NOT_RESULTS = {"episodes_per_call", "seed_batch"}
 MANIFEST = "sweep.json"
 
 
@@ -51,12 +54,18 @@ def _value_check(where: str, fields: dict) -> TrainConfig:
         raise ConfigError(f"{where}: {e}") from None
 
 
-def parse(doc: dict, source: str) -> tuple[Experiment, tuple[int, ...]]:
+def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
     unknown = sorted(set(doc) - _TOP)
     if unknown:
         raise ConfigError(
             f"{source}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_TOP))}"
         )
+    for section in ("base", "grid"):
+        if not isinstance(doc.get(section, {}), dict):
+            raise ConfigError(
+                f"{source}: {section} must be a table ([{section}] with fields), "
+                f"got {doc[section]!r}"
+            )
     base, grid = dict(doc.get("base", {})), dict(doc.get("grid", {}))
     for section, d in (("base", base), ("grid", grid)):
         bad = sorted(set(d) - _FIELDS)
@@ -70,14 +79,30 @@ def parse(doc: dict, source: str) -> tuple[Experiment, tuple[int, ...]]:
     for k, values in grid.items():
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{source} [grid]: {k} must be a non-empty list, got {values!r}")
+        if k in _NOT_RESULTS:
+            raise ConfigError(
+                f"{source} [grid]: {k} does not change results (every value would train the "
+                "same runs); set it in [base]"
+            )
+    n = math.prod(len(v) for v in grid.values())
+    if n > max_configs:
+        raise ConfigError(
+            f"{source}: the grid has {n:,} configs, more than --max-configs {max_configs:,}"
+        )
     seeds = doc.get("seeds", 1)
     if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
         seeds = tuple(range(seeds))
-    elif isinstance(seeds, list) and seeds and all(isinstance(s, int) and s >= 0 for s in seeds):
+    elif (
+        isinstance(seeds, list)
+        and seeds
+        and all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s < 2**31 for s in seeds)
+        and len(set(seeds)) == len(seeds)
+    ):
         seeds = tuple(seeds)
     else:
         raise ConfigError(
-            f"{source}: seeds must be a positive count or a list of seeds, got {seeds!r}"
+            f"{source}: seeds must be a positive count or a list of distinct seeds in "
+            f"[0, 2^31), got {seeds!r}"
         )
     runs = []
     for combo in itertools.product(*grid.values()):
@@ -91,7 +116,7 @@ def parse(doc: dict, source: str) -> tuple[Experiment, tuple[int, ...]]:
     return exp, seeds
 
 
-def load(path: str | Path) -> tuple[Experiment, tuple[int, ...]]:
+def load(path: str | Path, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"sweep spec {str(path)!r} does not exist")
@@ -99,20 +124,29 @@ def load(path: str | Path) -> tuple[Experiment, tuple[int, ...]]:
         doc = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
-    return parse(doc, path.name)
+    return parse(doc, path.name, max_configs)
 
 
-def claim_folder(root: Path, exp: Experiment) -> None:
-    """Mark DIR as this sweep's store; refuse a folder that holds a different experiment."""
+def claim_folder(root: Path, exp: Experiment, write: bool = True) -> None:
+    """Mark DIR as this sweep's store; refuse a folder that holds a different experiment
+    (write=False: only check)."""
     root = Path(root)
     keys = sorted(store.config_key(c) for c in exp.configs())
     path = root / MANIFEST
     if path.is_file():
-        old = store.read_json(path)
-        if old.get("name") != exp.name or old.get("configs") != keys:
+        try:
+            old = store.read_json(path)
+        except (OSError, ValueError) as e:
             raise ConfigError(
-                f"{root} holds a different experiment ({old.get('name')!r}); choose another --out"
+                f"{path} is damaged ({type(e).__name__}); it names the sweep this folder holds: "
+                "restore it or choose another --out"
+            ) from None
+        if not isinstance(old, dict) or old.get("name") != exp.name or old.get("configs") != keys:
+            raise ConfigError(
+                f"{root} holds a different experiment "
+                f"({old.get('name') if isinstance(old, dict) else old!r}); choose another --out"
             )
-    elif root.exists() and any(root.iterdir()):
+    elif root.exists() and any(p.name != ".lock" for p in root.iterdir()):
         raise ConfigError(f"{root} is not empty and holds no sweep; choose another --out")
-    store.write_json(path, {"name": exp.name, "configs": keys})
+    if write:
+        store.write_json(path, {"name": exp.name, "configs": keys})

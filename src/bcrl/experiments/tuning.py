@@ -136,11 +136,11 @@ def choose(rates, scores: dict, diverged: dict) -> float:
 
 
 def run_score(root, cfg: TrainConfig, seed: int, score: str) -> tuple[float, bool] | None:
-    rec = store.run_status(root, cfg, seed)
-    if rec is None:
+    got = store.read_run(root, cfg, seed)
+    if got is None:
         return None
-    returns = store.read_metrics(root, cfg, seed)["return"].to_numpy()
-    return SCORES[score](returns), rec["status"] == "diverged"
+    rec, metrics = got
+    return SCORES[score](metrics["return"].to_numpy()), rec["status"] == "diverged"
 
 
 def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
