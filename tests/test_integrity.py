@@ -16,7 +16,7 @@ from bcrl import store
 from bcrl.checkpoint import Checkpointer
 from bcrl.cli import main
 from bcrl.errors import ConfigError
-from bcrl.train import Snapshots, train
+from bcrl.training import Snapshots, train
 from conftest import sweep_process
 
 TINY = ["--env", "gymnax:CartPole-v1", "--hidden", "8", "--no-progress"]
@@ -79,7 +79,7 @@ def test_resume_of_a_finished_run_says_so_and_trains_nothing(tmp_path, capsys):
 def test_finished_batches_of_a_multi_batch_train_are_not_retrained(tmp_path, monkeypatch):
     import importlib
 
-    train_module = importlib.import_module("bcrl.train")
+    train_module = importlib.import_module("bcrl.training")
 
     cfg = bcrl.TrainConfig(
         env="gymnax:CartPole-v1", hidden=(8,), episodes=8, seeds=(0, 1, 2, 3), seed_batch=2
@@ -459,7 +459,7 @@ def test_report_on_a_damaged_manifest(tmp_path, capsys, text):
 
 def test_memory_estimate_counts_both_networks_and_adam():
     from bcrl.envs import resolve
-    from bcrl.train import parameter_bytes
+    from bcrl.training import parameter_bytes
 
     cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(10,), seeds=(0, 1, 2))
     # policy (4+1)*10 + (10+1)*2 and value (4+1)*10 + (10+1)*1 parameters, float32: the

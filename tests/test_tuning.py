@@ -216,3 +216,34 @@ def test_tuned_claims_read_the_tuned_figure():
     assert set(seen) == {"fig2-tuned"}
     verdict, text = claims.evaluate(claims.CLAIMS[3], view)  # C4: fig3, not tuned
     assert verdict == "inconclusive" and "no tuned version" in text[0]
+
+
+# ---- one IQM (#10's bug): plot and report agree ------------------------------------------------
+
+
+def test_plot_and_report_compute_the_same_iqm():
+    from bcrl.analysis import stats
+    from bcrl.analysis.report import _iqm_band
+    from bcrl.plots import iqm_by_column
+
+    x = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55], float)[:, None]
+    assert iqm_by_column(x)[0] == pytest.approx(stats.iqm(x[:, 0])) == pytest.approx(8.6667, 1e-4)
+    assert _iqm_band(x)[0][0] == pytest.approx(iqm_by_column(x)[0])
+
+
+@pytest.mark.parametrize("n_seeds, episodes", [(1, 300), (2, 300), (3, 300), (2, 50)])
+def test_plots_always_draw_a_line(tmp_path, n_seeds, episodes):
+    from bcrl.plots import plot_learning_curves
+
+    rng = np.random.default_rng(0)
+    m = pd.DataFrame(
+        {
+            "seed": np.repeat(np.arange(n_seeds), episodes),
+            "episode": np.tile(np.arange(episodes), n_seeds),
+            "return": rng.normal(100, 10, n_seeds * episodes),
+        }
+    )
+    drawn = plot_learning_curves({"run": m}, tmp_path / "p.png")
+    x, y = drawn["run"]
+    assert np.isfinite(y).sum() >= episodes // 2  # a line, not an empty chart
+    assert (tmp_path / "p.png").stat().st_size > 0

@@ -5,10 +5,25 @@
 >>> result = bcrl.train(cfg)          # doctest: +SKIP
 """
 
-from bcrl.agent import Policy, load
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.train import TrainResult, train
 
 __version__ = "0.1.0"
+# JAX-backed names load on first use, so `import bcrl` (and `bcrl --help`) stays fast.
+_LAZY = {
+    "Policy": "bcrl.agent",
+    "load": "bcrl.agent",
+    "TrainResult": "bcrl.training",
+    "train": "bcrl.training",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'bcrl' has no attribute {name!r}")
+
+
 __all__ = ["ConfigError", "Policy", "TrainConfig", "TrainResult", "load", "train"]

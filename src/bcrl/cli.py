@@ -119,7 +119,7 @@ def _config(args, **override) -> TrainConfig:
 
 def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options):
     from bcrl import envs
-    from bcrl.train import train
+    from bcrl.training import train
 
     envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
     progress, close = (
@@ -182,9 +182,12 @@ def cmd_train(args) -> int:
     if args.resume and ckpt is None:
         raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
     from bcrl import envs
-    from bcrl.train import check_memory
+    from bcrl.algos import make_algorithm
+    from bcrl.training import check_memory
 
-    check_memory(cfg, envs.resolve(cfg.env))
+    spec = envs.resolve(cfg.env)
+    make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
+    check_memory(cfg, spec)
     for folder in (args.out, args.save, args.tensorboard):
         if folder:
             _check_out_dir(folder)
@@ -260,7 +263,7 @@ def _finished_run(out: Path, cfg: TrainConfig) -> bool:
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
     from bcrl import agent, envs
-    from bcrl.train import Snapshots
+    from bcrl.training import Snapshots
 
     spec = envs.resolve(cfg.env)
 

@@ -8,7 +8,6 @@ import re
 from dataclasses import dataclass
 
 from bcrl.errors import ConfigError
-from bcrl.networks import ACTIVATIONS
 from bcrl.order import Granularity, Order
 
 MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
@@ -16,6 +15,7 @@ MAX_SEEDS = 100_000  # in one command
 MAX_EPISODES = 10**8
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
 OPTIMIZERS = ("adam", "sgd")
+ACTIVATIONS = ("relu", "tanh")  # bcrl.networks implements each
 
 
 def _option(default, help: str):

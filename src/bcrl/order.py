@@ -13,12 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
-
-import jax
-import jax.numpy as jnp
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from bcrl.errors import ConfigError
+
+if TYPE_CHECKING:  # JAX is imported where it runs: parsing an order (the CLI) stays light
+    import jax
 
 ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward", "anneal")
 _COUNTED = ("backward-then-forward", "anneal")  # kinds that take an episode count
@@ -102,6 +102,9 @@ def ordered_steps(
     order: Order, length: jax.Array, max_len: int, episode: jax.Array, key: jax.Array
 ) -> jax.Array:
     """Time indices of the valid steps in training order, followed by padding (index 0)."""
+    import jax
+    import jax.numpy as jnp
+
     pos = jnp.arange(max_len, dtype=jnp.int32)
     valid = pos < length
     forward = pos
@@ -130,6 +133,8 @@ def schedule(
     key: jax.Array,
 ) -> Schedule:
     """Split the ordered steps of one episode into the chunks of sequential optimizer steps."""
+    import jax.numpy as jnp
+
     length = jnp.asarray(length, jnp.int32)
     if granularity.chunk_size is None or granularity.chunk_size >= max_len:
         # One update on the whole episode. The order is not consulted: the summed loss is then
@@ -154,6 +159,8 @@ def apply_sequentially(
     (no optimizer step either, so Adam's moments stay untouched). Under `vmap` over seeds the
     loop runs to the longest seed and keeps the finished seeds' carry unchanged.
     """
+    import jax
+    import jax.numpy as jnp
 
     def cond(state):
         return state[0] < sched.n_chunks

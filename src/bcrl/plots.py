@@ -30,7 +30,8 @@ def iqm_by_column(x: np.ndarray) -> np.ndarray:
 
 def plot_learning_curves(
     runs: dict[str, pd.DataFrame], path: str | Path, title: str = "", threshold: float | None = None
-) -> None:
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Write the figure; returns what each line shows: label -> (episodes, IQM curve)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -41,12 +42,14 @@ def plot_learning_curves(
     fig, ax = plt.subplots(figsize=(7, 4.2))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns before episode 100
+        drawn = {}
         longest = max(int(m.groupby("seed").size().max()) for m in runs.values())
         window = window_for(longest)
         for label, metrics in runs.items():
             c = curves_by_episode(metrics, window)
             x = np.arange(1, c.shape[1] + 1)
-            ax.plot(x, iqm_by_column(c), label=f"{label}: IQM of {c.shape[0]} seeds")
+            drawn[label] = (x, iqm_by_column(c))
+            ax.plot(*drawn[label], label=f"{label}: IQM of {c.shape[0]} seeds")
             lo, hi = np.nanpercentile(c, [25, 75], axis=0)
             ax.fill_between(x, lo, hi, alpha=0.2, label=f"{label}: 25th-75th percentile")
     if threshold is not None:
@@ -59,3 +62,4 @@ def plot_learning_curves(
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return drawn

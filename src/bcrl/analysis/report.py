@@ -96,15 +96,21 @@ class StoreData:
         window, thr = self.solved_rule(run.config.env, thr)
         return PanelRun(run.label, run.config, ms, thr, window)
 
+    def _panel(self, figure: str, panel: str):
+        for p in self.experiments[figure].panels:
+            if p.id == panel:
+                return p
+        raise KeyError(f"{figure} panel {panel} is not finished")
+
     def panel_runs(self, figure: str, panel: str) -> dict[str, PanelRun]:
-        p = next(p for p in self.experiments[figure].panels if p.id == panel)
+        p = self._panel(figure, panel)
         return {r.label: self.run(r) for r in p.runs}
 
     def reference(self, figure: str, panel: str) -> PanelRun | None:
         """The one-step-per-episode reference at its best rate (highest final IQM)."""
         from scipy.stats import trim_mean
 
-        p = next(p for p in self.experiments[figure].panels if p.id == panel)
+        p = self._panel(figure, panel)
         best = None
         for r in p.reference:
             try:
@@ -328,6 +334,13 @@ def write_report(
     present, compared = [], []
     for exp in pending:
         out += [f"## {exp.title}", "", tuning_report.progress_line(exp, tunings[exp.name]), ""]
+    for name, r in resolved.items():
+        if r is not None and len(r.panels) < len(originals[name].panels):
+            out += [
+                f"**{name}**: panels {', '.join(p.id for p in r.panels)} are tuned and "
+                "evaluated; " + tuning_report.progress_line(originals[name], tunings[name]),
+                "",
+            ]
     for exp in experiments:
         try:
             png = root / f"{exp.name}.png"

@@ -58,7 +58,9 @@ def tuning_lines(exp, tunings: dict, png: Path | None) -> list[str]:
                 cell = f"{p:.0f} [{lo:.0f}, {hi:.0f}]{mark}"
                 cells.append(f"**{cell}**" if r == a.chosen else cell)
             edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
-            chosen = f"{a.chosen:g}" + (" **edge**" if edge else "")
+            chosen = (
+                "tuning" if a.chosen is None else f"{a.chosen:g}" + (" **edge**" if edge else "")
+            )
             out.append(f"| {label} | " + " | ".join(cells) + f" | {chosen} |")
         out.append("")
     return out
@@ -75,6 +77,8 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
     for ax, panel in zip(axes[0], exp.panels, strict=True):
         for label, a in _arm_rows(panel, tunings):
             rates = [r for r in a.rates if r in a.scores]
+            if not rates:
+                continue
             est = np.array([stats.bootstrap_iqm(a.scores[r]) for r in rates])
             line = ax.errorbar(
                 rates,
@@ -85,13 +89,18 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
                 capsize=2,
                 label=label,
             )
+            if a.chosen is None:
+                continue
             c = rates.index(a.chosen)
             ax.plot([a.chosen], [est[c, 0]], "*", ms=12, color=line[0].get_color())
         ax.set_xscale("log")
         ax.set_xlabel("learning rate")
         ax.set_ylabel(f"{exp.tune.score} (IQM over tuning seeds, 95% CI)")
         ax.set_title(panel.title, fontsize=9)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "tuning", ha="center", transform=ax.transAxes)
     fig.suptitle(
         f"{exp.title}: tuning on seeds {exp.tune.seeds[0]}-{exp.tune.seeds[-1]} (star: chosen)",
         fontsize=10,

@@ -17,7 +17,7 @@ from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment
 from bcrl.provenance import machine, versions
-from bcrl.train import train
+from bcrl.training import train
 
 CHECKPOINTS = "checkpoints"
 CHECKPOINT_EVERY = 250  # episodes

@@ -174,11 +174,12 @@ def tune_experiment(root, exp) -> dict:
 
 
 def resolve(exp, tunings: dict):
-    """The experiment with every arm at its chosen rate, or None while any arm is pending."""
-    if any(t.chosen is None for t in tunings.values()):
-        return None
+    """The experiment with every arm at its chosen rate: the panels whose arms are all
+    chosen (a panel still tuning is left out), or None while no panel is ready."""
     panels = []
     for p in exp.panels:
+        if any(tunings[r.config].chosen is None for r in p.runs + p.reference):
+            continue
         runs = tuple(replace(r, config=tunings[r.config].config()) for r in p.runs)
         ref = tuple(
             type(r)(
@@ -187,7 +188,7 @@ def resolve(exp, tunings: dict):
             for r in p.reference
         )
         panels.append(replace(p, runs=runs, reference=ref))
-    return replace(exp, panels=tuple(panels), resolved=True)
+    return replace(exp, panels=tuple(panels), resolved=True) if panels else None
 
 
 def stored_configs(root, exp) -> list[TrainConfig]:

@@ -114,6 +114,7 @@ def train(
     continues from the saved checkpoints and gives the same metrics as an uninterrupted run.
     `log` receives each block of new episode metrics as it is made (TensorBoard); `snapshots`
     sees the state every N episodes."""
+    _enable_compile_cache()
     spec = envs.resolve(cfg.env)
     check_memory(cfg, spec)
     algo = make_algorithm(cfg, spec)
@@ -141,6 +142,32 @@ def train(
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
     return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+
+
+def compile_cache_dir() -> Path | None:
+    """Where compiled programs are kept between processes: $BCRL_CACHE_DIR, else
+    $XDG_CACHE_HOME/bcrl, else ~/.cache/bcrl; None when BCRL_COMPILE_CACHE=0. Safe to delete."""
+    if os.environ.get("BCRL_COMPILE_CACHE", "1") == "0":
+        return None
+    base = (
+        os.environ.get("BCRL_CACHE_DIR")
+        or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bcrl"
+    )
+    return Path(base) / "jax"
+
+
+def _enable_compile_cache() -> None:
+    """JAX's persistent compilation cache: a repeated config skips XLA compilation (tracing
+    still runs). Programs that compile in under 0.5 s are not worth a file."""
+    d = compile_cache_dir()
+    if d is None or jax.config.jax_compilation_cache_dir == str(d):
+        return
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # an unwritable home: compile every time, as before
+    jax.config.update("jax_compilation_cache_dir", str(d))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
 def parameter_bytes(cfg: TrainConfig, spec: envs.EnvSpec) -> int:

@@ -1,0 +1,24 @@
+"""Start-up stays light: `bcrl --help` and `import bcrl` load no JAX; the names still work."""
+
+import subprocess
+import sys
+
+from bcrl import config, networks
+
+
+def test_import_bcrl_and_the_cli_load_no_jax():
+    code = "import sys, bcrl, bcrl.cli; bcrl.cli.build_parser(); print('jax' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_lazy_names_are_the_functions_even_after_submodule_imports():
+    import bcrl.agent
+    import bcrl.training
+
+    assert bcrl.train is bcrl.training.train and callable(bcrl.train)
+    assert bcrl.load is bcrl.agent.load and bcrl.TrainResult is bcrl.training.TrainResult
+
+
+def test_the_activation_names_are_the_networks_activations():
+    assert set(config.ACTIVATIONS) == set(networks.ACTIVATIONS)
