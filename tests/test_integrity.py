@@ -380,7 +380,7 @@ def test_killing_a_sweep_kills_its_workers(tmp_path):
             ["train", "--hidden", "100000,100000", "--env", "gymnax:CartPole-v1", "--out", "o"],
             "GiB",
         ),
-        (["evaluate", "nowhere", "--eval-seed", "-1"], "--eval-seed must be"),
+        (["evaluate", "nowhere", "--seed", "-1", "--agent-seed", "0"], "--seed must be"),
         (["render", "nowhere", "--fps", "0"], "--fps must be a positive"),
         (["render", "nowhere", "--fps", "-5"], "--fps must be a positive"),
         (["render", "nowhere", "--out", "x.txt"], "write a .gif or an .mp4"),

@@ -7,21 +7,53 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from bcrl.config import ADDED_FIELDS, TrainConfig, parse_hidden, parse_seeds
+from bcrl.config import ADDED_FIELDS, MAX_SEEDS, TrainConfig, parse_hidden, parse_seeds
 from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 MAX_SWEEP_CONFIGS = 10_000  # a larger grid is most likely a mistake: ask for --max-configs
 
 
+class _Help(argparse.HelpFormatter):
+    """Every option's help ends with its default (unless it has none or says it already)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if (
+            "%(default)" in text
+            or d in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that exits with code 2 and a one-line message (its default exit code is 2 too,
-    but it prints the whole usage)."""
+    but it prints the whole usage), and shows each option's default in --help."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         print(f"bcrl: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _version() -> str:
+    from bcrl.provenance import versions
+
+    v = versions()
+    libs = ", ".join(f"{k} {v[k]}" for k in ("jax", "gymnax", "gymnasium", "flax", "optax"))
+    return f"bcrl {v['bcrl']} (commit {v['git_commit'] or 'unknown'}); {libs}"
+
+
+def _notice(text: str) -> None:
+    print(f"bcrl: notice: {text}", file=sys.stderr)
 
 
 def _float(text: str) -> float:
@@ -66,9 +98,14 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
     p.add_argument(
         "--value-lr", type=_float, default=None, help="value learning rate (default: --lr)"
     )
-    p.add_argument("--gamma", type=_float, default=defaults.gamma)
-    p.add_argument("--episodes", type=int, default=defaults.episodes)
-    p.add_argument("--seeds", default="0", help="e.g. 0-9, 3 or 0,4,7; trained as one batch")
+    p.add_argument("--gamma", type=_float, default=defaults.gamma, help="discount factor")
+    p.add_argument("--episodes", type=int, default=defaults.episodes, help="episodes per seed")
+    p.add_argument(
+        "--seeds", default="0", help="which seeds: a range, list or one seed (0-9, 0,4,7, 3)"
+    )
+    p.add_argument(
+        "--num-seeds", type=int, default=None, help="N seeds, 0 .. N-1 (instead of --seeds)"
+    )
     p.add_argument(
         "--episodes-per-call",
         type=int,
@@ -108,7 +145,7 @@ def _config(args, **override) -> TrainConfig:
         value_lr=args.value_lr,
         gamma=args.gamma,
         episodes=args.episodes,
-        seeds=parse_seeds(args.seeds),
+        seeds=_train_seeds(args),
         episodes_per_call=args.episodes_per_call,
         seed_batch=args.seed_batch,
     )
@@ -117,14 +154,32 @@ def _config(args, **override) -> TrainConfig:
     return TrainConfig(**fields)
 
 
+def _train_seeds(args) -> tuple[int, ...]:
+    if args.num_seeds is None:
+        return parse_seeds(args.seeds)
+    if args.seeds != "0":
+        raise ConfigError("give --seeds or --num-seeds, not both")
+    return _num_seeds(args.num_seeds)
+
+
 def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options):
     from bcrl import envs
     from bcrl.training import train
 
     envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
-    progress, close = (
-        _progress_bar(label or cfg.order, cfg.episodes) if show_progress else (None, None)
+    k = cfg.seed_batch or len(cfg.seeds)
+    batches = -(-len(cfg.seeds) // k)  # train() counts episodes over its seed batches
+    bar, close = (
+        _progress_bar(label or cfg.order, cfg.episodes * batches) if show_progress else (None, None)
     )
+    ckpt = train_options.get("checkpoint")
+    _INTERRUPT.update(episode=None, checkpoint=ckpt.directory if ckpt else None)
+
+    def progress(done, total, ma):
+        _INTERRUPT["episode"] = done
+        if bar:
+            bar(done, total, ma)
+
     try:
         return train(cfg, progress, **train_options)
     finally:
@@ -221,16 +276,23 @@ def cmd_train(args) -> int:
         print(f"saved the policy of each seed in {args.save}{every}")
     if args.tensorboard:
         print(f"TensorBoard logs in {args.tensorboard} (tensorboard --logdir {args.tensorboard})")
+    from bcrl.analysis import summary
+
     thr = result.spec.solve_threshold
     print(
         f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
         f"{cfg.episodes} episodes x {len(cfg.seeds)} seeds in {result.wall_time_s:.1f}s"
     )
-    print(f"first episode with 100-episode average >= {thr}:")
+    if thr is not None:
+        print(f"first episode with 100-episode average >= {thr:g}:")
     for seed, ep in result.solved().items():
         status = result.status[seed]
         extra = f"  ({status})" if status != "done" else ""
-        print(f"  seed {seed}: {_solved_text(ep, thr)}{extra}")
+        if thr is not None:
+            print(f"  seed {seed}: {_solved_text(ep, thr)}{extra}")
+        elif extra:
+            print(f"  seed {seed}:{extra}")
+    print("\n".join(summary.lines({cfg.order: result})))
     print(f"wrote {Path(args.out) / 'metrics.parquet'} and {Path(args.out) / 'config.json'}")
     return 0
 
@@ -287,23 +349,24 @@ def cmd_compare(args) -> int:
     for o, cfg in configs.items():
         results[o] = _run(cfg, not args.no_progress, label=o)
         results[o].save(Path(args.out) / o.replace(":", "_"))
+    from bcrl.analysis import summary
+
     spec = next(iter(results.values())).spec
     thr = spec.solve_threshold
+    first = next(iter(configs.values()))
     print(
-        f"\n{spec.id} {args.algo}, granularity={args.granularity}, lr={args.lr}: "
-        f"episodes until the 100-episode average reached {thr}"
+        f"\n{spec.id} {args.algo}, granularity={args.granularity}, lr={args.lr:g}, "
+        f"{first.episodes} episodes x {len(first.seeds)} seeds"
     )
-    print("seed  " + "".join(f"{o:>22}" for o in orders))
-    for seed in configs[orders[0]].seeds:
-        cells = [_solved_text(results[o].solved()[seed], thr) for o in orders]
-        print(f"{seed:<6}" + "".join(f"{c:>22}" for c in cells))
-    for o in orders:
-        solved = [e for e in results[o].solved().values() if e is not None]
-        med = f"{sorted(solved)[len(solved) // 2]}" if solved else "-"
-        print(
-            f"{o}: {len(solved)}/{len(configs[o].seeds)} solved, median {med} of those, "
-            f"wall {results[o].wall_time_s:.1f}s"
-        )
+    if thr is not None:
+        print(f"episodes until the 100-episode average reached {thr:g}, per seed:")
+        print("seed  " + "".join(f"{o:>22}" for o in orders))
+        for seed in first.seeds:
+            cells = [_solved_text(results[o].solved()[seed], thr) for o in orders]
+            print(f"{seed:<6}" + "".join(f"{c:>22}" for c in cells))
+    print()
+    print("\n".join(summary.lines(results)))
+    print("wall: " + ", ".join(f"{o} {results[o].wall_time_s:.0f} s" for o in orders))
     png = Path(args.out) / "compare.png"
     plot_learning_curves(
         {o: r.metrics for o, r in results.items()},
@@ -315,12 +378,30 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def _seed_list(text: str) -> tuple[int, ...]:
-    """'10' -> seeds 0..9; a range or list ('0-4', '0,3') as in `train`."""
+def _num_seeds(n: int) -> tuple[int, ...]:
+    if not 1 <= n <= MAX_SEEDS:
+        raise ConfigError(f"--num-seeds must be in [1, {MAX_SEEDS:,}], got {n}")
+    return tuple(range(n))
+
+
+def _seed_list(args, default: tuple[int, ...]) -> tuple[int, ...]:
+    """reproduce's evaluation seeds: --num-seeds N, or --seeds as a range or list ('0-4',
+    '0,3'), as in `train`; a bare number is the old count form ('10': seeds 0..9)."""
+    if args.num_seeds is not None:
+        if args.seeds is not None:
+            raise ConfigError("give --seeds or --num-seeds, not both")
+        return _num_seeds(args.num_seeds)
+    text = args.seeds
+    if text is None:
+        return default
     if text.isdigit():
         if int(text) < 1:
             raise ConfigError(f"--seeds must be at least 1, got {text!r}")
-        return tuple(range(int(text)))
+        _notice(
+            f"--seeds {text} is read as a count (seeds 0-{int(text) - 1}), as before; write "
+            f"--num-seeds {text}, or --seeds {text}-{text} for seed {text} alone"
+        )
+        return _num_seeds(int(text))
     return parse_seeds(text)
 
 
@@ -331,7 +412,7 @@ def _progress_bar(label: str, total: int):
 
     def progress(done, total, ma):
         bar.update(done - bar.n)
-        bar.set_postfix_str(f"MA100 return {ma:.1f}")
+        bar.set_postfix_str(f"mean return of the last {min(done, 100)} episodes {ma:.1f}")
 
     return progress, bar.close
 
@@ -343,10 +424,8 @@ def cmd_reproduce(args) -> int:
 
     out = Path(args.out)
     exps = spec.select(args.figure, quick=args.quick)
-    seeds = (
-        _seed_list(args.seeds)
-        if args.seeds
-        else tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
+    seeds = _seed_list(
+        args, tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
     )
     if args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
@@ -411,10 +490,11 @@ def cmd_evaluate(args) -> int:
     from bcrl.evaluate import evaluate
 
     _positive("--episodes", args.episodes)
-    _non_negative("--eval-seed", args.eval_seed)
-    policy = load(args.path, seed=args.seed)
+    agent_seed, rng_seed = _agent_seeds(args)
+    _non_negative("--seed", rng_seed)
+    policy = load(args.path, seed=agent_seed)
     env_id = args.env or policy.env.id
-    ev = evaluate(policy, env_id, args.episodes, args.deterministic, args.eval_seed)
+    ev = evaluate(policy, env_id, args.episodes, args.deterministic, rng_seed)
     s = ev.summary()
     line = (
         f"{env_id}, seed {policy.seed}'s policy, {s['episodes']} episodes"
@@ -433,15 +513,14 @@ def cmd_render(args) -> int:
 
     _positive("--episodes", args.episodes)
     _positive("--fps", args.fps)
-    _non_negative("--eval-seed", args.eval_seed)
+    agent_seed, rng_seed = _agent_seeds(args)
+    _non_negative("--seed", rng_seed)
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise ConfigError(f"--out {args.out!r}: write a .gif or an .mp4 file")
     _check_out_dir(Path(args.out).parent)
-    policy = load(args.path, seed=args.seed)
+    policy = load(args.path, seed=agent_seed)
     env_id = args.env or policy.env.id
-    rec = render(
-        policy, env_id, args.out, args.episodes, args.deterministic, args.eval_seed, args.fps
-    )
+    rec = render(policy, env_id, args.out, args.episodes, args.deterministic, rng_seed, args.fps)
     returns = ", ".join(f"{r:.1f}" for r in rec.returns)
     print(
         f"wrote {rec.path}: {sum(rec.steps)} frames, {len(rec.steps)} episode(s) of seed "
@@ -518,7 +597,10 @@ def cmd_sweep(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument(
+        "--version", action="store_true", help="bcrl, its commit and its main libraries' versions"
+    )
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     p = sub.add_parser("train", help="train one config over a batch of seeds")
     _add_train_options(p, defaults)
@@ -555,35 +637,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="evaluate a policy saved with `train --save`")
-    p.add_argument("path")
-    p.add_argument("--env", default=None, help="default: the env it was trained on")
-    p.add_argument("--episodes", type=int, default=100)
-    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
-    p.add_argument("--seed", type=int, default=None, help="which trained seed (default: first)")
-    p.add_argument("--eval-seed", type=int, default=0, help="seed of the evaluation episodes")
+    p.add_argument("path", help="a folder given to `train --save`")
+    _add_agent_options(p, episodes=100, what="evaluation episodes")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("render", help="record a saved policy playing, as a GIF or MP4")
     p.add_argument("path", help="a folder given to `train --save`")
-    p.add_argument("--env", default=None, help="default: the env it was trained on")
-    p.add_argument("--out", default="agent.gif", help="agent.gif or agent.mp4")
-    p.add_argument("--episodes", type=int, default=1)
-    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
-    p.add_argument("--seed", type=int, default=None, help="which trained seed (default: first)")
-    p.add_argument("--eval-seed", type=int, default=0, help="seed of the recorded episodes")
-    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--out", default="agent.gif", help="a .gif or .mp4 file")
+    _add_agent_options(p, episodes=1, what="recorded episodes")
+    p.add_argument("--fps", type=int, default=30, help="frames per second of the video")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("plot", help="learning curves of finished `train` runs")
     p.add_argument("dirs", nargs="+", help="folders given to `bcrl train --out`")
-    p.add_argument("--out", default="curves.png")
-    p.add_argument("--title", default="")
+    p.add_argument("--out", default="curves.png", help="the figure (.png, .pdf, .svg, .jpg)")
+    p.add_argument("--title", default="", help="the figure's title")
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
     _add_train_options(p, defaults)
-    p.add_argument("--orders", default="forward,backward")
-    p.add_argument("--out", required=True)
+    p.add_argument(
+        "--orders", default="forward,backward", help="the orders to compare, comma-separated"
+    )
+    p.add_argument("--out", required=True, help="a folder; each order's run goes in OUT/ORDER")
     p.set_defaults(func=cmd_compare, order=defaults.order)
 
     p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")
@@ -592,7 +668,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="fig2 | fig3 | fig4 | fig5 | all (the paper) | beyond | beyond-algorithms | "
         "beyond-sparse | beyond-schedules | a spec file",
     )
-    p.add_argument("--seeds", default=None, help="number of seeds (default 10; --quick: 2)")
+    p.add_argument(
+        "--seeds",
+        default=None,
+        help="evaluation seeds: a range or list (0-9, 0,4,7); a bare number N is the old "
+        "count form, seeds 0 .. N-1 (default: 0-9; --quick: 0-1)",
+    )
+    p.add_argument("--num-seeds", type=int, default=None, help="N evaluation seeds, 0 .. N-1")
     p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
     p.add_argument(
         "--seed-batch",
@@ -607,43 +689,104 @@ def build_parser() -> argparse.ArgumentParser:
         help="seed batches trained at once in separate processes (2 uses both cores)",
     )
     p.add_argument("--out", required=True, help="the run store")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("sweep", help="run a grid of configs x seeds from a TOML spec")
-    p.add_argument("spec")
-    p.add_argument("--out", required=True)
+    p.add_argument("spec", help="a sweep TOML file ([base], [grid], seeds)")
+    p.add_argument("--out", required=True, help="the run store")
     p.add_argument("--backend", default="local", help="local | ray")
     p.add_argument(
         "--address",
         default=None,
         help="ray: a cluster to join ('auto': the running one); none starts a local one",
     )
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--seed-batch", type=int, default=None)
+    p.add_argument(
+        "--workers", type=int, default=1, help="seed batches trained at once (2 uses both cores)"
+    )
+    p.add_argument(
+        "--seed-batch", type=int, default=None, help="seeds per vmapped batch (default: all)"
+    )
     p.add_argument(
         "--max-configs",
         type=int,
         default=MAX_SWEEP_CONFIGS,
-        help="refuse a grid of more configs than this (default %(default)s)",
+        help="refuse a grid of more configs than this",
     )
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("report", help="write DIR/report.md and one PNG per figure")
-    p.add_argument("dir")
+    p.add_argument("dir", help="a run store written by `bcrl reproduce`")
     p.set_defaults(func=cmd_report)
     return parser
+
+
+def _commands(parser) -> list[tuple[str, str]]:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return [(c.dest, c.help) for c in sub._choices_actions]
+
+
+def _add_agent_options(p, episodes: int, what: str) -> None:
+    p.add_argument("--env", default=None, help="default: the env it was trained on")
+    p.add_argument("--episodes", type=int, default=episodes, help=f"number of {what}")
+    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
+    p.add_argument(
+        "--agent-seed", type=int, default=None, help="which trained seed's policy (default: first)"
+    )
+    p.add_argument("--seed", type=int, default=None, help=f"seed of the {what} (default: 0)")
+    p.add_argument("--eval-seed", type=int, default=None, help=argparse.SUPPRESS)  # old name
+
+
+def _agent_seeds(args) -> tuple[int | None, int]:
+    """(trained seed, RNG seed) from --agent-seed/--seed, and the old --seed/--eval-seed."""
+    if args.eval_seed is not None:
+        _notice("--eval-seed is now --seed (the episodes' RNG); --agent-seed picks the policy")
+        if args.seed is not None and args.agent_seed is None:
+            return args.seed, args.eval_seed  # the old pair: --seed was the trained seed
+        return args.agent_seed, args.eval_seed
+    if args.seed is not None and args.agent_seed is None:
+        _notice(
+            f"--seed {args.seed} seeds the episodes' RNG; to pick a trained seed's policy, "
+            "use --agent-seed (--seed did that before)"
+        )
+    return args.agent_seed, 0 if args.seed is None else args.seed
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.version:
+        print(_version())
+        return 0
+    if args.command is None:
+        print("usage: bcrl COMMAND [options]   (bcrl COMMAND --help for each)\n\ncommands:")
+        for name, help_text in _commands(parser):
+            print(f"  {name:<10} {help_text}")
+        return 0
     try:
         return args.func(args)
     except ConfigError as e:
         print(f"bcrl: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(_interrupted_line(), file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+# What a Ctrl-C should say: the last episode done and where a resume would start from.
+_INTERRUPT: dict = {"episode": None, "checkpoint": None}
+
+
+def _interrupted_line() -> str:
+    where = f" at episode {_INTERRUPT['episode']}" if _INTERRUPT["episode"] is not None else ""
+    ckpt = _INTERRUPT["checkpoint"]
+    if ckpt is not None and Path(ckpt).is_dir() and any(Path(ckpt).iterdir()):
+        return (
+            f"bcrl: interrupted{where}; checkpoint in {ckpt}; rerun the same command with "
+            "--resume to go on"
+        )
+    return f"bcrl: interrupted{where}; nothing was saved (--checkpoint-every N saves as it goes)"
 
 
 if __name__ == "__main__":

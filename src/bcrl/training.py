@@ -83,9 +83,18 @@ class TrainResult:
         }
 
     def save(self, out: str | Path) -> None:
+        """The metrics and the config (what `bcrl train --out` writes); the policies are
+        `save_agent`'s."""
         out = Path(out)
         store.write_parquet(out / "metrics.parquet", self.metrics)
         store.write_json(out / "config.json", self.summary())
+
+    def save_agent(self, out: str | Path) -> None:
+        """Each seed's final policy, as `bcrl train --save` writes it (`bcrl.load`,
+        `bcrl evaluate` and `bcrl render` read it)."""
+        from bcrl import agent
+
+        agent.save(out, self.config, self.spec, self.state.params["policy"])
 
 
 def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 import tomllib
 from pathlib import Path
 
@@ -90,7 +91,13 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
             f"{source}: the grid has {n:,} configs, more than --max-configs {max_configs:,}"
         )
     seeds = doc.get("seeds", 1)
-    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds >= 1:
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and 1 <= seeds <= 100_000:
+        if "seeds" in doc:
+            print(
+                f"bcrl: notice: {source}: seeds = {seeds} is a count (seeds 0-{seeds - 1}); "
+                "a list names them, e.g. seeds = [0, 3, 7]",
+                file=sys.stderr,
+            )
         seeds = tuple(range(seeds))
     elif (
         isinstance(seeds, list)

@@ -1,0 +1,140 @@
+"""#14 (first hour): help that answers, one meaning of the seed options, summaries without
+None, Ctrl-C with one line, agents saved from the API."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import bcrl
+from bcrl.cli import build_parser, main
+
+
+def test_every_option_has_help_and_shows_its_default():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if action.dest == "help" or action.help == "==SUPPRESS==":
+                continue
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help"
+        text = p.format_help()
+        if name in ("train", "compare"):
+            for default in (
+                "(default: CartPole-v1)",
+                "(default: reinforce-baseline)",
+                "0.0001",
+                "(default: 500)",
+                "(default: 0)",
+            ):
+                assert default in text, (name, default)
+
+
+def test_version_and_bare_bcrl(capsys):
+    assert main(["--version"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("bcrl 0.1.0 (commit ") and "jax 0.10.2" in out and "gymnax" in out
+    assert main([]) == 0
+    out = capsys.readouterr().out
+    for command in (
+        "train",
+        "evaluate",
+        "render",
+        "plot",
+        "compare",
+        "reproduce",
+        "sweep",
+        "report",
+    ):
+        assert f"  {command} " in out
+
+
+def test_seed_options_mean_the_same_everywhere(tmp_path, capsys):
+    from bcrl.cli import _seed_list, _train_seeds
+
+    p = build_parser()
+    train = lambda *a: _train_seeds(p.parse_args(["train", "--out", "o", *a]))  # noqa: E731
+    repro = lambda *a: _seed_list(p.parse_args(["reproduce", "fig2", "--out", "o", *a]), ())  # noqa: E731
+    assert train("--seeds", "3") == (3,) and train("--seeds", "0-2") == (0, 1, 2)
+    assert train("--num-seeds", "3") == (0, 1, 2) == repro("--num-seeds", "3")
+    assert repro("--seeds", "0,4,7") == (0, 4, 7)
+    capsys.readouterr()
+    assert repro("--seeds", "3") == (0, 1, 2)  # the old count form still works, with a notice
+    assert "read as a count" in capsys.readouterr().err
+    with pytest.raises(bcrl.ConfigError, match="not both"):
+        repro("--seeds", "0-2", "--num-seeds", "3")
+
+
+def test_evaluate_takes_agent_seed_and_the_old_names_with_a_notice(capsys):
+    from bcrl.cli import _agent_seeds
+
+    p = build_parser()
+    parse = lambda *a: _agent_seeds(p.parse_args(["evaluate", "d", *a]))  # noqa: E731
+    assert parse("--agent-seed", "2", "--seed", "5") == (2, 5)
+    assert parse() == (None, 0)
+    assert capsys.readouterr().err == ""
+    assert parse("--seed", "1", "--eval-seed", "7") == (1, 7)  # the old pair, as before
+    assert "--eval-seed is now --seed" in capsys.readouterr().err
+    assert parse("--seed", "1") == (None, 1)
+    assert "use --agent-seed" in capsys.readouterr().err
+
+
+def test_a_summary_without_a_threshold_prints_no_none(tmp_path, capsys):
+    out = tmp_path / "o"
+    args = ["train", "--env", "gymnax:Pendulum-v1", "--episodes", "2", "--hidden", "8"]
+    assert main([*args, "--out", str(out), "--no-progress", "--num-seeds", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "None" not in text and "no threshold" in text and "mean return" in text
+
+
+def test_compare_prints_the_difference_with_its_ci(tmp_path, capsys):
+    args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "4", "--hidden", "8"]
+    assert main([*args, "--seeds", "0-2", "--out", str(tmp_path), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "backward - forward: mean return" in out and "0/3 seeds" in out
+
+
+def test_ctrl_c_during_train_is_one_line_and_exit_130(tmp_path):
+    out = tmp_path / "o"
+    cmd = [
+        sys.executable,
+        "-m",
+        "bcrl",
+        "train",
+        "--env",
+        "gymnax:CartPole-v1",
+        "--hidden",
+        "8",
+        "--episodes",
+        "100000",
+        "--episodes-per-call",
+        "5",
+        "--checkpoint-every",
+        "10",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list(out.glob("checkpoints/*/meta.json")) and time.time() < deadline:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "interrupted at episode" in lines[0] and "--resume" in lines[0], err
+    from bcrl import store
+
+    (meta,) = out.glob("checkpoints/*/meta.json")
+    assert store.read_json(meta)["episodes_done"] % 10 == 0  # a usable checkpoint is left
+
+
+def test_save_agent_from_the_api(tmp_path):
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", episodes=2, hidden=(8,), seeds=(0, 1))
+    result = bcrl.train(cfg)
+    result.save_agent(tmp_path)
+    policy = bcrl.load(tmp_path, seed=1)
+    assert policy.seed == 1 and policy.act([0.0, 0.0, 0.0, 0.0], deterministic=True) in (0, 1)
