@@ -1,0 +1,107 @@
+"""#13: generated invalid inputs to `bcrl train` and to sweep specs all give exit 2, one line,
+no traceback, and leave no file behind (bounded examples, under a minute)."""
+
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bcrl.cli import main
+
+BAD_TRAIN = st.one_of(
+    st.tuples(
+        st.just("--seeds"), st.sampled_from(["-1", "a", "3-1", "0,0", "2147483648", "1-", ","])
+    ),
+    st.tuples(st.just("--episodes"), st.sampled_from(["0", "-3", "1e3", "x", "1000000000000"])),
+    st.tuples(st.just("--lr"), st.sampled_from(["0", "-1e-3", "nan", "inf", "x"])),
+    st.tuples(st.just("--gamma"), st.sampled_from(["-0.1", "1.5", "nan"])),
+    st.tuples(st.just("--hidden"), st.sampled_from(["0", "-4", "8,", "a", "100000,100000"])),
+    st.tuples(
+        st.just("--order"), st.sampled_from(["sideways", "anneal:", "anneal:0", "forward:3"])
+    ),
+    st.tuples(st.just("--granularity"), st.sampled_from(["chunk:0", "chunk", "steps", ""])),
+    st.tuples(st.just("--algo"), st.sampled_from(["sac", "", "DQN"])),
+    st.tuples(st.just("--env"), st.sampled_from(["NoSuch-v0", "gymnax:NoSuch-v0", "evilmod:X-v0"])),
+    st.tuples(st.just("--seed-batch"), st.sampled_from(["0", "-2"])),
+    st.tuples(st.just("--epsilon-start"), st.sampled_from(["2", "-1"])),
+    st.tuples(st.just("--num-seeds"), st.sampled_from(["0", "-1", "1000000"])),
+)
+
+
+def _check(argv, capsys, folder: Path):
+    capsys.readouterr()
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse's own errors exit from parse_args
+        code = e.code
+    assert code == 2, argv
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("bcrl: error:"), (argv, err)
+    assert "Traceback" not in err
+    assert not any(folder.iterdir()), (argv, list(folder.iterdir()))
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(bad=BAD_TRAIN, env=st.sampled_from(["gymnax:CartPole-v1", "CartPole-v1"]))
+def test_invalid_train_arguments(bad, env, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "out"
+        argv = ["train", "--env", env, *bad, "--out", str(out), "--no-progress"]
+        if bad[0] == "--env":
+            argv = ["train", *bad, "--out", str(out), "--no-progress"]
+        _check(argv, capsys, Path(d))
+
+
+BAD_FIELD = st.sampled_from(
+    [
+        'lr = "fast"',
+        "lr = -1.0",
+        "episodes = 0",
+        "episodes = 2.5",
+        'normalize_returns = "no"',
+        "normalize_returns = [false]",
+        "epsilon_start = true",
+        "hidden = [8, 0]",
+        'order = "up"',
+        'env = "evilmod:X-v0"',
+        "colour = 1",
+        "seed_batch = 0",
+        'granularity = "chunk:0"',
+    ]
+)
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(field=BAD_FIELD, where=st.sampled_from(["base", "grid"]))
+def test_invalid_sweep_specs(field, where, capsys):
+    name, _, value = field.partition(" = ")
+    line = field if where == "base" else f"{name} = [{value}]"
+    base = 'env = "gymnax:CartPole-v1"\nepisodes = 2\n' + (line + "\n" if where == "base" else "")
+    grid = 'gamma = [0.99]\n' + (line + "\n" if where == "grid" else "")
+    with tempfile.TemporaryDirectory() as d:
+        spec = Path(d) / "s.toml"
+        spec.write_text(f'name = "s"\n[base]\n{base}[grid]\n{grid}')
+        out = Path(d) / "out"
+        _check(["sweep", str(spec), "--out", str(out)], capsys, _Only(out))
+
+
+class _Only:
+    """The folder `--out` names must not be created; the spec beside it is the test's own."""
+
+    def __init__(self, out: Path):
+        self.out = out
+
+    def iterdir(self):
+        return iter([self.out] if os.path.exists(self.out) else [])
+
+
+@pytest.mark.parametrize("argv", [["train", "--seeds", "0-2", "--num-seeds", "2"]])
+def test_conflicting_seed_options(argv, capsys, tmp_path):
+    _check([*argv, "--out", str(tmp_path / "o")], capsys, tmp_path)
