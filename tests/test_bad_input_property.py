@@ -84,7 +84,7 @@ def test_invalid_sweep_specs(field, where, capsys):
     name, _, value = field.partition(" = ")
     line = field if where == "base" else f"{name} = [{value}]"
     base = 'env = "gymnax:CartPole-v1"\nepisodes = 2\n' + (line + "\n" if where == "base" else "")
-    grid = 'gamma = [0.99]\n' + (line + "\n" if where == "grid" else "")
+    grid = "gamma = [0.99]\n" + (line + "\n" if where == "grid" else "")
     with tempfile.TemporaryDirectory() as d:
         spec = Path(d) / "s.toml"
         spec.write_text(f'name = "s"\n[base]\n{base}[grid]\n{grid}')

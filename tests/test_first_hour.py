@@ -138,3 +138,103 @@ def test_save_agent_from_the_api(tmp_path):
     result.save_agent(tmp_path)
     policy = bcrl.load(tmp_path, seed=1)
     assert policy.seed == 1 and policy.act([0.0, 0.0, 0.0, 0.0], deterministic=True) in (0, 1)
+
+
+def test_an_agent_of_a_gymnax_only_env_evaluates_on_gymnax(tmp_path, capsys):
+    env = "gymnax:DeepSea-bsuite?size=4"
+    args = ["train", "--env", env, "--episodes", "2", "--hidden", "8", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "o"), "--save", str(tmp_path / "a")]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "a"), "--episodes", "3"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"{env}, seed 0's policy, 3 episodes")
+    assert main(["render", str(tmp_path / "a"), "--out", str(tmp_path / "x.gif")]) == 2
+    assert "exists only in gymnax" in capsys.readouterr().err
+
+
+def test_evaluate_says_which_backend_ran(tmp_path, capsys):
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
+    assert (
+        main([*args, "--no-progress", "--out", str(tmp_path / "o"), "--save", str(tmp_path / "a")])
+        == 0
+    )
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "a"), "--episodes", "2"]) == 0
+    assert capsys.readouterr().out.startswith("CartPole-v1 (Gymnasium's, for gymnax:CartPole-v1)")
+
+
+SWEEP = """
+name = "tiny"
+seeds = [0, 1]
+[base]
+env = "gymnax:CartPole-v1"
+hidden = [8]
+episodes = 6
+[grid]
+lr = [1e-3, 1e-2]
+order = ["forward", "backward"]
+"""
+
+
+@pytest.fixture(scope="module")
+def sweep_store(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    (d / "s.toml").write_text(SWEEP)
+    assert main(["sweep", str(d / "s.toml"), "--out", str(d / "out"), "--no-progress"]) == 0
+    return d / "out"
+
+
+def test_report_on_a_sweep_store(sweep_store):
+    import pandas as pd
+
+    from bcrl.analysis import stats
+
+    assert main(["report", str(sweep_store)]) == 0
+    text = (sweep_store / "report.md").read_text()
+    assert "# Sweep report: tiny" in text and "varying: lr, order" in text
+    assert "**By lr**" in text and "**By order**" in text
+    assert text.count("| backward vs forward |") == 2  # one per lr
+    # a row's mean return is the IQM of the stored runs', by hand
+    runs = sorted(sweep_store.glob("runs/*backward*lr0.01-*/seed_*/metrics.parquet"))
+    means = [pd.read_parquet(p)["return"].mean() for p in runs]
+    assert "| lr=0.01, order=backward | 2 | " in text
+    assert (
+        f"{stats.iqm(means):.1f} [" in text.split("| lr=0.01, order=backward |")[1].split("\n")[0]
+    )
+
+
+def test_plot_a_store_grouped_and_filtered(sweep_store, tmp_path):
+    from bcrl.analysis import store_runs
+
+    runs = store_runs.select(store_runs.configs_in(sweep_store), {"lr": "0.01"})
+    groups = store_runs.grouped_metrics(runs, "order")
+    assert sorted(groups) == ["order=backward", "order=forward"]
+    assert all(g.seed.nunique() == 2 for g in groups.values())
+    out = tmp_path / "p.png"
+    assert (
+        main(
+            [
+                "plot",
+                str(sweep_store),
+                "--group-by",
+                "order",
+                "--where",
+                "lr=0.01",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    assert out.stat().st_size > 0
+    assert main(["plot", str(sweep_store), "--where", "lr=7", "--out", str(out)]) == 2
+
+
+def test_plot_keeps_folders_of_the_same_name_apart(sweep_store, tmp_path):
+    from bcrl.cli import _unique
+
+    taken = {}
+    a, b = sorted(sweep_store.glob("runs/*/seed_0"))[:2]
+    taken[_unique(taken, a.name, a)] = 1
+    taken[_unique(taken, b.name, b)] = 2
+    assert len(taken) == 2

@@ -464,10 +464,22 @@ def cmd_report(args) -> int:
     root = Path(args.dir)
     manifest = root / runner.MANIFEST
     if not manifest.is_file():
-        raise ConfigError(
-            f"{root} is not a reproduction store (no {runner.MANIFEST}); "
-            "make one with `bcrl reproduce`"
-        )
+        if not (root / store.RUNS).is_dir():
+            raise ConfigError(
+                f"{root} is not a run store (no {runner.MANIFEST}, no runs/); make one with "
+                "`bcrl reproduce` or `bcrl sweep`"
+            )
+        from bcrl.analysis.store_runs import sweep_report
+
+        title = root.name
+        if (root / "sweep.json").is_file():
+            try:
+                title = str(store.read_json(root / "sweep.json").get("name", title))
+            except (OSError, ValueError, AttributeError):
+                pass
+        path = sweep_report(root, title)
+        print(f"wrote {path} and {root / 'report.png'}")
+        return 0
     try:
         m = store.read_json(manifest)
         names, quick = list(m["experiments"]), m.get("quick", False)
@@ -496,8 +508,9 @@ def cmd_evaluate(args) -> int:
     env_id = args.env or policy.env.id
     ev = evaluate(policy, env_id, args.episodes, args.deterministic, rng_seed)
     s = ev.summary()
+    ran = ev.env_id if ev.env_id == env_id else f"{ev.env_id} (Gymnasium's, for {env_id})"
     line = (
-        f"{env_id}, seed {policy.seed}'s policy, {s['episodes']} episodes"
+        f"{ran}, seed {policy.seed}'s policy, {s['episodes']} episodes"
         f"{' (deterministic)' if args.deterministic else ''}: mean {s['mean']:.1f}, "
         f"std {s['std']:.1f}, min {s['min']:.1f}, max {s['max']:.1f}"
     )
@@ -536,20 +549,46 @@ def cmd_plot(args) -> int:
 
     if Path(args.out).suffix.lower() not in PLOT_FORMATS:
         raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
+    from bcrl import store
+    from bcrl.analysis import store_runs
+
+    where = store_runs.parse_where(args.where)
     runs = {}
     for d in args.dirs:
+        if (Path(d) / store.RUNS).is_dir():  # a run store: its configs, filtered and grouped
+            found = store_runs.select(store_runs.configs_in(Path(d)), where)
+            for name, m in store_runs.grouped_metrics(found, args.group_by).items():
+                runs[_unique(runs, name if len(args.dirs) == 1 else f"{Path(d).name}: {name}")] = m
+            continue
         path = Path(d) / "metrics.parquet"
         if not path.is_file():
             raise ConfigError(
-                f"{d} holds no metrics.parquet (a folder given to `bcrl train --out`)"
+                f"{d} holds no metrics.parquet (a folder given to `bcrl train --out`) and no "
+                "runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
             )
         try:
-            runs[Path(d).name] = pd.read_parquet(path)
+            m = pd.read_parquet(path)
         except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
             raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
-    plot_learning_curves(runs, args.out, title=args.title)
+        runs[_unique(runs, Path(d).name, Path(d))] = m
+    title = args.title or ", ".join(Path(d).name for d in args.dirs) + (
+        f" by {args.group_by}" if args.group_by else ""
+    ) + "".join(f", {w}" for w in args.where)
+    plot_learning_curves(runs, args.out, title=title)
     print(f"wrote {args.out}")
     return 0
+
+
+def _unique(taken: dict, name: str, path: Path | None = None) -> str:
+    """A curve label not used yet: folders of the same name (seed_0) get their parents'."""
+    if name not in taken:
+        return name
+    if path is not None and f"{path.parent.name}/{name}" not in taken:
+        return f"{path.parent.name}/{name}"
+    i = 2
+    while f"{name} ({i})" in taken:
+        i += 1
+    return f"{name} ({i})"
 
 
 def cmd_sweep(args) -> int:
@@ -649,7 +688,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("plot", help="learning curves of finished `train` runs")
-    p.add_argument("dirs", nargs="+", help="folders given to `bcrl train --out`")
+    p.add_argument(
+        "dirs", nargs="+", help="folders given to `bcrl train --out`, or run stores (runs/)"
+    )
+    p.add_argument(
+        "--group-by", default=None, help="a store: one curve per value of this config field"
+    )
+    p.add_argument(
+        "--where",
+        action="append",
+        default=[],
+        help="a store: only configs with FIELD=VALUE (repeatable)",
+    )
     p.add_argument("--out", default="curves.png", help="the figure (.png, .pdf, .svg, .jpg)")
     p.add_argument("--title", default="", help="the figure's title")
     p.set_defaults(func=cmd_plot)
@@ -716,8 +766,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("report", help="write DIR/report.md and one PNG per figure")
-    p.add_argument("dir", help="a run store written by `bcrl reproduce`")
+    p = sub.add_parser("report", help="write DIR/report.md and its figures, for any run store")
+    p.add_argument("dir", help="a run store written by `bcrl reproduce` or `bcrl sweep`")
     p.set_defaults(func=cmd_report)
     return parser
 

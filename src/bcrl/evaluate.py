@@ -1,4 +1,5 @@
-"""Evaluate a saved policy on a Gymnasium env: returns of full episodes, no training."""
+"""Evaluate a saved policy: returns of full episodes, no training. A gymnax agent plays the
+Gymnasium env of the same name where there is one, else its gymnax env (DeepSea, say)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from bcrl.errors import ConfigError
 class Evaluation:
     returns: np.ndarray
     threshold: float | None
+    env_id: str = ""  # the env that ran, with its backend's prefix (gymnax:...) where gymnax
 
     def summary(self) -> dict:
         r = self.returns
@@ -53,11 +55,48 @@ def _actions(spec: envs.EnvSpec) -> str:
     return f"{spec.n_actions} actions"
 
 
+def playing_spec(env_id: str) -> envs.EnvSpec:
+    """The env an agent trained on `env_id` plays: Gymnasium's of the same name, else (an
+    env only gymnax has) the gymnax env itself."""
+    try:
+        return envs.resolve(gymnasium_id(env_id))
+    except ConfigError:
+        if not envs.canonical_id(env_id).startswith(envs.GYMNAX_PREFIX):
+            raise
+        return envs.resolve(env_id)
+
+
+def _gymnax_returns(policy, spec, episodes, deterministic, seed) -> list[float]:
+    """Episodes on the gymnax env, stepped from the host (the policy acts in NumPy)."""
+    import jax
+
+    env, params = envs.make_gymnax(spec)
+    reset, step = jax.jit(env.reset_env), jax.jit(env.step_env)
+    truncated = jax.jit(env.is_truncated)
+    rng, key = np.random.default_rng(seed), jax.random.PRNGKey(seed)
+    returns = []
+    for _ in range(episodes):
+        key, k = jax.random.split(key)
+        obs, state = reset(k, params)
+        total, done = 0.0, False
+        while not done:
+            key, k = jax.random.split(key)
+            action = policy.act(np.asarray(obs, np.float32).ravel(), deterministic, rng)
+            obs, state, r, term, _ = step(k, state, action, params)
+            total += float(r)
+            done = bool(term) or bool(truncated(state, params))
+        returns.append(total)
+    return returns
+
+
 def evaluate(
     policy: Policy, env_id: str, episodes: int = 100, deterministic: bool = False, seed: int = 0
 ) -> Evaluation:
-    spec = envs.resolve(gymnasium_id(env_id))
+    spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
+    if spec.backend == "gymnax":
+        returns = _gymnax_returns(policy, spec, episodes, deterministic, seed)
+        return Evaluation(np.array(returns), spec.solve_threshold, spec.id)
     env = envs.make_gymnasium(spec)
     rng = np.random.default_rng(seed)
     returns = []
@@ -72,4 +111,4 @@ def evaluate(
             returns.append(total)
     finally:
         env.close()
-    return Evaluation(np.array(returns), spec.solve_threshold)
+    return Evaluation(np.array(returns), spec.solve_threshold, spec.id)

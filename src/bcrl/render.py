@@ -18,7 +18,7 @@ import numpy as np
 from bcrl import envs
 from bcrl.agent import Policy
 from bcrl.errors import ConfigError
-from bcrl.evaluate import check_compatible, gymnasium_id
+from bcrl.evaluate import check_compatible, playing_spec
 
 FORMATS = (".gif", ".mp4")
 
@@ -44,8 +44,13 @@ def render(
         raise ConfigError(f"--out {out}: unknown video format; allowed: agent.gif, agent.mp4")
     if episodes < 1:
         raise ConfigError(f"--episodes must be a positive integer, got {episodes}")
-    spec = envs.resolve(gymnasium_id(env_id))
+    spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
+    if spec.backend == "gymnax":
+        raise ConfigError(
+            f"env {env_id!r} exists only in gymnax, which draws no frames here; "
+            "`bcrl evaluate` plays it"
+        )
     import imageio.v2 as imageio
 
     # pygame off-screen: no sound card, no display (and none of their warnings)

@@ -1,0 +1,197 @@
+"""Any run store read as a table of configs: what `bcrl report` writes for a sweep and what
+`bcrl plot DIR --group-by FIELD --where FIELD=VALUE` draws. Runs are verified as they are read
+(`store.read_run`); configs come from the run records, so no spec is needed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bcrl import store
+from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
+
+
+def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFrame]]]:
+    """config -> [(seed, record, metrics)] of every finished, verified run in the store."""
+    out: dict = {}
+    for rec_path in sorted(Path(root).glob(f"{store.RUNS}/*/seed_*/run.json")):
+        try:
+            rec = store.read_json(rec_path)
+            cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
+        except (OSError, ValueError, KeyError, TypeError, ConfigError):
+            continue  # read_run below would quarantine it; a record we cannot parse is skipped
+        seed = int(rec_path.parent.name.removeprefix("seed_"))
+        got = store.read_run(root, cfg, seed)
+        if got is not None:
+            out.setdefault(cfg, []).append((seed, *got))
+    if not out:
+        raise ConfigError(f"{root} holds no finished runs (no runs/*/seed_*/run.json)")
+    return out
+
+
+def varying_fields(configs) -> list[str]:
+    """The config fields whose values differ between the configs (store-key fields only)."""
+    dicts = [c.key_fields() for c in configs]
+    names = sorted({k for d in dicts for k in d} - {"seeds"})
+    return [n for n in names if len({repr(d.get(n)) for d in dicts}) > 1]
+
+
+def label(cfg: TrainConfig, fields) -> str:
+    return ", ".join(f"{f}={_value(getattr(cfg, f))}" for f in fields) or "all runs"
+
+
+def _value(v):
+    return (
+        ",".join(map(str, v)) if isinstance(v, tuple) else (f"{v:g}" if isinstance(v, float) else v)
+    )
+
+
+def parse_where(items) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or name not in TrainConfig.__dataclass_fields__:
+            raise ConfigError(
+                f"--where {item!r}: write FIELD=VALUE with a config field, e.g. order=backward"
+            )
+        out[name] = value
+    return out
+
+
+def select(runs: dict, where: dict[str, str]) -> dict:
+    kept = {
+        c: r
+        for c, r in runs.items()
+        if all(str(_value(getattr(c, k))) == v for k, v in where.items())
+    }
+    if not kept:
+        raise ConfigError(
+            f"no run matches --where {', '.join(f'{k}={v}' for k, v in where.items())}"
+        )
+    return kept
+
+
+def grouped_metrics(runs: dict, group_by: str | None) -> dict[str, pd.DataFrame]:
+    """label -> one metrics frame per group; a group pooling several configs numbers its seeds
+    anew (config x seed), so no two runs share a seed id."""
+    if group_by is not None and group_by not in TrainConfig.__dataclass_fields__:
+        raise ConfigError(f"--group-by {group_by!r} is not a config field")
+    fields = [group_by] if group_by else varying_fields(runs)
+    groups: dict[str, list[pd.DataFrame]] = {}
+    for cfg, seeds in runs.items():
+        for _, _, m in seeds:
+            groups.setdefault(label(cfg, fields), []).append(m)
+    out = {}
+    for name, frames in groups.items():
+        out[name] = pd.concat([f.assign(seed=i) for i, f in enumerate(frames)], ignore_index=True)
+    return out
+
+
+def sweep_report(root: Path, title: str) -> Path:
+    """report.md and report.png for a store without a figure spec (a sweep): a row per
+    config, a table per varying field, and backward against the other orders where order
+    varies, by the rule of the other reports."""
+    from bcrl.analysis import stats
+    from bcrl.analysis.report import PanelRun, _fmt
+    from bcrl.plots import plot_learning_curves
+
+    runs = configs_in(root)
+    fields = varying_fields(runs)
+    prs = {}
+    for cfg, seeds in runs.items():
+        thr = seeds[0][1].get("env", {}).get("solve_threshold")
+        prs[cfg] = PanelRun(label(cfg, fields), cfg, [m for _, _, m in seeds], thr)
+    out = [
+        f"# Sweep report: {title}",
+        "",
+        f"Store: `{root}`; {sum(len(s) for s in runs.values())} finished runs of {len(runs)} "
+        f"configs; varying: {', '.join(fields) or 'nothing'}. Scores are IQMs over seeds with "
+        "95% bootstrap CIs; episodes-to-solve counts an unsolved seed at its budget.",
+        "",
+        "![curves](report.png)",
+        "",
+        "| config | seeds | episodes-to-solve | solved | mean return | final avg (last <=100 ep) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in prs.values():
+        out.append(
+            f"| {r.label} | {len(r.metrics)} | {_fmt(*stats.bootstrap_iqm(r.solve))} | "
+            f"{r.solved_fraction:.0%} | {_fmt(*stats.bootstrap_iqm(r.mean_return), 1)} | "
+            f"{_fmt(*stats.bootstrap_iqm(r.final), 1)} |"
+        )
+    out.append("")
+    for f in fields:  # a main-effect table: every run with that value, pooled
+        out += [
+            f"**By {f}** (runs pooled over the other fields)",
+            "",
+            "| value | runs | mean return |",
+            "|---|---|---|",
+        ]
+        for v in sorted({_value(getattr(c, f)) for c in prs}, key=str):
+            scores = np.concatenate(
+                [r.mean_return for c, r in prs.items() if _value(getattr(c, f)) == v]
+            )
+            out.append(f"| {v} | {len(scores)} | {_fmt(*stats.bootstrap_iqm(scores), 1)} |")
+        out.append("")
+    out += _order_comparisons(prs, fields, _fmt)
+    plot_learning_curves(
+        {
+            r.label: pd.concat([m.assign(seed=i) for i, m in enumerate(r.metrics)])
+            for r in prs.values()
+        },
+        Path(root) / "report.png",
+        title=title,
+    )
+    path = Path(root) / "report.md"
+    store.write_text(path, "\n".join(out) + "\n")
+    return path
+
+
+ORDER_RULE = (
+    "each backward config against each config of another order with the same values of the "
+    "other varying fields, on the mean return over all episodes (the area under the learning "
+    "curve): **backward better** when the 95% bootstrap CI of IQM(backward) - IQM(other) lies "
+    "above 0, **backward worse** when below 0, else **no clear difference**."
+)
+
+
+def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
+    """backward vs every other order at equal values of the other varying fields."""
+    from bcrl.analysis import stats
+
+    if "order" not in fields:
+        return []
+    rest = [f for f in fields if f != "order"]
+    rows = []
+    for cfg, bwd in prs.items():
+        if cfg.order != "backward":
+            continue
+        for other_cfg, other in prs.items():
+            same = all(getattr(other_cfg, f) == getattr(cfg, f) for f in rest)
+            if other_cfg.order == "backward" or not same:
+                continue
+            d = stats.difference_ci(bwd.mean_return, other.mean_return)
+            verdict = (
+                "backward better"
+                if d[1] > 0
+                else "backward worse"
+                if d[2] < 0
+                else "no clear difference"
+            )
+            at = label(cfg, rest)
+            rows.append(f"| {at} | backward vs {other_cfg.order} | {fmt(*d, 1)} | **{verdict}** |")
+    if not rows:
+        return []
+    return [
+        "## Backward against the other orders",
+        "",
+        f"Rule: {ORDER_RULE}",
+        "",
+        "| at | comparison | mean-return difference, IQM [95% CI] | verdict |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+    ]
