@@ -254,6 +254,13 @@ COMPARISON_RULE = (
 )
 
 
+def backward_verdict(d) -> str:
+    """The comparison rule on (difference, lo, hi) of backward minus the other order."""
+    return (
+        "backward better" if d[1] > 0 else "backward worse" if d[2] < 0 else "no clear difference"
+    )
+
+
 def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
     """One table row per (backward, other) pair of the panel, by the rule above."""
     runs = dict(data.panel_runs(exp.name, panel.id))
@@ -268,13 +275,7 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
             d = stats.difference_ci(bwd.mean_return, other.mean_return)
             solve = stats.difference_ci(bwd.solve, other.solve)
             poi = stats.probability_of_improvement(bwd.mean_return, other.mean_return)
-            verdict = (
-                "backward better"
-                if d[1] > 0
-                else "backward worse"
-                if d[2] < 0
-                else "no clear difference"
-            )
+            verdict = backward_verdict(d)
             digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
             rows.append(
                 f"| {exp.name} {panel.title} | {label} vs {other_label[len(prefix) :]} | "

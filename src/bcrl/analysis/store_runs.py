@@ -161,6 +161,7 @@ ORDER_RULE = (
 def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
     """backward vs every other order at equal values of the other varying fields."""
     from bcrl.analysis import stats
+    from bcrl.analysis.report import backward_verdict
 
     if "order" not in fields:
         return []
@@ -174,13 +175,7 @@ def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
             if other_cfg.order == "backward" or not same:
                 continue
             d = stats.difference_ci(bwd.mean_return, other.mean_return)
-            verdict = (
-                "backward better"
-                if d[1] > 0
-                else "backward worse"
-                if d[2] < 0
-                else "no clear difference"
-            )
+            verdict = backward_verdict(d)
             at = label(cfg, rest)
             rows.append(f"| {at} | backward vs {other_cfg.order} | {fmt(*d, 1)} | **{verdict}** |")
     if not rows:
