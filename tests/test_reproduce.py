@@ -156,7 +156,7 @@ def test_reproduce_quick_then_report_end_to_end(tmp_path, monkeypatch):
 
 def test_report_of_a_folder_without_a_store_is_an_error(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
-    assert "not a reproduction store" in capsys.readouterr().err
+    assert "is not a run store" in capsys.readouterr().err
 
 
 # ---- the verdict rule on synthetic scores ------------------------------------------------------
