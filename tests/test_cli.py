@@ -46,7 +46,7 @@ def test_train_writes_metrics_and_config_and_prints_solve_episodes(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert "seed 0: not solved" in r.stdout and "seed 2: not solved" in r.stdout
-    assert "MA100 return" in r.stderr  # the progress bar
+    assert "mean return of the last 6 episodes" in r.stderr  # the progress bar names its window
     m = pd.read_parquet(out / "metrics.parquet")
     assert sorted(m.seed.unique()) == [0, 2] and len(m) == 12
     cfg = json.loads((out / "config.json").read_text())["config"]

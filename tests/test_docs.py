@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
 
@@ -14,3 +16,23 @@ def test_the_custom_env_example_runs(capsys):
     assert "forward mean episode length" in out and "backward mean episode length" in out
     for result in scope["results"].values():
         assert len(result.metrics) == 60 and set(result.metrics.seed) == {0, 1}
+
+
+ROOT = Path(__file__).resolve().parents[1]
+STORES = sorted(p.parent.relative_to(ROOT) for p in ROOT.glob("docs/*/reproduce.json"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("store", STORES, ids=str)
+def test_every_committed_report_is_what_bcrl_report_writes_today(store, tmp_path, monkeypatch):
+    """A committed report never goes stale: regenerated from its store (a copy, under the same
+    relative path, so the text names the same folder) it equals the committed file."""
+    import shutil
+
+    from bcrl.cli import main
+
+    copy = tmp_path / store
+    shutil.copytree(ROOT / store, copy, ignore=shutil.ignore_patterns("*.png", "checkpoints"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", str(store)]) == 0
+    assert (copy / "report.md").read_text() == (ROOT / store / "report.md").read_text()

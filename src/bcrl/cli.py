@@ -121,7 +121,9 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     for f in dataclasses.fields(TrainConfig):
         if f.name in ADDED_FIELDS:
-            kind = int if isinstance(f.default, int) else _float
+            kind = (
+                str if isinstance(f.default, str) else int if isinstance(f.default, int) else _float
+            )
             p.add_argument(
                 "--" + f.name.replace("_", "-"),
                 type=kind,

@@ -16,6 +16,8 @@ MAX_EPISODES = 10**8
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
 OPTIMIZERS = ("adam", "sgd")
 ACTIVATIONS = ("relu", "tanh")  # bcrl.networks implements each
+BASELINES = ("live", "frozen")
+GRADIENT_AT = ("current", "episode-start")
 
 
 def _option(default, help: str):
@@ -69,6 +71,19 @@ class TrainConfig:
     epsilon_end: float = _option(0.05, "dqn: exploration rate after epsilon-episodes")
     epsilon_episodes: int = _option(100, "dqn: episodes of linear decay of epsilon")
     ebu_beta: float = _option(0.5, "dqn-ebu: diffusion factor of the backward update")
+
+    # --- Ablations of the per-step mechanism (#13); no-ops at granularity episode. ---
+    baseline: str = _option(
+        "live",
+        "reinforce-baseline: delta_t = G_t - V(s_t) with the value net's current parameters "
+        "(live) or those of the episode's start (frozen; the value net still trains per step)",
+    )
+    gradient_at: str = _option(
+        "current",
+        "reinforce, reinforce-baseline: each step's gradient at the current parameters "
+        "(current) or at the episode's start (episode-start; the steps are still applied one "
+        "after another, so order acts only through the optimizer's state)",
+    )
 
     def __post_init__(self):
         self.validate()
@@ -192,6 +207,20 @@ class TrainConfig:
         if self.max_grad_norm is not None:
             number("max_grad_norm", 1e-12, math.inf)
         reinforce = self.algo.startswith("reinforce")
+        if self.baseline not in BASELINES:
+            raise ConfigError(
+                f"unknown baseline {self.baseline!r}; allowed: {', '.join(BASELINES)}"
+            )
+        if self.gradient_at not in GRADIENT_AT:
+            raise ConfigError(
+                f"unknown gradient-at {self.gradient_at!r}; allowed: {', '.join(GRADIENT_AT)}"
+            )
+        if self.baseline != "live" and self.algo != "reinforce-baseline":
+            raise ConfigError(f"baseline {self.baseline!r} needs algo reinforce-baseline")
+        if self.gradient_at != "current" and not reinforce:
+            raise ConfigError(
+                f"gradient-at {self.gradient_at!r} applies to reinforce and reinforce-baseline only"
+            )
         if not reinforce and (self.normalize_returns or self.discount_policy_gradient):
             raise ConfigError(
                 f"normalize-returns and discount-policy-gradient apply to reinforce and "
@@ -246,8 +275,27 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
 
-# Fields added after the first stored runs (the reproduction's): those with a help text.
-ADDED_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig) if "help" in f.metadata)
+# Fields added after the first stored runs (the reproduction's): a store key omits each while
+# it holds its default, so adding an option never renames a stored run. Frozen on purpose: a
+# field joins the list when it is added, and none ever leaves it (that would rename runs).
+ADDED_FIELDS = (
+    "n_steps",
+    "entropy_coef",
+    "gae_lambda",
+    "clip_eps",
+    "epochs",
+    "max_grad_norm",
+    "buffer_episodes",
+    "warmup_episodes",
+    "replay_ratio",
+    "target_every",
+    "epsilon_start",
+    "epsilon_end",
+    "epsilon_episodes",
+    "ebu_beta",
+    "baseline",
+    "gradient_at",
+)
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:

@@ -100,17 +100,19 @@ class Algorithm:
     def epsilon(self, episode):
         return None  # sample from softmax(logits)
 
-    def sequential_steps(self, carry, sched, gather: Callable):
+    def sequential_steps(self, carry, sched, gather: Callable, gradient_at=None):
         """The heart of every policy-gradient update here: for each chunk of `sched`, in
         curriculum order, one optimizer step per network on
         `self.chunk_loss(params, *gather(indices, valid))`, evaluated with the parameters the
         previous chunk left. carry = (params, opt_state, stats); stats accumulates
-        [policy loss, value loss, policy grad norm, value grad norm]."""
+        [policy loss, value loss, policy grad norm, value grad norm]. `gradient_at`: fixed
+        parameters to take every gradient at instead (the episode-start ablation)."""
 
         def optimizer_step(carry, idx, valid):
             params, opt_state, stats = carry
             loss_and_grad = jax.value_and_grad(self.chunk_loss, has_aux=True)
-            (_, losses), grads = loss_and_grad(params, *gather(idx, valid))
+            at = params if gradient_at is None else gradient_at
+            (_, losses), grads = loss_and_grad(at, *gather(idx, valid))
             params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
             return params, opt_state, stats + jnp.stack([*losses, *norms])
 

@@ -7,6 +7,13 @@
         phi    <- Adam step on  sum (G_t - V(s_t))^2 / 2
 Both networks are re-evaluated with their current parameters at every chunk: this is what
 makes the order matter.
+
+Ablations (#13), each a no-op when the episode is one chunk:
+    baseline = frozen:          delta_t = G_t - V_{phi_0}(s_t), phi_0 the episode's start
+                                (phi still takes its per-step steps on (G_t - V_phi(s_t))^2 / 2)
+    gradient_at = episode-start: every step's gradient is taken at (theta_0, phi_0); the
+                                steps are applied one after another, so order acts only
+                                through the optimizer's state (with SGD, not at all)
 """
 
 from __future__ import annotations
@@ -53,13 +60,15 @@ class Reinforce(Algorithm):
     def logits(self, policy_params, obs: jax.Array) -> jax.Array:
         return self.policy.apply(policy_params, obs)
 
-    def chunk_loss(self, params, obs, actions, returns, weights, valid):
-        """Losses of one optimizer step on a chunk of steps (masked by `valid`)."""
+    def chunk_loss(self, params, obs, actions, returns, weights, valid, frozen_v=None):
+        """Losses of one optimizer step on a chunk of steps (masked by `valid`); `frozen_v`:
+        the episode-start baseline V_{phi_0}(s_t) of the chunk's steps (baseline = frozen)."""
         logp_a = self.dist.log_prob(self.logits(params["policy"], obs), actions)
         if self.baseline:
             v = self.value.apply(params["value"], obs)[:, 0]
             delta = returns - v
-            policy_loss = -jnp.sum(weights * jax.lax.stop_gradient(delta) * logp_a)
+            advantage = delta if frozen_v is None else returns - frozen_v
+            policy_loss = -jnp.sum(weights * jax.lax.stop_gradient(advantage) * logp_a)
             value_loss = 0.5 * jnp.sum(jnp.where(valid, delta**2, 0.0))
         else:
             policy_loss = -jnp.sum(weights * returns * logp_a)
@@ -81,11 +90,18 @@ class Reinforce(Algorithm):
             self.order, self.granularity, traj.length, self.max_len, episode, key
         )
 
-        def gather(idx, valid):
-            return traj.obs[idx], traj.actions[idx], g[idx], jnp.where(valid, w_t[idx], 0.0), valid
+        frozen_v = None
+        if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
+            frozen_v = self.value.apply(state.params["value"], traj.obs)[:, 0]
 
+        def gather(idx, valid):
+            w = jnp.where(valid, w_t[idx], 0.0)
+            own = () if frozen_v is None else (frozen_v[idx],)
+            return traj.obs[idx], traj.actions[idx], g[idx], w, valid, *own
+
+        at = state.params if self.cfg.gradient_at == "episode-start" else None
         carry = (state.params, state.opt_state, jnp.zeros(4))
-        params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather)
+        params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather, at)
 
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
         return new, episode_info(loss_sum, sched.n_chunks, new.diverged)

@@ -485,9 +485,8 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
         "## Provenance",
         "",
         f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`.",
-        f"- Code: commit {counted(commits)}. (-dirty: the code differed from the commit; "
-        "records written before 2026-12-14 also say so when only data files, such as this "
-        "store, had changed.)",
+        f"- Code: commit {counted(commits)}. (-dirty: the code differed from the commit; see "
+        "CHANGELOG.md for records older than that rule.)",
         f"- Libraries: {counted(libs)}.",
         f"- Machine: {counted(machines)}.",
     ]

@@ -24,6 +24,8 @@ from bcrl.experiments.tuning import Tune, with_lr
 FIGURES = ("fig2", "fig3", "fig4", "fig5")
 # #8: the paper's comparisons with every arm at its own tuned rate.
 TUNED = ("fig2-tuned",)
+# #9: the per-step mechanism, one switch per panel.
+MECHANISM = ("mechanism",)
 # Issue #5's experiments beyond the paper; `bcrl reproduce beyond` runs them all.
 BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
@@ -176,7 +178,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
 
 def load(name_or_path: str, quick: bool = False) -> Experiment:
     """A packaged figure ('fig2') or a spec file path."""
-    if name_or_path in FIGURES + BEYOND + TUNED:
+    if name_or_path in FIGURES + BEYOND + TUNED + MECHANISM:
         text = resources.files("bcrl.experiments").joinpath(f"specs/{name_or_path}.toml")
         source, raw = f"{name_or_path}.toml", text.read_text()
     else:
@@ -184,7 +186,8 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
         if not path.is_file():
             raise ConfigError(
                 f"unknown experiment {name_or_path!r}; allowed: "
-                f"{', '.join(FIGURES + BEYOND + TUNED)}, all, beyond, tuned, or a spec file"
+                f"{', '.join(FIGURES + BEYOND + TUNED + MECHANISM)}, all, beyond, tuned, "
+                "or a spec file"
             )
         source, raw = path.name, path.read_text()
     try:
