@@ -238,3 +238,17 @@ def test_plot_keeps_folders_of_the_same_name_apart(sweep_store, tmp_path):
     taken[_unique(taken, a.name, a)] = 1
     taken[_unique(taken, b.name, b)] = 2
     assert len(taken) == 2
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_export_writes_one_long_table_of_the_store(sweep_store, tmp_path, suffix, capsys):
+    import pandas as pd
+
+    out = tmp_path / f"all{suffix}"
+    assert main(["export", str(sweep_store), "--out", str(out)]) == 0
+    table = pd.read_csv(out) if suffix == ".csv" else pd.read_parquet(out)
+    stored = [pd.read_parquet(p) for p in sweep_store.glob("runs/*/seed_*/metrics.parquet")]
+    assert len(table) == sum(len(m) for m in stored)  # the export's rows are the store's
+    assert {"config", "lr", "order", "seed", "episode", "return", "status"} <= set(table.columns)
+    assert table.groupby(["lr", "order"]).seed.nunique().eq(2).all()
+    assert main(["export", str(sweep_store), "--out", str(tmp_path / "x.xlsx")]) == 2

@@ -593,6 +593,26 @@ def _unique(taken: dict, name: str, path: Path | None = None) -> str:
     return f"{name} ({i})"
 
 
+def cmd_export(args) -> int:
+    from bcrl import store
+    from bcrl.analysis.store_runs import long_table
+
+    out = Path(args.out)
+    if out.suffix not in (".csv", ".parquet"):
+        raise ConfigError(f"--out {args.out!r}: write a .csv or a .parquet file")
+    if not (Path(args.dir) / store.RUNS).is_dir():
+        raise ConfigError(f"{args.dir} is not a run store (no runs/)")
+    _check_out_dir(out.parent)
+    table = long_table(Path(args.dir))
+    if out.suffix == ".csv":
+        store.write_text(out, table.to_csv(index=False))
+    else:
+        store.write_parquet(out, table)
+    runs = table.groupby(["config", "seed"]).ngroups
+    print(f"wrote {out}: {len(table)} rows ({runs} runs); columns: {', '.join(table.columns)}")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from bcrl import store
     from bcrl.experiments import runner, sweep
@@ -767,6 +787,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("export", help="one long table of a store's runs, as CSV or Parquet")
+    p.add_argument("dir", help="a run store (`bcrl sweep` or `bcrl reproduce`)")
+    p.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("report", help="write DIR/report.md and its figures, for any run store")
     p.add_argument("dir", help="a run store written by `bcrl reproduce` or `bcrl sweep`")

@@ -190,3 +190,22 @@ def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
         *rows,
         "",
     ]
+
+
+def long_table(root: Path) -> pd.DataFrame:
+    """One row per (config, seed, episode): the config fields that vary across the store, then
+    the run's metrics (`bcrl export`; what pandas, seaborn or R users load)."""
+    runs = configs_in(root)
+    fields = varying_fields(runs)
+    frames = []
+    for cfg, seeds in runs.items():
+        for seed, rec, m in seeds:
+            f = m.copy()
+            f["seed"] = seed
+            for name in reversed(fields):
+                v = getattr(cfg, name)
+                f.insert(0, name, ",".join(map(str, v)) if isinstance(v, tuple) else v)
+            f.insert(0, "config", store.config_key(cfg))
+            f["status"] = rec.get("status")
+            frames.append(f)
+    return pd.concat(frames, ignore_index=True)
