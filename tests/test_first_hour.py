@@ -252,3 +252,41 @@ def test_export_writes_one_long_table_of_the_store(sweep_store, tmp_path, suffix
     assert {"config", "lr", "order", "seed", "episode", "return", "status"} <= set(table.columns)
     assert table.groupby(["lr", "order"]).seed.nunique().eq(2).all()
     assert main(["export", str(sweep_store), "--out", str(tmp_path / "x.xlsx")]) == 2
+
+
+def test_wandb_offline_logs_the_tensorboard_keys_per_seed(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_DIR", str(tmp_path))
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--hidden", "8"]
+    assert (
+        main(
+            [
+                *args,
+                "--seeds",
+                "0-1",
+                "--out",
+                str(tmp_path / "o"),
+                "--wandb",
+                "bcrl-test",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    runs = sorted((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(runs) == 2  # one per seed
+    from bcrl.tensorboard import TAGS
+
+    for run in runs:
+        # wandb 0.31 writes offline runs in its binary log, with no reader in Python: the keys
+        # and the run's name stand in it as text
+        (log,) = run.glob("run-*.wandb")
+        data = log.read_bytes()
+        assert all(tag.encode() in data for tag in TAGS.values())
+    assert {b"seed_0", b"seed_1"} <= {
+        n
+        for run in runs
+        for n in (b"seed_0", b"seed_1")
+        if n in next(run.glob("*.wandb")).read_bytes()
+    }

@@ -253,10 +253,20 @@ def cmd_train(args) -> int:
         return 0
     snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
     log = None
+    if args.tensorboard and args.wandb:
+        raise ConfigError("give --tensorboard or --wandb, not both")
     if args.tensorboard:
         from bcrl.tensorboard import TensorBoardSink
 
         log = TensorBoardSink(args.tensorboard)
+    if args.wandb:
+        try:
+            import wandb  # noqa: F401
+        except ImportError:
+            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'") from None
+        from bcrl.tensorboard import WandbSink
+
+        log = WandbSink(args.wandb, cfg)
     try:
         result = _run(
             cfg,
@@ -682,6 +692,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--tensorboard",
         default=None,
         help="log per-episode return, length, losses and gradient norms here, per seed",
+    )
+    p.add_argument(
+        "--wandb",
+        default=None,
+        metavar="PROJECT",
+        help="log the same per-episode keys to Weights & Biases, one run per seed "
+        "(WANDB_MODE=offline keeps them on disk)",
     )
     p.add_argument(
         "--checkpoint-every",

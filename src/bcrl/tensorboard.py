@@ -1,5 +1,6 @@
-"""Live training curves for TensorBoard: one event file per seed (DIR/seed_<k>), one point per
-episode, written as each block of episodes finishes (tensorboardX, no TensorFlow needed)."""
+"""Live training curves: TensorBoard (one event file per seed, DIR/seed_<k>, tensorboardX, no
+TensorFlow needed) or Weights & Biases (one run per seed); one point per episode, written as
+each block of episodes finishes."""
 
 from __future__ import annotations
 
@@ -19,13 +20,47 @@ TAGS = {
 }
 
 
-class TensorBoardSink:
-    """A `bcrl.train` metrics sink: `train(cfg, log=TensorBoardSink(DIR))`; close() when done."""
+class EpisodeSink:
+    """A `bcrl.train` metrics sink: one point per seed, episode and TAGS entry, each seed
+    stopping after the episode at which it diverged. Subclasses say where a point goes."""
+
+    def __init__(self):
+        self.diverged: set[int] = set()  # seeds whose run ended; later episodes are not logged
+
+    def write(self, seed: int, values: dict[str, float], episode: int) -> None:
+        raise NotImplementedError
+
+    def flush(self, seed: int) -> None:
+        pass
+
+    def __call__(self, seeds, first_episode: int, columns: dict) -> None:
+        for j, seed in enumerate(seeds):
+            if seed in self.diverged:
+                continue
+            diverged = columns["diverged"][j].astype(bool)
+            n = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
+            if diverged.any():
+                self.diverged.add(seed)  # the diverging episode is the last one logged
+            for i in range(n):
+                values = {
+                    tag: float(columns[c][j][i])
+                    for c, tag in TAGS.items()
+                    if np.isfinite(columns[c][j][i])
+                }
+                self.write(seed, values, first_episode + i)
+            self.flush(seed)
+
+    def close(self) -> None:
+        pass
+
+
+class TensorBoardSink(EpisodeSink):
+    """`train(cfg, log=TensorBoardSink(DIR))`: an event file per seed; close() when done."""
 
     def __init__(self, directory: str | Path):
+        super().__init__()
         self.directory = Path(directory)
         self.writers = {}
-        self.diverged: set[int] = set()  # seeds whose run ended; later episodes are not logged
 
     def _writer(self, seed: int):
         if seed not in self.writers:
@@ -34,21 +69,47 @@ class TensorBoardSink:
             self.writers[seed] = SummaryWriter(str(self.directory / f"seed_{seed}"))
         return self.writers[seed]
 
-    def __call__(self, seeds, first_episode: int, columns: dict) -> None:
-        for j, seed in enumerate(seeds):
-            if seed in self.diverged:
-                continue
-            w = self._writer(seed)
-            diverged = columns["diverged"][j].astype(bool)
-            n = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
-            if diverged.any():
-                self.diverged.add(seed)  # the diverging episode is the last one logged
-            for column, tag in TAGS.items():
-                for i, value in enumerate(columns[column][j][:n]):
-                    if np.isfinite(value):
-                        w.add_scalar(tag, float(value), first_episode + i)
-            w.flush()
+    def write(self, seed, values, episode):
+        w = self._writer(seed)
+        for tag, value in values.items():
+            w.add_scalar(tag, value, episode)
+
+    def flush(self, seed):
+        self._writer(seed).flush()
 
     def close(self) -> None:
         for w in self.writers.values():
             w.close()
+
+
+class WandbSink(EpisodeSink):
+    """`--wandb PROJECT`: one Weights & Biases run per seed (named seed_<k>, grouped by the
+    config's store key, the config as its run config), the same keys as TensorBoard, with the
+    episode as the step. WANDB_MODE=offline (or no login) keeps everything on disk."""
+
+    def __init__(self, project: str, cfg, directory: str | Path | None = None):
+        super().__init__()
+        self.project, self.cfg, self.directory, self.runs = project, cfg, directory, {}
+
+    def _run(self, seed: int):
+        if seed not in self.runs:
+            import wandb
+
+            from bcrl import store
+
+            self.runs[seed] = wandb.init(
+                project=self.project,
+                name=f"seed_{seed}",
+                group=store.config_key(self.cfg),
+                config={**self.cfg.to_dict(), "seed": seed},
+                dir=None if self.directory is None else str(self.directory),
+                reinit="create_new",
+            )
+        return self.runs[seed]
+
+    def write(self, seed, values, episode):
+        self._run(seed).log(values, step=episode)
+
+    def close(self) -> None:
+        for run in self.runs.values():
+            run.finish()
