@@ -290,3 +290,17 @@ def test_wandb_offline_logs_the_tensorboard_keys_per_seed(tmp_path, monkeypatch)
         for n in (b"seed_0", b"seed_1")
         if n in next(run.glob("*.wandb")).read_bytes()
     }
+
+
+def test_the_progress_bar_starts_after_compilation_and_at_a_resumed_episode():
+    from bcrl.cli import _progress_bar
+
+    progress, close = _progress_bar("x", 1000)
+    bar = close.__self__
+    time.sleep(0.5)  # compilation (or a checkpoint's 500 episodes) before the first call
+    progress(550, 1000, 1.0)
+    progress(600, 1000, 1.0)
+    d = bar.format_dict
+    assert d["initial"] == 550 and d["n"] == 600
+    assert d["elapsed"] < 0.5  # the rate and ETA count from the first update on
+    close()

@@ -421,9 +421,18 @@ def _progress_bar(label: str, total: int):
     from tqdm import tqdm
 
     bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True)
+    first_seen: list[int] = []
 
     def progress(done, total, ma):
-        bar.update(done - bar.n)
+        if not first_seen:
+            # The first call follows compilation (and, resumed, the checkpoint's episodes):
+            # the bar starts there, so its rate and ETA count training only.
+            first_seen.append(done)
+            bar.initial = bar.n = done
+            bar.start_t = bar.last_print_t = bar._time()
+            bar.refresh()
+        else:
+            bar.update(done - bar.n)
         bar.set_postfix_str(f"mean return of the last {min(done, 100)} episodes {ma:.1f}")
 
     return progress, bar.close
