@@ -91,13 +91,12 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
             f"{source}: the grid has {n:,} configs, more than --max-configs {max_configs:,}"
         )
     seeds = doc.get("seeds", 1)
+    count_notice = None
     if isinstance(seeds, int) and not isinstance(seeds, bool) and 1 <= seeds <= 100_000:
-        if "seeds" in doc:
-            print(
-                f"bcrl: notice: {source}: seeds = {seeds} is a count (seeds 0-{seeds - 1}); "
-                "a list names them, e.g. seeds = [0, 3, 7]",
-                file=sys.stderr,
-            )
+        count_notice = "seeds" in doc and (
+            f"bcrl: notice: {source}: seeds = {seeds} is a count (seeds 0-{seeds - 1}); "
+            "a list names them, e.g. seeds = [0, 3, 7]"
+        )
         seeds = tuple(range(seeds))
     elif (
         isinstance(seeds, list)
@@ -118,6 +117,8 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
         cfg = _value_check(f"{source} ({label})", {**base, **point})
         envs.resolve(cfg.env)  # an unknown env id fails before anything runs
         runs.append(Run(label, cfg))
+    if isinstance(doc.get("seeds"), int) and count_notice:  # only once the spec is valid
+        print(count_notice, file=sys.stderr)
     name = str(doc.get("name", Path(source).stem))
     exp = Experiment(name, name, runs[0].config.env, (Panel("grid", name, tuple(runs), ()),))
     return exp, seeds
