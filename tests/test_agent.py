@@ -112,6 +112,7 @@ def test_tensorboard_logs_every_episode_per_seed(trained):
         assert len(norms) == 150 and (norms > 0).all()
 
 
+@pytest.mark.slow
 def test_render_writes_one_gif_frame_per_step(trained, tmp_path, capsys):
     import imageio.v3 as iio
 

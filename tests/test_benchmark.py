@@ -10,6 +10,7 @@ pytest.importorskip("torch")
 from benchmarks import roofline, run  # noqa: E402
 
 
+@pytest.mark.slow
 def test_tiny_benchmark_produces_the_table_and_same_math(tmp_path, capsys):
     out = tmp_path / "bench.json"
     results = run.main(["--size", "tiny", "--repeats", "1", "--skip", "memory", "--out", str(out)])

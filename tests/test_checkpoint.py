@@ -32,6 +32,7 @@ def kill_after_checkpoint(args, out, episodes_done):
     return store.read_json(meta[0])["episodes_done"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "env, episodes, every", [("gymnax:CartPole-v1", 200, 10), ("CartPole-v1", 60, 5)]
 )

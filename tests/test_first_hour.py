@@ -96,6 +96,7 @@ def test_compare_prints_the_difference_with_its_ci(tmp_path, capsys):
     assert "backward - forward: mean return" in out and "0/3 seeds" in out
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_train_is_one_line_and_exit_130(tmp_path):
     out = tmp_path / "o"
     cmd = [
@@ -254,6 +255,7 @@ def test_export_writes_one_long_table_of_the_store(sweep_store, tmp_path, suffix
     assert main(["export", str(sweep_store), "--out", str(tmp_path / "x.xlsx")]) == 2
 
 
+@pytest.mark.slow
 def test_wandb_offline_logs_the_tensorboard_keys_per_seed(tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
     monkeypatch.setenv("WANDB_DIR", str(tmp_path))

@@ -20,6 +20,7 @@ order = ["forward", "backward"]
 """
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_local_metrics_and_survives_a_dying_worker(tmp_path, monkeypatch):
     spec = tmp_path / "s.toml"
     spec.write_text(SPEC)

@@ -130,6 +130,7 @@ def test_a_seed_in_the_store_equals_the_seed_trained_alone(tmp_path):
     assert alone.equals(stored)
 
 
+@pytest.mark.slow
 def test_reproduce_quick_then_report_end_to_end(tmp_path, monkeypatch):
     out = tmp_path / "repro"
     assert main(["reproduce", "all", "--quick", "--out", str(out), "--no-progress"]) == 0
@@ -236,6 +237,7 @@ def test_probability_of_improvement_matches_its_definition():
     assert p == 0.5
 
 
+@pytest.mark.slow
 def test_two_workers_give_the_same_store_as_one(tmp_path):
     path = tmp_path / "small.toml"
     path.write_text(SMALL)

@@ -117,6 +117,7 @@ def test_a_diverging_learning_rate_is_recorded_as_diverged(tmp_path):
     assert rec["status"] == "diverged" and rec["episodes"] < 15
 
 
+@pytest.mark.slow
 def test_sigkill_at_several_points_then_rerun_completes_every_run_exactly_once(tmp_path):
     spec = write(tmp_path)
     out = tmp_path / "out"

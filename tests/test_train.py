@@ -54,6 +54,7 @@ def test_same_config_twice_gives_identical_metrics(env):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("env", [GYMNAX, "CartPole-v1"])
 def test_a_seed_alone_equals_the_same_seed_in_a_batch(env):
     batch = run(env=env, seeds=(0, 1, 2), episodes=12)
