@@ -121,3 +121,14 @@ def test_store_keys_omit_added_fields_at_their_default():
     )
     # a field with a help text is not thereby an added field (the old, hidden rule)
     assert "lr" not in ADDED_FIELDS and "episodes" not in ADDED_FIELDS
+
+
+def test_the_mechanism_spec_switches_one_thing_per_panel():
+    from bcrl.experiments import spec
+
+    exp = spec.load("mechanism")
+    base = {r.label: r.config for r in exp.panels[0].runs}
+    for p in exp.panels[1:]:
+        for r in p.runs:
+            diff = {k for k, v in r.config.to_dict().items() if v != base[r.label].to_dict()[k]}
+            assert len(diff) == 1, (p.id, diff)  # one switch, same rate and budget
