@@ -299,10 +299,13 @@ def test_the_progress_bar_starts_after_compilation_and_at_a_resumed_episode():
 
     progress, close = _progress_bar("x", 1000)
     bar = close.__self__
-    time.sleep(0.5)  # compilation (or a checkpoint's 500 episodes) before the first call
+    created = bar.start_t
+    time.sleep(0.05)  # compilation (or a checkpoint's 550 episodes) before the first call
     progress(550, 1000, 1.0)
+    first = bar.start_t
     progress(600, 1000, 1.0)
     d = bar.format_dict
     assert d["initial"] == 550 and d["n"] == 600
-    assert d["elapsed"] < 0.5  # the rate and ETA count from the first update on
+    # the rate and ETA count from the first update on: the bar's clock restarted there
+    assert first > created and bar.start_t == first
     close()

@@ -277,28 +277,20 @@ def test_report_treats_a_damaged_run_as_missing(tmp_path):
 # ---- 6. outputs checked first; 7. one writer; 9. umask -----------------------------------------
 
 
-def test_an_out_that_is_a_file_is_refused_before_training(tmp_path, capsys):
+def test_an_out_that_is_a_file_is_refused_before_training(tmp_path, capsys, monkeypatch):
+    import importlib
+
+    def no_training(*a, **k):
+        raise AssertionError("trained before the output folder was checked")
+
+    monkeypatch.setattr(importlib.import_module("bcrl.training"), "train", no_training)
     f = tmp_path / "file"
     f.write_text("x")
-    t = time.perf_counter()
     assert main(["train", *TINY, "--episodes", "2", "--out", str(f)]) == 2
-    assert (
-        main(
-            [
-                "train",
-                *TINY,
-                "--episodes",
-                "2",
-                "--out",
-                str(tmp_path / "o"),
-                "--save",
-                str(f / "x"),
-            ]
-        )
-        == 2
-    )
-    assert time.perf_counter() - t < 5  # refused, not trained
+    save = ["--out", str(tmp_path / "o"), "--save", str(f / "x")]
+    assert main(["train", *TINY, "--episodes", "2", *save]) == 2
     assert "is a file" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "metrics.parquet").exists()
 
 
 def test_a_second_writer_is_refused(tmp_path, capsys):

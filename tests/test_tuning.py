@@ -11,22 +11,14 @@ from bcrl.cli import main
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
+from test_reproduce import SMALL
 
-TUNED = """
-name = "tiny-tuned"
-env = "gymnax:CartPole-v1"
-[tune]
-lrs = [1e-3, 1e-2]
-seeds = [100, 101]
-extend = 0
-[defaults]
-hidden = [8]
-[[panels]]
-id = "a"
-episodes = 5
-runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
-reference = { algo = "reinforce-baseline" }
-"""
+TUNED = (
+    SMALL.replace('name = "small"', 'name = "tiny-tuned"')
+    .replace("[defaults]", "[tune]\nlrs = [1e-3, 1e-2]\nseeds = [100, 101]\nextend = 0\n[defaults]")
+    .replace("episodes = 6", "episodes = 5")
+    + 'reference = { algo = "reinforce-baseline" }\n'
+)
 
 
 @pytest.fixture

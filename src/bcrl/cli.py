@@ -1,4 +1,7 @@
-"""`bcrl` command line: parsing and printing only; the work is in the Python API."""
+"""`bcrl` command line: parsing and printing only; the work is in the Python API.
+
+One module for now, since every subcommand shares the parser helpers and the error contract
+(one line, exit 2); splitting it into a parser per subcommand is part of #10's refactor."""
 
 from __future__ import annotations
 
@@ -112,13 +115,7 @@ def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> Non
         default=defaults.episodes_per_call,
         help="gymnax: episodes per compiled call",
     )
-    p.add_argument(
-        "--seed-batch",
-        type=int,
-        default=None,
-        help="seeds per vmapped batch (default: all; 2 is fastest on 2 cores)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_batch_options(p, None, "seeds per vmapped batch (default: all; 2 is fastest on 2 cores)")
     for f in dataclasses.fields(TrainConfig):
         if f.name in ADDED_FIELDS:
             kind = (
@@ -775,12 +772,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--num-seeds", type=int, default=None, help="N evaluation seeds, 0 .. N-1")
     p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
-    p.add_argument(
-        "--seed-batch",
-        type=int,
-        default=2,
-        help="seeds per vmapped batch (results do not depend on it)",
-    )
+    _add_batch_options(p, 2, "seeds per vmapped batch (results do not depend on it)")
     p.add_argument(
         "--workers",
         type=int,
@@ -788,7 +780,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="seed batches trained at once in separate processes (2 uses both cores)",
     )
     p.add_argument("--out", required=True, help="the run store")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("sweep", help="run a grid of configs x seeds from a TOML spec")
@@ -804,15 +795,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers", type=int, default=1, help="seed batches trained at once (2 uses both cores)"
     )
     p.add_argument(
-        "--seed-batch", type=int, default=None, help="seeds per vmapped batch (default: all)"
-    )
-    p.add_argument(
         "--max-configs",
         type=int,
         default=MAX_SWEEP_CONFIGS,
         help="refuse a grid of more configs than this",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    _add_batch_options(p, None, "seeds per vmapped batch (default: all)")
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("export", help="one long table of a store's runs, as CSV or Parquet")
@@ -829,6 +817,12 @@ def build_parser() -> argparse.ArgumentParser:
 def _commands(parser) -> list[tuple[str, str]]:
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     return [(c.dest, c.help) for c in sub._choices_actions]
+
+
+def _add_batch_options(p, default: int | None, help_text: str) -> None:
+    """--seed-batch and --no-progress, shared by train, compare, reproduce and sweep."""
+    p.add_argument("--seed-batch", type=int, default=default, help=help_text)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _add_agent_options(p, episodes: int, what: str) -> None:

@@ -3,6 +3,10 @@
 Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of episodes (rollouts
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
 one compiled call updates all seeds.
+
+Longer than most modules because both episode loops (gymnax, Gymnasium), the batch hooks and
+the pre-flight checks (memory, compilation cache) share its private state; merging the twin
+loops into one over a backend is #10's refactor.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """`bcrl report DIR`: figures in the paper's panel layout, a table per figure and the claims
-table, from the run store alone."""
+table, from the run store alone.
+
+Still one module (data access, curves, tables, claims, provenance); #10 splits it into data,
+figures and report. The tuning section and sweep reports already live apart
+(tuning_report.py, store_runs.py)."""
 
 from __future__ import annotations
 
