@@ -239,3 +239,52 @@ def test_plots_always_draw_a_line(tmp_path, n_seeds, episodes):
     x, y = drawn["run"]
     assert np.isfinite(y).sum() >= episodes // 2  # a line, not an empty chart
     assert (tmp_path / "p.png").stat().st_size > 0
+
+
+def test_shorter_tuning_budget_tunes_short_and_evaluates_at_the_panel_budget(tmp_path):
+    path = tmp_path / "short.toml"
+    path.write_text(TUNED.replace("extend = 0", "extend = 0\nepisodes = 3"))
+    exp = spec.load(str(path))
+    root = tmp_path / "store"
+    assert main(["reproduce", str(path), "--seeds", "1", "--out", str(root), "--no-progress"]) == 0
+    for arm, t in tuning.tune_experiment(root, exp).items():
+        assert arm.episodes == 5
+        for lr in t.rates:  # tuning runs are 3 episodes long, on the tuning seeds only
+            short = exp.tune.run_config(arm, lr)
+            assert short.episodes == 3 and _finished(root, short) == [100, 101]
+            assert len(store.read_metrics(root, short, 100)) == 3
+        assert t.config().episodes == 5 and _finished(root, t.config()) == [0]
+    # the report states the budget and checks it (no group of 3 rates here: unchecked)
+    text = (root / "report.md").read_text()
+    assert "for 3 episodes each" in text
+    assert "the 3-episode tuning budget is unchecked" in text
+
+
+def _fake_run(root, cfg, seed, returns):
+    m = pd.DataFrame({"episode": np.arange(len(returns)), "return": returns})
+    store.write_run(root, cfg, seed, m, {"status": "done", "seed": seed, "config": cfg.to_dict()})
+
+
+def test_ranking_check_against_hand_ranking(tmp_path):
+    from bcrl.analysis.tuning_report import ranking_check
+
+    base = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce", episodes=4, seeds=[0])
+    # lr 1e-3 leads early and falls behind later: the short ranking disagrees with the full
+    curves = {1e-4: [0, 0, 9, 9], 1e-3: [5, 5, 0, 0], 1e-2: [1, 1, 1, 1]}
+    for lr, r in curves.items():
+        for s in range(3):
+            _fake_run(tmp_path, base.replace(lr=lr), s, np.array(r, float) + s)
+    (c,) = ranking_check(tmp_path, "gymnax:CartPole-v1", 2, "mean_return")
+    assert list(c["lrs"]) == [1e-4, 1e-3, 1e-2]
+    np.testing.assert_allclose(c["short"], [1, 6, 2])  # IQM of 0+s, 5+s, 1+s over s=0,1,2
+    np.testing.assert_allclose(c["full"], [5.5, 3.5, 2])
+    assert not c["same_best"] and c["tau"] == pytest.approx(-1 / 3)
+    assert ranking_check(tmp_path, "gymnax:CartPole-v1", 4, "mean_return") == []  # not longer
+
+
+def test_tuning_budget_refused_when_not_a_positive_integer(tmp_path):
+    for bad in ("0", "1.5", "true"):
+        path = tmp_path / "bad.toml"
+        path.write_text(TUNED.replace("extend = 0", f"extend = 0\nepisodes = {bad}"))
+        with pytest.raises(ConfigError, match="episodes must be a positive integer"):
+            spec.load(str(path))

@@ -368,7 +368,7 @@ def write_report(
         if exp.name in tunings:
             png = root / f"{exp.name}-tuning.png"
             tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
-            out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png)
+            out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png, root)
     if compared:
         out += [
             "## Backward against the other orders",

@@ -17,13 +17,18 @@ def _arm_rows(panel, tunings: dict):
     return rows
 
 
-def tuning_lines(exp, tunings: dict, png: Path | None) -> list[str]:
+def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None) -> list[str]:
     t = exp.tune
+    budget = (
+        "with the panel's budget"
+        if t.episodes is None
+        else f"for {t.episodes} episodes each (or the panel's budget where shorter)"
+    )
     out = [
         f"### Tuning ({exp.name})",
         "",
         f"Every arm trained at each rate of {', '.join(f'{lr:g}' for lr in t.lrs)} on tuning "
-        f"seeds {', '.join(map(str, t.seeds))} (never scored on), with the panel's budget. "
+        f"seeds {', '.join(map(str, t.seeds))} (never scored on), {budget}. "
         f"Score of a run: `{t.score}` "
         + (
             "(mean return over all episodes, the area under the learning curve)"
@@ -63,6 +68,104 @@ def tuning_lines(exp, tunings: dict, png: Path | None) -> list[str]:
             )
             out.append(f"| {label} | " + " | ".join(cells) + f" | {chosen} |")
         out.append("")
+    if t.episodes is not None and root is not None:
+        out += ranking_check_lines(root, exp, t.episodes)
+    return out
+
+
+def _rate_free(cfg):
+    return cfg.replace(lr=1.0, value_lr=None if cfg.value_lr is None else 1.0)
+
+
+def ranking_check(root: Path, env: str, short: int, score: str) -> list[dict]:
+    """Does a shorter tuning budget rank the rates as the full budget does? For every group of
+    stored runs on `env` that differ only in their rate (at least 3 rates, the same seeds,
+    longer than `short`), the rate scores (IQM over seeds of `score`) on the first `short`
+    episodes and on all, and Kendall's tau between the two rankings."""
+    from scipy.stats import kendalltau
+
+    from bcrl.analysis.store_runs import configs_in
+    from bcrl.experiments.tuning import SCORES
+
+    groups: dict = {}
+    for cfg, runs in configs_in(root).items():
+        if cfg.env == env and cfg.episodes > short:
+            groups.setdefault(_rate_free(cfg), []).append((cfg, runs))
+    out = []
+    for base, members in groups.items():
+        # members share every field but the rate, so one episode count
+        seeds = set.intersection(
+            *({s for s, _, m in runs if len(m) == base.episodes} for _, runs in members)
+        )
+        if len(members) < 3 or len(seeds) < 3:
+            continue
+        rows = []
+        for cfg, runs in sorted(members, key=lambda m: m[0].lr):
+            ret = [m["return"].to_numpy() for s, _, m in runs if s in seeds]
+            rows.append(
+                (
+                    cfg.lr,
+                    stats.iqm(np.array([SCORES[score](r[:short]) for r in ret])),
+                    stats.iqm(np.array([SCORES[score](r) for r in ret])),
+                )
+            )
+        lrs, at_short, at_full = map(np.array, zip(*rows, strict=True))
+        tau = float(kendalltau(at_short, at_full).statistic)
+        out.append(
+            {
+                "config": base,
+                "episodes": base.episodes,
+                "seeds": len(seeds),
+                "lrs": lrs,
+                "short": at_short,
+                "full": at_full,
+                "tau": tau,
+                "same_best": lrs[at_short.argmax()] == lrs[at_full.argmax()],
+            }
+        )
+    return out
+
+
+def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
+    from bcrl.analysis.store_runs import label, varying_fields
+
+    checks = ranking_check(root, exp.env, short, exp.tune.score)
+    out = [
+        f"**Is {short} tuning episodes enough?** Every group of stored runs on {exp.env} that "
+        f"differ only in their rate (3 or more rates, the same seeds, longer than {short} "
+        f"episodes): the rates ranked by `{exp.tune.score}` on the first {short} episodes and "
+        "on the full budget, with Kendall's tau between the two rankings.",
+        "",
+    ]
+    if not checks:
+        return out + [
+            f"No such group in this store: **the {short}-episode tuning budget is unchecked**.",
+            "",
+        ]
+    fields = varying_fields([c["config"] for c in checks]) or ["algo"]
+    out += [
+        f"| runs | seeds | rate scores at {short} episodes | at the full budget | best agrees "
+        "| Kendall tau |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in checks:
+        cells = [
+            ", ".join(f"{lr:g}: {v:.0f}" for lr, v in zip(c["lrs"], c[k], strict=True))
+            for k in ("short", "full")
+        ]
+        out.append(
+            f"| {label(c['config'], fields)}, {c['episodes']} episodes | {c['seeds']} | "
+            f"{cells[0]} | {cells[1]} | {'yes' if c['same_best'] else '**no**'} | "
+            f"{c['tau']:.2f} |"
+        )
+    agree = sum(c["same_best"] and c["tau"] == 1.0 for c in checks)
+    out += [
+        "",
+        f"The ranking at {short} episodes is the full budget's on {agree} of {len(checks)} "
+        "groups"
+        + ("." if agree else f": **no group supports the {short}-episode tuning budget**."),
+        "",
+    ]
     return out
 
 

@@ -2,7 +2,9 @@
 budget, is tuned on seeds it is never scored on, and is evaluated at its own best rate.
 
 Protocol (one definition, used by the runner and the report):
-  1. each arm trains at every rate of the grid on the tuning seeds;
+  1. each arm trains at every rate of the grid on the tuning seeds, for `episodes` episodes
+     (default: the panel's budget; a shorter one only where the report's ranking check shows
+     the ranking of rates at that length predicts it at the full budget);
   2. a run's score is SCORES[score] of its returns; a rate's score is the IQM of its runs'
      scores across the tuning seeds; a rate at which a tuning seed diverged is not chosen
      unless every rate diverged;
@@ -40,10 +42,11 @@ class Tune:
     seeds: tuple[int, ...] = DEFAULT_SEEDS
     score: str = "mean_return"
     extend: int = 1  # grid steps an arm may add at an edge of the grid
+    episodes: int | None = None  # the tuning runs' budget; None: the panel's
 
     @classmethod
     def parse(cls, where: str, d: dict) -> Tune:
-        allowed = {"lrs", "seeds", "score", "extend"}
+        allowed = {"lrs", "seeds", "score", "extend", "episodes"}
         unknown = sorted(set(d) - allowed)
         if unknown:
             raise ConfigError(
@@ -81,7 +84,22 @@ class Tune:
             raise ConfigError(
                 f"{where} [tune]: extend must be an integer in [0, 4], got {extend!r}"
             )
-        return cls(tuple(float(x) for x in sorted(lrs)), tuple(seeds), score, extend)
+        episodes = d.get("episodes")
+        if episodes is not None and (
+            isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1
+        ):
+            raise ConfigError(
+                f"{where} [tune]: episodes must be a positive integer (the tuning runs' "
+                f"budget), got {episodes!r}"
+            )
+        return cls(tuple(float(x) for x in sorted(lrs)), tuple(seeds), score, extend, episodes)
+
+    def run_config(self, arm: TrainConfig, lr: float) -> TrainConfig:
+        """The tuning run of an arm at a rate: the rate, and the tuning budget if shorter."""
+        cfg = with_lr(arm, lr)
+        if self.episodes is not None and self.episodes < cfg.episodes:
+            cfg = cfg.replace(episodes=self.episodes)
+        return cfg
 
     def check_disjoint(self, eval_seeds) -> None:
         both = sorted(set(self.seeds) & set(eval_seeds))
@@ -149,7 +167,7 @@ def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
     while True:
         scores, diverged, missing = {}, {}, []
         for lr in rates:
-            cfg = with_lr(arm, lr)
+            cfg = tune.run_config(arm, lr)
             got = {s: run_score(root, cfg, s, tune.score) for s in tune.seeds}
             todo = tuple(s for s, v in got.items() if v is None)
             if todo:
@@ -192,12 +210,14 @@ def resolve(exp, tunings: dict):
 
 
 def stored_configs(root, exp) -> list[TrainConfig]:
-    """Every config an experiment trains: a tuned one's grid rates tried so far (its chosen
-    configs among them), a plain one's runs."""
+    """Every config an experiment trains: a tuned one's tuning runs tried so far and its
+    chosen configs, a plain one's runs."""
     if exp.resolved:
         return exp.configs()
     out = {}
     for t in tune_experiment(root, exp).values():
         for lr in t.rates:
-            out.setdefault(with_lr(t.arm, lr), None)
+            out.setdefault(exp.tune.run_config(t.arm, lr), None)
+        if t.chosen is not None:
+            out.setdefault(t.config(), None)
     return list(out)
