@@ -52,6 +52,10 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, env, episod
         "5",
         "--checkpoint-every",
         str(every),
+        "--eval-every",  # the evaluations made before the kill survive it
+        str(2 * every),
+        "--eval-episodes",
+        "2",
     ]
     out = tmp_path / "run"
     killed_at = kill_after_checkpoint(args, out, every)
@@ -75,10 +79,18 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, env, episod
     resumed = pd.read_parquet(out / "metrics.parquet").drop(columns="wall_time_s")
     whole = bcrl.train(
         bcrl.TrainConfig(
-            env=env, episodes=episodes, seeds=(0, 1), hidden=(16,), lr=1e-3, episodes_per_call=5
+            env=env,
+            episodes=episodes,
+            seeds=(0, 1),
+            hidden=(16,),
+            lr=1e-3,
+            episodes_per_call=5,
+            eval_every=2 * every,
+            eval_episodes=2,
         )
-    ).metrics
-    pd.testing.assert_frame_equal(resumed, whole.drop(columns="wall_time_s"))
+    )
+    pd.testing.assert_frame_equal(resumed, whole.metrics.drop(columns="wall_time_s"))
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "eval.parquet"), whole.evaluations)
     assert not list((out / "checkpoints").glob("*/*"))  # cleared after success
 
 

@@ -260,7 +260,7 @@ def test_shorter_tuning_budget_tunes_short_and_evaluates_at_the_panel_budget(tmp
     assert "the 3-episode tuning budget is unchecked" in text
 
 
-def _fake_run(root, cfg, seed, returns):
+def _stored_curve(root, cfg, seed, returns):
     m = pd.DataFrame({"episode": np.arange(len(returns)), "return": returns})
     store.write_run(root, cfg, seed, m, {"status": "done", "seed": seed, "config": cfg.to_dict()})
 
@@ -273,7 +273,7 @@ def test_ranking_check_against_hand_ranking(tmp_path):
     curves = {1e-4: [0, 0, 9, 9], 1e-3: [5, 5, 0, 0], 1e-2: [1, 1, 1, 1]}
     for lr, r in curves.items():
         for s in range(3):
-            _fake_run(tmp_path, base.replace(lr=lr), s, np.array(r, float) + s)
+            _stored_curve(tmp_path, base.replace(lr=lr), s, np.array(r, float) + s)
     (c,) = ranking_check(tmp_path, "gymnax:CartPole-v1", 2, "mean_return")
     assert list(c["lrs"]) == [1e-4, 1e-3, 1e-2]
     np.testing.assert_allclose(c["short"], [1, 6, 2])  # IQM of 0+s, 5+s, 1+s over s=0,1,2

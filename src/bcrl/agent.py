@@ -20,12 +20,11 @@ import numpy as np
 from flax import serialization
 
 from bcrl import envs, policies, store
-from bcrl.config import TrainConfig
+from bcrl.config import VALUE_BASED, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.networks import init_mlp, numpy_forward, policy_network
 
 FORMAT = "bcrl-agent/1"
-VALUE_BASED = ("dqn", "dqn-ebu")  # their saved network gives action values, not logits
 
 
 def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, seeds=None) -> None:

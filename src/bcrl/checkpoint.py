@@ -56,10 +56,12 @@ class Checkpointer:
         columns,
         extra=None,
         finished: bool = False,
+        evals: list | None = None,
     ) -> None:
         """rows: the training loop's [(first episode, [column arrays], wall)] so far; `columns`
         names the arrays, so a later version with more metrics can still resume. `finished`:
-        the batch is complete (kept until the whole train() call is)."""
+        the batch is complete (kept until the whole train() call is). `evals`: the
+        evaluation rows so far (dicts of plain numbers and strings)."""
         d = self._dir(seeds)
         cols, wall = _flatten_rows(rows)
         data = serialization.to_bytes(jax.tree.map(np.asarray, state))
@@ -84,6 +86,7 @@ class Checkpointer:
                 "columns": list(columns),
                 "extra": extra or {},
                 "finished": finished,
+                "evals": evals or [],
                 "config": self.identity,
                 "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
             },
@@ -93,8 +96,8 @@ class Checkpointer:
                 old.unlink(missing_ok=True)
 
     def load(self, seeds, template_state, columns):
-        """(episodes_done, state, rows, wall_s, extra, finished), or None when there is no
-        usable checkpoint. Metrics the checkpoint lacks come back as NaN."""
+        """(episodes_done, state, rows, wall_s, extra, finished, evals), or None when there is
+        no usable checkpoint. Metrics the checkpoint lacks come back as NaN."""
         d = self._dir(seeds)
         if not (d / "meta.json").is_file():
             return None
@@ -140,7 +143,13 @@ class Checkpointer:
         cols = [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns]
         state = jax.tree.map(jax.numpy.asarray, state)
         finished = bool(meta.get("finished", False))
-        return n, state, [(0, cols, wall)], meta["wall_s"], meta["extra"], finished
+        evals = meta.get("evals", [])
+        if not isinstance(evals, list) or not all(
+            isinstance(r, dict) and isinstance(r.get("episode"), int) and r["episode"] <= n
+            for r in evals
+        ):
+            return self._discard(seeds, "its evaluation rows are damaged")
+        return n, state, [(0, cols, wall)], meta["wall_s"], meta["extra"], finished, evals
 
     def _discard(self, seeds, why: str):
         print(

@@ -563,36 +563,53 @@ def cmd_render(args) -> int:
 def cmd_plot(args) -> int:
     import pandas as pd
 
-    from bcrl.plots import plot_learning_curves
+    from bcrl.config import EVAL_MODES
+    from bcrl.plots import plot_eval_curves, plot_learning_curves
 
     if Path(args.out).suffix.lower() not in PLOT_FORMATS:
         raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
+    if args.eval not in (None, *EVAL_MODES):
+        raise ConfigError(f"--eval {args.eval!r}: allowed: {', '.join(EVAL_MODES)}")
     from bcrl import store
     from bcrl.analysis import store_runs
 
     where = store_runs.parse_where(args.where)
+    name = store.EVAL if args.eval else "metrics.parquet"
     runs = {}
     for d in args.dirs:
         if (Path(d) / store.RUNS).is_dir():  # a run store: its configs, filtered and grouped
             found = store_runs.select(store_runs.configs_in(Path(d)), where)
-            for name, m in store_runs.grouped_metrics(found, args.group_by).items():
-                runs[_unique(runs, name if len(args.dirs) == 1 else f"{Path(d).name}: {name}")] = m
+            groups = (
+                store_runs.grouped_evaluations(Path(d), found, args.group_by, args.eval)
+                if args.eval
+                else store_runs.grouped_metrics(found, args.group_by)
+            )
+            for label, m in groups.items():
+                runs[
+                    _unique(runs, label if len(args.dirs) == 1 else f"{Path(d).name}: {label}")
+                ] = m
             continue
-        path = Path(d) / "metrics.parquet"
+        path = Path(d) / name
         if not path.is_file():
             raise ConfigError(
-                f"{d} holds no metrics.parquet (a folder given to `bcrl train --out`) and no "
-                "runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
+                f"{d} holds no {name} (a folder given to `bcrl train --out`"
+                + (" --eval-every N" if args.eval else "")
+                + ") and no runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
             )
         try:
             m = pd.read_parquet(path)
         except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
             raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
+        if args.eval:
+            m = m[m["mode"] == args.eval]
         runs[_unique(runs, Path(d).name, Path(d))] = m
     title = args.title or ", ".join(Path(d).name for d in args.dirs) + (
         f" by {args.group_by}" if args.group_by else ""
     ) + "".join(f", {w}" for w in args.where)
-    plot_learning_curves(runs, args.out, title=title)
+    if args.eval:
+        plot_eval_curves(runs, args.out, title=title, mode=args.eval)
+    else:
+        plot_learning_curves(runs, args.out, title=title)
     print(f"wrote {args.out}")
     return 0
 
@@ -619,7 +636,9 @@ def cmd_export(args) -> int:
     if not (Path(args.dir) / store.RUNS).is_dir():
         raise ConfigError(f"{args.dir} is not a run store (no runs/)")
     _check_out_dir(out.parent)
-    table = long_table(Path(args.dir))
+    if args.table not in ("episodes", "eval"):
+        raise ConfigError(f"--table {args.table!r}: allowed: episodes, eval")
+    table = long_table(Path(args.dir), args.table)
     if out.suffix == ".csv":
         store.write_text(out, table.to_csv(index=False))
     else:
@@ -747,6 +766,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="curves.png", help="the figure (.png, .pdf, .svg, .jpg)")
     p.add_argument("--title", default="", help="the figure's title")
+    p.add_argument(
+        "--eval",
+        default=None,
+        help="draw the evaluation returns of runs trained with --eval-every instead: "
+        "sampled | deterministic",
+    )
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
@@ -806,6 +831,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="one long table of a store's runs, as CSV or Parquet")
     p.add_argument("dir", help="a run store (`bcrl sweep` or `bcrl reproduce`)")
     p.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
+    p.add_argument(
+        "--table",
+        default="episodes",
+        help="episodes (one row per training episode) | eval (one row per evaluation point "
+        "and mode, of runs trained with --eval-every)",
+    )
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("report", help="write DIR/report.md and its figures, for any run store")

@@ -13,7 +13,10 @@ from bcrl.order import Granularity, Order
 MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
 MAX_SEEDS = 100_000  # in one command
 MAX_EPISODES = 10**8
+MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
+VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
+EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
 OPTIMIZERS = ("adam", "sgd")
 ACTIVATIONS = ("relu", "tanh")  # bcrl.networks implements each
 BASELINES = ("live", "frozen")
@@ -83,6 +86,15 @@ class TrainConfig:
         "reinforce, reinforce-baseline: each step's gradient at the current parameters "
         "(current) or at the episode's start (episode-start; the steps are still applied one "
         "after another, so order acts only through the optimizer's state)",
+    )
+
+    # --- Evaluation during training (#11); never changes what is trained. ---
+    eval_every: int = _option(
+        0,
+        "every N training episodes, evaluate each seed's policy (0: never); rows in eval.parquet",
+    )
+    eval_episodes: int = _option(
+        10, "episodes per evaluation, with the sampled and the deterministic policy each"
     )
 
     def __post_init__(self):
@@ -200,6 +212,12 @@ class TrainConfig:
         ):
             integer(name, 1)
         integer("warmup_episodes", 0)
+        integer("eval_every", 0)
+        integer("eval_episodes", 1)
+        if self.eval_episodes > MAX_EVAL_EPISODES:
+            raise ConfigError(
+                f"eval-episodes must be at most {MAX_EVAL_EPISODES:,}, got {self.eval_episodes:,}"
+            )
         number("entropy_coef", 0.0, math.inf)
         for name in ("gae_lambda", "epsilon_start", "epsilon_end", "ebu_beta"):
             number(name, 0.0, 1.0)
@@ -295,6 +313,8 @@ ADDED_FIELDS = (
     "ebu_beta",
     "baseline",
     "gradient_at",
+    "eval_every",
+    "eval_episodes",
 )
 
 

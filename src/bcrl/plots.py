@@ -63,3 +63,33 @@ def plot_learning_curves(
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return drawn
+
+
+def plot_eval_curves(
+    runs: dict[str, pd.DataFrame], path: str | Path, title: str = "", mode: str = "deterministic"
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Evaluation during training: per label, the IQM across seeds of the mean evaluation
+    return at each evaluation point (no moving average: each point already averages its
+    episodes), with the 25th-75th percentile band. runs: label -> rows (seed, episode, mean)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    drawn = {}
+    for label, ev in runs.items():
+        table = ev.pivot_table(index="seed", columns="episode", values="mean")
+        x, c = table.columns.to_numpy(), table.to_numpy()
+        drawn[label] = (x, iqm_by_column(c))
+        ax.plot(*drawn[label], marker="o", ms=3, label=f"{label}: IQM of {c.shape[0]} seeds")
+        lo, hi = np.nanpercentile(c, [25, 75], axis=0)
+        ax.fill_between(x, lo, hi, alpha=0.2)
+    ax.set_xlabel("training episodes")
+    ax.set_ylabel(f"mean evaluation return ({mode} policy)")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return drawn

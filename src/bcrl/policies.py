@@ -49,6 +49,9 @@ class Categorical:
     def sample(self, key: jax.Array, out: jax.Array) -> jax.Array:
         return jax.random.categorical(key, out).astype(jnp.int32)
 
+    def mode(self, out: jax.Array) -> jax.Array:
+        return jnp.argmax(out, axis=-1).astype(jnp.int32)
+
     def env_action(self, action):
         return action
 
@@ -111,6 +114,9 @@ class DiagGaussian:
     def sample(self, key: jax.Array, out: jax.Array) -> jax.Array:
         mean, log_std = self._split(out)
         return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+
+    def mode(self, out: jax.Array) -> jax.Array:
+        return self._split(out)[0]
 
     def env_action(self, action):
         return jnp.clip(action, jnp.asarray(self.low), jnp.asarray(self.high))

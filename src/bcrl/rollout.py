@@ -42,9 +42,10 @@ def gymnax_rollout(
     max_len: int,
     obs_dim: int,
     epsilon=None,
+    deterministic: bool = False,
 ) -> Trajectory:
     """One episode of one seed, traceable (vmap it over seeds); `logits_fn` gives the
-    parameters of `dist`."""
+    parameters of `dist`. `deterministic`: the distribution's mode instead of a sample."""
     k_reset, k_run = jax.random.split(key)
     obs, env_state = env.reset_env(k_reset, env_params)
     obs = obs.reshape(-1).astype(jnp.float32)  # grid observations (DeepSea) are flattened
@@ -67,7 +68,7 @@ def gymnax_rollout(
         logits = logits_fn(policy_params, obs)
         if epsilon is not None:
             logits = epsilon_greedy_logits(logits, epsilon)
-        action = dist.sample(k_act, logits)
+        action = dist.mode(logits) if deterministic else dist.sample(k_act, logits)
         next_obs, env_state, reward, terminated, _ = env.step_env(
             k_env, env_state, dist.env_action(action), env_params
         )
@@ -110,8 +111,11 @@ class GymnasiumRollout:
         self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
         self.first = True
 
-    def collect(self, policy_params, epsilon: float | None = None) -> Trajectory:
-        """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays."""
+    def collect(
+        self, policy_params, epsilon: float | None = None, deterministic: bool = False
+    ) -> Trajectory:
+        """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays.
+        `deterministic`: the distribution's mode instead of a sample (no random numbers)."""
         n = len(self.envs)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
         actions = np.zeros((n, self.max_len, *self.dist.action_shape), self.dist.action_dtype)
@@ -134,7 +138,11 @@ class GymnasiumRollout:
                 else jax.tree.map(lambda x, a=active: x[a], policy_params)
             )
             logits = numpy_forward(params_active, current[active], self.activation)
-            drawn = self.dist.np_sample([self.rngs[i] for i in active], logits, epsilon)
+            drawn = (
+                self.dist.np_mode(logits)
+                if deterministic
+                else self.dist.np_sample([self.rngs[i] for i in active], logits, epsilon)
+            )
             still = []
             for j, i in enumerate(active):
                 a = drawn[j]

@@ -105,6 +105,7 @@ def run_status(root: Path, cfg, seed: int) -> dict | None:
 
 
 METRICS = "metrics.parquet"
+EVAL = "eval.parquet"  # evaluation during training, where the config asks for it
 _VERIFIED: dict = {}  # (path, size, mtime) of metrics files already checked in this process
 
 
@@ -114,28 +115,38 @@ def _verify(d: Path, rec: dict) -> str | None:
     Parquet footer against the episodes they claim."""
     if not isinstance(rec, dict) or "status" not in rec:
         return "run.json is not a run record"
-    path = d / METRICS
+    files = rec.get("files", {})
+    if not isinstance(files, dict):
+        return "run.json's files entry is not a table"
+    for name in dict.fromkeys([METRICS, *files]):
+        if name not in (METRICS, EVAL):
+            return f"run.json lists an unknown file {name!r}"
+        want = files.get(name)
+        rows = want["rows"] if want is not None else rec.get("episodes")
+        problem = _verify_file(d / name, want, rows)
+        if problem:
+            return problem
+    return None
+
+
+def _verify_file(path: Path, want: dict | None, rows) -> str | None:
+    name = path.name
     if not path.is_file():
-        return f"{METRICS} is missing"
+        return f"{name} is missing"
     st = path.stat()
     key = (str(path), st.st_size, st.st_mtime_ns)
     if key in _VERIFIED:
         return None
-    want = rec.get("files", {}).get(METRICS)
-    if want is not None:
-        if sha256(path) != want["sha256"]:
-            return f"{METRICS} does not match the SHA-256 in run.json"
-        rows = want["rows"]
-    else:
-        rows = rec.get("episodes")
+    if want is not None and sha256(path) != want["sha256"]:
+        return f"{name} does not match the SHA-256 in run.json"
     try:
         import pyarrow.parquet as pq
 
         n = pq.read_metadata(path).num_rows
     except Exception as e:  # noqa: BLE001 - any failure to read the footer means damage
-        return f"{METRICS} unreadable ({type(e).__name__})"
+        return f"{name} unreadable ({type(e).__name__})"
     if rows is not None and n != rows:
-        return f"{METRICS} has {n} rows, run.json says {rows}"
+        return f"{name} has {n} rows, run.json says {rows}"
     _VERIFIED[key] = True
     return None
 
@@ -157,15 +168,33 @@ def quarantine(root: Path, d: Path, reason: str) -> Path:
     return dest
 
 
-def write_run(root: Path, cfg, seed: int, metrics: pd.DataFrame, record: dict) -> None:
+def write_run(
+    root: Path,
+    cfg,
+    seed: int,
+    metrics: pd.DataFrame,
+    record: dict,
+    evaluations: pd.DataFrame | None = None,
+) -> None:
     d = seed_dir(root, cfg, seed)
-    write_parquet(d / METRICS, metrics)
-    files = {METRICS: {"rows": len(metrics), "sha256": sha256(d / METRICS)}}
+    files = {}
+    for name, df in ((METRICS, metrics), (EVAL, evaluations)):
+        if df is not None:
+            write_parquet(d / name, df)
+            files[name] = {"rows": len(df), "sha256": sha256(d / name)}
     write_json(d / "run.json", {**record, "files": files})  # last: marks the run as finished
 
 
 def read_metrics(root: Path, cfg, seed: int) -> pd.DataFrame:
     return pd.read_parquet(seed_dir(root, cfg, seed) / METRICS)
+
+
+def read_evaluations(root: Path, cfg, seed: int) -> pd.DataFrame | None:
+    """A finished run's evaluation rows (verified), or None where it has none."""
+    rec = run_status(root, cfg, seed)
+    if rec is None or EVAL not in rec.get("files", {}):
+        return None
+    return pd.read_parquet(seed_dir(root, cfg, seed) / EVAL)
 
 
 def read_run(root: Path, cfg, seed: int) -> tuple[dict, pd.DataFrame] | None:

@@ -50,6 +50,14 @@ class EpisodeSink:
                 self.write(seed, values, first_episode + i)
             self.flush(seed)
 
+    def evaluation(self, rows: list[dict]) -> None:
+        """Evaluation during training: eval/<mode>/<statistic> at the training episode count."""
+        for r in rows:
+            values = {f"eval/{r['mode']}/return_{k}": r[k] for k in ("mean", "std", "min", "max")}
+            self.write(r["seed"], {**values, f"eval/{r['mode']}/length": r["length"]}, r["episode"])
+        for seed in {r["seed"] for r in rows}:
+            self.flush(seed)
+
     def close(self) -> None:
         pass
 

@@ -68,6 +68,8 @@ class TrainResult:
     state: TrainState  # final per-seed state, leaves with a leading seed axis
     wall_time_s: float
     status: dict[int, str] = field(default_factory=dict)  # seed -> "done" | "diverged"
+    # evaluation during training (cfg.eval_every > 0): bcrl.periodic_eval.COLUMNS rows
+    evaluations: pd.DataFrame | None = None
 
     def solved(self) -> dict[int, int | None]:
         """Seed -> episodes until the 100-episode moving average reached the threshold."""
@@ -91,6 +93,8 @@ class TrainResult:
         `save_agent`'s."""
         out = Path(out)
         store.write_parquet(out / "metrics.parquet", self.metrics)
+        if self.evaluations is not None:
+            store.write_parquet(out / store.EVAL, self.evaluations)
         store.write_json(out / "config.json", self.summary())
 
     def save_agent(self, out: str | Path) -> None:
@@ -125,8 +129,9 @@ def train(
 
     With a `checkpoint`, each batch saves every `checkpoint.every` episodes; `resume=True`
     continues from the saved checkpoints and gives the same metrics as an uninterrupted run.
-    `log` receives each block of new episode metrics as it is made (TensorBoard); `snapshots`
-    sees the state every N episodes."""
+    `log` receives each block of new episode metrics as it is made (TensorBoard), and, if it
+    has an `evaluation(rows)` method, each evaluation's rows; `snapshots` sees the state every
+    N episodes."""
     _enable_compile_cache()
     spec = envs.resolve(cfg.env)
     check_memory(cfg, spec)
@@ -134,7 +139,7 @@ def train(
     k = cfg.seed_batch or len(cfg.seeds)
     groups = [cfg.seeds[i : i + k] for i in range(0, len(cfg.seeds), k)]
     t0 = time.perf_counter()
-    parts = []
+    parts, evaluations = [], []
     if checkpoint:
         checkpoint.bind(cfg)
     for g, seeds in enumerate(groups):
@@ -144,8 +149,10 @@ def train(
             progress(offset + done, cfg.episodes * len(groups), ma)
 
         bar = group_progress if progress else None
-        hooks = _Hooks(tuple(seeds), checkpoint, log, snapshots)
+        evaluator = _evaluator(cfg, spec, algo)
+        hooks = _Hooks(tuple(seeds), checkpoint, log, snapshots, evaluator)
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
+        evaluations.append(evaluator)
     if checkpoint:  # kept until every batch is done: a resumed call retrains none twice
         for seeds in groups:
             checkpoint.clear(seeds)
@@ -154,7 +161,20 @@ def train(
     frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
-    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status)
+    evals = None
+    if cfg.eval_every:
+        ends = metrics.groupby("seed")["episode"].max().add(1).to_dict()
+        evals = pd.concat([e.frame(ends) for e in evaluations], ignore_index=True)
+    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status, evals)
+
+
+def _evaluator(cfg, spec, algo):
+    if not cfg.eval_every:
+        return None
+    from bcrl.periodic_eval import Evaluator
+
+    bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec)) if spec.backend == "gymnax" else None
+    return Evaluator(cfg, spec, algo, bundle)
 
 
 def compile_cache_dir() -> Path | None:
@@ -225,11 +245,13 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     batch = seeds if len(seeds) > 1 else seeds * 2
     init_keys, run_keys = _seed_keys(batch)
     state = jax.vmap(algo.init)(init_keys)
-    start = _Start(0, state, [], 0.0, {}, False)
+    start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, METRIC_COLUMNS)
         if saved is not None:
             start = _Start(*saved)
+    if hooks.evaluator:
+        hooks.evaluator.rows = list(start.evals)
     if start.finished:
         state, rows = start.state, start.rows
     else:
@@ -239,7 +261,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
             done = sum(len(w) for _, _, w in rows)
             wall = float(rows[-1][2][-1]) if rows else 0.0
             hooks.checkpoint.save(
-                seeds, done, state, rows, wall, METRIC_COLUMNS, None, finished=True
+                seeds, done, state, rows, wall, METRIC_COLUMNS, None, True, hooks.eval_rows()
             )
     return jax.tree.map(lambda x: x[: len(seeds)], state), rows
 
@@ -251,14 +273,20 @@ class _Start(NamedTuple):
     wall_s: float
     extra: dict
     finished: bool
+    evals: list  # evaluation rows so far
 
 
 class _Hooks:
-    """What a batch does besides training: checkpoints, metric logging, snapshots."""
+    """What a batch does besides training: checkpoints, metric logging, snapshots,
+    evaluation."""
 
-    def __init__(self, seeds, checkpoint, log, snapshots):
+    def __init__(self, seeds, checkpoint, log, snapshots, evaluator=None):
         self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
-        self.intervals = [h.every for h in (checkpoint, snapshots) if h]
+        self.evaluator = evaluator
+        self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
+
+    def eval_rows(self):
+        return self.evaluator.rows if self.evaluator else None
 
     def next_stop(self, done: int, limit: int) -> int:
         """Episodes to run before the next hook is due (at most `limit`)."""
@@ -271,9 +299,23 @@ class _Hooks:
             self.log(
                 self.seeds, first, {c: x[:n] for c, x in zip(METRIC_COLUMNS, out, strict=True)}
             )
+        if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
+            new = self.evaluator(self.seeds, done, state.params["policy"])
+            if hasattr(self.log, "evaluation"):
+                self.log.evaluation(new)
         if self.checkpoint and self.checkpoint.due(done):
             extra = extra() if callable(extra) else extra
-            self.checkpoint.save(self.seeds, done, state, rows, wall_s, METRIC_COLUMNS, extra)
+            self.checkpoint.save(
+                self.seeds,
+                done,
+                state,
+                rows,
+                wall_s,
+                METRIC_COLUMNS,
+                extra,
+                False,
+                self.eval_rows(),
+            )
         if self.snapshots and done % self.snapshots.every == 0:
             self.snapshots.fn(self.seeds, done, jax.tree.map(lambda x: x[:n], state))
 

@@ -77,13 +77,33 @@ def select(runs: dict, where: dict[str, str]) -> dict:
 def grouped_metrics(runs: dict, group_by: str | None) -> dict[str, pd.DataFrame]:
     """label -> one metrics frame per group; a group pooling several configs numbers its seeds
     anew (config x seed), so no two runs share a seed id."""
+    return _grouped(runs, group_by, lambda cfg, seed, m: m)
+
+
+def grouped_evaluations(root: Path, runs: dict, group_by: str | None, mode: str):
+    """As grouped_metrics, of the evaluation rows of one mode (runs without any are left out;
+    none at all is an error)."""
+
+    def rows(cfg, seed, _):
+        ev = store.read_evaluations(root, cfg, seed)
+        return None if ev is None else ev[ev["mode"] == mode].drop(columns="seed")
+
+    out = _grouped(runs, group_by, rows)
+    if not out:
+        raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
+    return out
+
+
+def _grouped(runs: dict, group_by: str | None, frame_of) -> dict[str, pd.DataFrame]:
     if group_by is not None and group_by not in TrainConfig.__dataclass_fields__:
         raise ConfigError(f"--group-by {group_by!r} is not a config field")
     fields = [group_by] if group_by else varying_fields(runs)
     groups: dict[str, list[pd.DataFrame]] = {}
     for cfg, seeds in runs.items():
-        for _, _, m in seeds:
-            groups.setdefault(label(cfg, fields), []).append(m)
+        for seed, _, m in seeds:
+            f = frame_of(cfg, seed, m)
+            if f is not None:
+                groups.setdefault(label(cfg, fields), []).append(f)
     out = {}
     for name, frames in groups.items():
         out[name] = pd.concat([f.assign(seed=i) for i, f in enumerate(frames)], ignore_index=True)
@@ -192,15 +212,18 @@ def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
     ]
 
 
-def long_table(root: Path) -> pd.DataFrame:
+def long_table(root: Path, table: str = "episodes") -> pd.DataFrame:
     """One row per (config, seed, episode): the config fields that vary across the store, then
-    the run's metrics (`bcrl export`; what pandas, seaborn or R users load)."""
+    the run's metrics (`bcrl export`; what pandas, seaborn or R users load). table="eval":
+    one row per (config, seed, evaluation point, mode) of the runs evaluated during training."""
     runs = configs_in(root)
     fields = varying_fields(runs)
     frames = []
     for cfg, seeds in runs.items():
         for seed, rec, m in seeds:
-            f = m.copy()
+            f = m.copy() if table == "episodes" else store.read_evaluations(root, cfg, seed)
+            if f is None:
+                continue
             f["seed"] = seed
             for name in reversed(fields):
                 v = getattr(cfg, name)
@@ -208,4 +231,6 @@ def long_table(root: Path) -> pd.DataFrame:
             f.insert(0, "config", store.config_key(cfg))
             f["status"] = rec.get("status")
             frames.append(f)
+    if not frames:
+        raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
     return pd.concat(frames, ignore_index=True)

@@ -69,7 +69,10 @@ def run_config(
                 "versions": info,
                 "machine": host,
             }
-            store.write_run(root, cfg, seed, m, record)
+            ev = result.evaluations
+            if ev is not None:
+                ev = ev[ev.seed == seed].reset_index(drop=True)
+            store.write_run(root, cfg, seed, m, record, ev)
         status.update(result.status)
     return status
 
