@@ -18,6 +18,14 @@ def test_the_custom_env_example_runs(capsys):
         assert len(result.metrics) == 60 and set(result.metrics.seed) == {0, 1}
 
 
+def test_the_gymnax_instance_example_runs(capsys):
+    code = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)[1]
+    scope: dict = {}
+    exec(compile(code, str(DOC), "exec"), scope)
+    ev = scope["result"].evaluations
+    assert len(ev) == 2 * 2 * 2 and "deterministic" in capsys.readouterr().out
+
+
 ROOT = Path(__file__).resolve().parents[1]
 STORES = sorted(p.parent.relative_to(ROOT) for p in ROOT.glob("docs/*/reproduce.json"))
 

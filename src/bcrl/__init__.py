@@ -15,6 +15,7 @@ _LAZY = {
     "load": "bcrl.agent",
     "TrainResult": "bcrl.training",
     "train": "bcrl.training",
+    "register_env": "bcrl.envs",
 }
 
 
@@ -26,4 +27,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'bcrl' has no attribute {name!r}")
 
 
-__all__ = ["ConfigError", "Policy", "TrainConfig", "TrainResult", "load", "train"]
+__all__ = ["ConfigError", "Policy", "TrainConfig", "TrainResult", "load", "register_env", "train"]

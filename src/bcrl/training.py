@@ -123,6 +123,7 @@ def train(
     resume: bool = False,
     log: MetricsSink | None = None,
     snapshots: Snapshots | None = None,
+    env=None,
 ) -> TrainResult:
     """Train every seed of `cfg`, in vmapped batches of `cfg.seed_batch` seeds (default: all
     at once); returns metrics and the final states. Results do not depend on the batching.
@@ -131,7 +132,11 @@ def train(
     continues from the saved checkpoints and gives the same metrics as an uninterrupted run.
     `log` receives each block of new episode metrics as it is made (TensorBoard), and, if it
     has an `evaluation(rows)` method, each evaluation's rows; `snapshots` sees the state every
-    N episodes."""
+    N episodes. `env`: your own env, registered under `cfg.env` first (`envs.register`: a
+    gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
+    Gymnasium env)."""
+    if env is not None:
+        envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
     _enable_compile_cache()
     spec = envs.resolve(cfg.env)
     check_memory(cfg, spec)

@@ -5,7 +5,8 @@ a Gymnasium env stepped from the host. Actions are discrete (a categorical polic
 Box (a diagonal Gaussian policy, `bcrl.policies`); observations are flat vectors (gymnax grid
 observations, as DeepSea's, are flattened). gymnax constructor options follow a '?':
 `gymnax:DeepSea-bsuite?size=10`.
-Sparse-reward variants are in `bcrl.envs.sparse`.
+Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a gymnax
+`Environment` instance or a Gymnasium env factory; `bcrl.register_env`).
 """
 
 from __future__ import annotations
@@ -106,6 +107,113 @@ def _actions(env_id: str, action_space, discrete: bool) -> dict:
     }
 
 
+# Your own gymnax envs, by name (without the prefix): (env, params, solve threshold). Kept in
+# this process only: runs with workers > 1 or on Ray need envs registered by id in Gymnasium
+# or gymnax there too.
+_CUSTOM_GYMNAX: dict[str, tuple] = {}
+_CUSTOM_GYMNASIUM: dict[str, object] = {}  # id -> the factory registered under it
+
+
+def register(
+    env_id: str,
+    env,
+    params=None,
+    *,
+    max_episode_steps: int | None = None,
+    threshold: float | None = None,
+) -> str:
+    """Make your own env trainable under `env_id` (returned).
+
+    - a gymnax `Environment` instance (its `params`, default: `env.default_params`): `env_id`
+      is `gymnax:NAME`; the whole rollout compiles as for gymnax's own envs;
+    - a callable returning a Gymnasium env (a class or a factory): it must pass Gymnasium's
+      env checker (`gymnasium.utils.env_checker.check_env`), whose message is the error when
+      it does not; it is registered in Gymnasium under `env_id` with `max_episode_steps`.
+
+    Registering a taken id again is allowed only with the same env (ids name runs)."""
+    if not isinstance(env_id, str) or not env_id:
+        raise ConfigError(f"env id must be a non-empty string, got {env_id!r}")
+    if env_id.startswith(GYMNAX_PREFIX):
+        name = env_id[len(GYMNAX_PREFIX) :]
+        if not hasattr(env, "step_env") or not hasattr(env, "reset_env"):
+            raise ConfigError(
+                f"env {env_id!r}: a gymnax: id needs a gymnax Environment instance, got "
+                f"{type(env).__name__}"
+            )
+        if not name or "?" in name or ":" in name:
+            raise ConfigError(f"env {env_id!r}: write gymnax:NAME (no '?' options, no ':')")
+        params = env.default_params if params is None else params
+        old = _CUSTOM_GYMNAX.get(name)
+        if old is not None and (old[0] is not env or old[1] is not params):
+            raise ConfigError(f"env {env_id!r} is already registered with another env")
+        _taken_by_gymnax(name, old)
+        _CUSTOM_GYMNAX[name] = (env, params, threshold)
+    else:
+        if not callable(env):
+            raise ConfigError(
+                f"env {env_id!r}: give a gymnax Environment (under a gymnax: id) or a callable "
+                f"returning a Gymnasium env, got {type(env).__name__}"
+            )
+        _register_gymnasium(env_id, env, max_episode_steps, threshold)
+    resolve.cache_clear()
+    return env_id
+
+
+register_env = register  # as `bcrl.register_env`
+
+
+def _taken_by_gymnax(name: str, old) -> None:
+    import gymnax
+
+    from bcrl.envs import sparse
+
+    if old is None and (name in gymnax.registered_envs or name in sparse.SPARSE_GYMNAX):
+        raise ConfigError(f"env 'gymnax:{name}' is one of gymnax's own; pick another name")
+
+
+def _register_gymnasium(env_id, factory, max_episode_steps, threshold) -> None:
+    import gymnasium as gym
+
+    if ":" in env_id or not env_id.strip():
+        raise ConfigError(f"env {env_id!r}: a Gymnasium id has no ':' (write e.g. MyEnv-v0)")
+    if env_id in gym.registry:
+        if _CUSTOM_GYMNASIUM.get(env_id) is factory:
+            return
+        raise ConfigError(f"env {env_id!r} is already registered in Gymnasium; pick another id")
+    check_gymnasium_env(env_id, factory)
+    gym.register(
+        id=env_id,
+        entry_point=factory,
+        max_episode_steps=max_episode_steps,
+        reward_threshold=threshold,
+    )
+    _CUSTOM_GYMNASIUM[env_id] = factory
+
+
+def check_gymnasium_env(env_id: str, factory) -> None:
+    """Gymnasium's env checker on a fresh env of `factory`; its message as a ConfigError."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    try:
+        env = factory()
+    except Exception as e:  # noqa: BLE001 - the user's constructor: any failure is their env's
+        raise ConfigError(f"env {env_id!r}: creating it failed ({type(e).__name__}: {e})") from None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the checker's advice; its errors still raise
+            check_env(getattr(env, "unwrapped", env), skip_render_check=True)
+    except Exception as e:  # noqa: BLE001 - the checker raises AssertionError, TypeError, ...
+        msg = " ".join(str(e).split()) or type(e).__name__
+        raise ConfigError(f"env {env_id!r} fails Gymnasium's env checker: {msg}") from None
+    finally:
+        try:
+            env.close()
+        except Exception:  # noqa: BLE001, S110 - closing a broken env must not hide the error
+            pass
+
+
 @lru_cache(maxsize=64)
 def resolve(env_id: str) -> EnvSpec:
     """Check an env id and describe it; raises ConfigError naming what is wrong."""
@@ -133,10 +241,23 @@ def _registered_gymnasium_id(env_id: str) -> str:
     return env_id
 
 
+def _user_env(env_id: str) -> bool:
+    """Registered by the user (their own code), not by Gymnasium or bcrl."""
+    import gymnasium as gym
+
+    from bcrl.envs import sparse
+
+    entry = gym.spec(env_id).entry_point
+    ours = env_id in sparse.SPARSE_GYMNASIUM or env_id in _CUSTOM_GYMNASIUM
+    return not ours and not (isinstance(entry, str) and entry.startswith("gymnasium."))
+
+
 def _resolve_gymnasium(env_id: str) -> EnvSpec:
     import gymnasium as gym
 
     _registered_gymnasium_id(env_id)
+    if _user_env(env_id):  # bcrl.register_env checked it already
+        check_gymnasium_env(env_id, lambda: gym.make(env_id))
     try:
         env = gym.make(env_id)
     except gym.error.Error as e:
@@ -191,6 +312,8 @@ def make_gymnax(spec: EnvSpec):
     from bcrl.envs import sparse
 
     base, _, opts = spec.name.partition("?")
+    if base in _CUSTOM_GYMNAX:
+        return _CUSTOM_GYMNAX[base][:2]
     options = _gymnax_options(spec.id, opts)
     if base in sparse.SPARSE_GYMNAX:
         env, params = gymnax.make(sparse.SPARSE_GYMNAX[base], **options)
@@ -206,7 +329,8 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
 
     name = env_id[len(GYMNAX_PREFIX) :]
     base = name.partition("?")[0]
-    if base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
+    custom = base in _CUSTOM_GYMNAX
+    if not custom and base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
         raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
     spec = EnvSpec(env_id, "gymnax", name, 0, 0, 0, None)
     try:
@@ -219,7 +343,10 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
     if len(obs_shape) == 2:
         obs_shape = (obs_shape[0] * obs_shape[1],)  # a grid, flattened by the rollout
     obs_dim = _check_spaces(env_id, act_space, obs_shape, discrete)
-    threshold = THRESHOLDS.get(base, _gymnasium_threshold(base))
+    if custom:
+        threshold = _CUSTOM_GYMNAX[base][2]
+    else:
+        threshold = THRESHOLDS.get(base, _gymnasium_threshold(base))
     return EnvSpec(
         id=env_id,
         backend="gymnax",
