@@ -298,3 +298,15 @@ def test_bootstrap_intervals_are_reproducible_and_leave_the_global_rng_alone():
         x, x + 0.3
     )
     assert np.random.random() == before
+
+
+def test_a_report_of_a_non_paper_spec_is_titled_by_the_spec(tmp_path):
+    """A store of the mechanism's (or a user's) spec was titled 'Beyond the paper: ... A2C,
+    PPO and DQN' like the beyond specs' stores."""
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL.replace('name = "small"', 'name = "small"\ntitle = "My ablation"'))
+    out = tmp_path / "store"
+    assert (
+        main(["reproduce", str(path), "--num-seeds", "1", "--out", str(out), "--no-progress"]) == 0
+    )
+    assert (out / "report.md").read_text().startswith("# My ablation\n")

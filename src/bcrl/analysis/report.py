@@ -294,7 +294,7 @@ def write_report(
 ) -> Path:
     from bcrl.analysis import tuning_report
     from bcrl.experiments import tuning
-    from bcrl.experiments.spec import FIGURES, TUNED
+    from bcrl.experiments.spec import BEYOND, FIGURES, TUNED
 
     root = Path(root)
     tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
@@ -304,13 +304,17 @@ def write_report(
     order = [resolved.get(e.name) or e for e in experiments]
     experiments = [e for e in order if e.resolved]
     data = StoreData(root, experiments, seeds)
-    paper = any(e.name in FIGURES + TUNED for e in experiments + pending)
-    title = (
-        "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
-        if paper
-        else "# Beyond the paper: backward ordering for A2C, PPO and DQN, order schedules, "
-        "sparse rewards"
-    )
+    everything = experiments + pending
+    paper = any(e.name in FIGURES + TUNED for e in everything)
+    if paper:
+        title = "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
+    elif all(e.name in BEYOND for e in everything):
+        title = (
+            "# Beyond the paper: backward ordering for A2C, PPO and DQN, order schedules, "
+            "sparse rewards"
+        )
+    else:  # a store of other specs (the mechanism's, a user's) is titled by them
+        title = "# " + "; ".join(e.title for e in everything)
     out = [
         title,
         "",
