@@ -132,3 +132,135 @@ def test_the_mechanism_spec_switches_one_thing_per_panel():
         for r in p.runs:
             diff = {k for k, v in r.config.to_dict().items() if v != base[r.label].to_dict()[k]}
             assert len(diff) == 1, (p.id, diff)  # one switch, same rate and budget
+
+
+def _diagnosed(**kw):
+    from bcrl.metrics import DIAGNOSTIC_COLUMNS
+
+    A = algo(algo="reinforce-baseline", optimizer="sgd", gamma=GAMMA, diagnostics=True, **kw)
+    state = A.init(KEY)
+    obs, acts, rew = random_episode(3)
+    new, info = A.update(state, make_traj(obs, acts, rew, 8), jnp.int32(0), KEY)
+    return (
+        A,
+        state,
+        new,
+        (obs, acts, rew),
+        dict(zip(DIAGNOSTIC_COLUMNS, info.diagnostics, strict=True)),
+    )
+
+
+def test_diagnostics_on_a_known_episode_by_hand():
+    A, state, new, (obs, acts, rew), d = _diagnosed(lr=LR, order="backward")
+    G = _returns(rew)
+    for when, params in (("before", state.params), ("after", new.params)):
+        v0 = forward(numpy_params(params["value"]), obs[0])[2][0]
+        np.testing.assert_allclose(d[f"value_error_s0_{when}"], abs(G[0] - v0), rtol=1e-5)
+    # KL(pi_before || pi_after), averaged over the episode's 3 states
+    kls = []
+    for t in range(3):
+        p, q = (forward(numpy_params(x["policy"]), obs[t])[2] for x in (state.params, new.params))
+        lp, lq = p - np.log(np.exp(p).sum()), q - np.log(np.exp(q).sum())
+        kls.append(np.sum(np.exp(lp) * (lp - lq)))
+    np.testing.assert_allclose(d["policy_kl"], np.mean(kls), rtol=1e-4, atol=1e-9)
+    assert d["policy_kl"] > 0
+    # 3 steps, one per third (t = 0, 1, 2 of T = 3): each third's loss is its own step's
+    assert all(np.isfinite(d[f"policy_loss_third_{k}"]) for k in (1, 2, 3))
+
+
+def test_kl_is_zero_and_value_error_unchanged_without_a_step():
+    # a rate so small that no parameter moves in float32: nothing changes within the episode
+    _, _, _, _, d = _diagnosed(lr=1e-38, order="forward")
+    assert d["policy_kl"] == pytest.approx(0.0, abs=1e-12)
+    assert d["value_error_s0_before"] == d["value_error_s0_after"]
+
+
+def test_an_episode_wide_step_fills_only_the_first_third():
+    _, _, _, _, d = _diagnosed(lr=LR, granularity="episode")
+    assert np.isfinite(d["policy_loss_third_1"])
+    assert np.isnan(d["policy_loss_third_2"]) and np.isnan(d["policy_grad_norm_third_3"])
+
+
+@pytest.mark.parametrize("env", ["gymnax:CartPole-v1", "CartPole-v1"])
+def test_diagnostics_leave_training_bit_identical_and_are_stored(env, tmp_path):
+    import pandas as pd
+
+    from bcrl.metrics import DIAGNOSTIC_COLUMNS
+    from bcrl.training import train
+
+    cfg = TrainConfig(env=env, episodes=8, seeds=(0, 1), hidden=(16,), lr=1e-3)
+    plain, diag = train(cfg), train(cfg.replace(diagnostics=True))
+    cols = [c for c in plain.metrics.columns if c != "wall_time_s"]
+    pd.testing.assert_frame_equal(plain.metrics[cols], diag.metrics[cols])
+    assert set(DIAGNOSTIC_COLUMNS) <= set(diag.metrics.columns)
+    assert (diag.metrics["value_error_s0_before"] >= 0).all()
+    assert "diagnostics" not in store.config_key(cfg)  # old store keys unchanged
+
+
+def test_diagnostics_are_refused_where_they_do_not_apply():
+    with pytest.raises(ConfigError, match="diagnostics apply to reinforce"):
+        TrainConfig(algo="a2c", diagnostics=True)
+
+
+MECH = """
+name = "tiny-mechanism"
+env = "gymnax:CartPole-v1"
+switches_from = "a"
+[defaults]
+algo = "reinforce-baseline"
+hidden = [8]
+[[panels]]
+id = "a"
+episodes = 6
+runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
+[[panels]]
+id = "b"
+title = "(b) frozen"
+episodes = 6
+runs = [{ label = "forward", order = "forward", baseline = "frozen" },
+        { label = "backward", order = "backward", baseline = "frozen" }]
+[[panels]]
+id = "e"
+title = "(e) diagnosed"
+episodes = 6
+runs = [{ label = "forward", order = "forward", diagnostics = true },
+        { label = "backward", order = "backward", diagnostics = true }]
+"""
+
+
+def test_mechanism_report_sections_from_the_store(tmp_path):
+    from bcrl.analysis import stats
+    from bcrl.cli import main
+
+    path = tmp_path / "m.toml"
+    path.write_text(MECH)
+    out = tmp_path / "store"
+    assert (
+        main(["reproduce", str(path), "--num-seeds", "3", "--out", str(out), "--no-progress"]) == 0
+    )
+    text = (out / "report.md").read_text()
+    assert "## What makes backward better here" in text
+    section = text.split("## What makes backward better here")[1]
+    rows = [r for r in section.split("\n## ")[0].splitlines() if r.startswith("|")][2:]
+    assert len(rows) == 2 and rows[0].endswith("| as trained |")  # panels a and b; e only logs diagnostics, it switches nothing
+    # panel b's difference re-derived from the stored runs
+    from bcrl.experiments import spec as specs
+
+    exp = specs.load(str(path))
+    mean = {
+        r.label: np.array([store.read_metrics(out, r.config, s)["return"].mean() for s in range(3)])
+        for r in exp.panels[1].runs
+    }
+    d = stats.difference_ci(mean["backward"], mean["forward"])
+    assert f"| (b) frozen | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}] |" in section
+    assert "**Order diagnostics, (e) diagnosed**" in text
+    assert (out / "tiny-mechanism-e-diagnostics.png").stat().st_size > 10_000
+
+
+def test_switches_from_must_name_a_panel(tmp_path):
+    from bcrl.experiments import spec as specs
+
+    path = tmp_path / "m.toml"
+    path.write_text(MECH.replace('switches_from = "a"', 'switches_from = "z"'))
+    with pytest.raises(ConfigError, match="switches_from = 'z' is not a panel id"):
+        specs.load(str(path))

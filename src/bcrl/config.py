@@ -88,6 +88,13 @@ class TrainConfig:
         "after another, so order acts only through the optimizer's state)",
     )
 
+    diagnostics: bool = _option(
+        False,
+        "reinforce, reinforce-baseline: log per episode how far credit travelled: |G_0 - "
+        "V(s_0)| before and after the episode's updates, the policy's KL before/after on the "
+        "episode's states, policy loss and gradient norm per third of the episode",
+    )
+
     # --- Evaluation during training (#11); never changes what is trained. ---
     eval_every: int = _option(
         0,
@@ -235,6 +242,8 @@ class TrainConfig:
             )
         if self.baseline != "live" and self.algo != "reinforce-baseline":
             raise ConfigError(f"baseline {self.baseline!r} needs algo reinforce-baseline")
+        if self.diagnostics and not reinforce:
+            raise ConfigError("diagnostics apply to reinforce and reinforce-baseline only")
         if self.gradient_at != "current" and not reinforce:
             raise ConfigError(
                 f"gradient-at {self.gradient_at!r} applies to reinforce and reinforce-baseline only"
@@ -315,6 +324,7 @@ ADDED_FIELDS = (
     "gradient_at",
     "eval_every",
     "eval_episodes",
+    "diagnostics",
 )
 
 

@@ -1,5 +1,6 @@
 """'Solved', defined once: the moving average of the last 100 episode returns reaching the env's
-threshold. A full window is required, so the earliest possible solve is episode 100."""
+threshold. A full window is required, so the earliest possible solve is episode 100. Also the
+names of the per-episode metric columns."""
 
 from __future__ import annotations
 
@@ -32,3 +33,26 @@ def window_for(episodes: int) -> int:
     """The curves' moving-average window: 100, or a quarter of a run shorter than 200
     episodes (so short runs still draw a curve; the axis label says which)."""
     return WINDOW if episodes >= 2 * WINDOW else max(1, episodes // 4)
+
+
+# Order diagnostics (#13, cfg.diagnostics; REINFORCE and REINFORCE with baseline): how far
+# credit travelled in one sweep. "third_k": the optimizer steps on the k-th third of the
+# episode in time (a chunk counts where its first step lies), whatever the order.
+DIAGNOSTIC_COLUMNS = (
+    "value_error_s0_before",  # |G_0 - V(s_0)| before the episode's updates (baseline only)
+    "value_error_s0_after",  # ... and after them
+    "policy_kl",  # mean over the episode's states of KL(pi_before || pi_after)
+    "policy_loss_third_1",
+    "policy_loss_third_2",
+    "policy_loss_third_3",
+    "policy_grad_norm_third_1",
+    "policy_grad_norm_third_2",
+    "policy_grad_norm_third_3",
+)
+BASE_COLUMNS = ("policy_loss", "value_loss", "updates", "policy_grad_norm", "value_grad_norm")
+
+
+def metric_columns(cfg) -> tuple[str, ...]:
+    """Per seed and episode, in the order the training loops produce them; "diverged" last."""
+    extra = DIAGNOSTIC_COLUMNS if cfg.diagnostics else ()
+    return ("return", "length", *BASE_COLUMNS, *extra, "diverged")

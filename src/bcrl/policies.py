@@ -52,6 +52,11 @@ class Categorical:
     def mode(self, out: jax.Array) -> jax.Array:
         return jnp.argmax(out, axis=-1).astype(jnp.int32)
 
+    def kl(self, p: jax.Array, q: jax.Array) -> jax.Array:
+        """KL(p || q) of the distributions with outputs p and q."""
+        logp, logq = jax.nn.log_softmax(p), jax.nn.log_softmax(q)
+        return jnp.sum(jnp.exp(logp) * (logp - logq), axis=-1)
+
     def env_action(self, action):
         return action
 
@@ -117,6 +122,11 @@ class DiagGaussian:
 
     def mode(self, out: jax.Array) -> jax.Array:
         return self._split(out)[0]
+
+    def kl(self, p: jax.Array, q: jax.Array) -> jax.Array:
+        (m1, s1), (m2, s2) = self._split(p), self._split(q)
+        ratio = jnp.exp(2 * (s1 - s2))
+        return jnp.sum(s2 - s1 + 0.5 * (ratio + (m1 - m2) ** 2 * jnp.exp(-2 * s2) - 1), axis=-1)
 
     def env_action(self, action):
         return jnp.clip(action, jnp.asarray(self.low), jnp.asarray(self.high))

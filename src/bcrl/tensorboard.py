@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bcrl.metrics import DIAGNOSTIC_COLUMNS
+
 # metric column -> TensorBoard tag
 TAGS = {
     "return": "episode/return",
@@ -41,10 +43,11 @@ class EpisodeSink:
             n = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
             if diverged.any():
                 self.diverged.add(seed)  # the diverging episode is the last one logged
+            tags = {**TAGS, **{c: f"diagnostics/{c}" for c in DIAGNOSTIC_COLUMNS if c in columns}}
             for i in range(n):
                 values = {
                     tag: float(columns[c][j][i])
-                    for c, tag in TAGS.items()
+                    for c, tag in tags.items()
                     if np.isfinite(columns[c][j][i])
                 }
                 self.write(seed, values, first_episode + i)

@@ -29,24 +29,13 @@ from bcrl.algos import TrainState, make_algorithm
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.metrics import solved_episode
+from bcrl.metrics import metric_columns, solved_episode
 from bcrl.provenance import versions
 from bcrl.rollout import GymnasiumRollout, gymnax_rollout
 
 # progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
 Progress = Callable[[int, int, float], None]
 
-# Per seed and episode, in the order the loops produce them; "diverged" is last.
-METRIC_COLUMNS = (
-    "return",
-    "length",
-    "policy_loss",
-    "value_loss",
-    "updates",
-    "policy_grad_norm",
-    "value_grad_norm",
-    "diverged",
-)
 # Episode metrics as a sink sees them: (seeds, first episode, {column: (seeds, episodes) array}).
 MetricsSink = Callable[[tuple, int, dict], None]
 
@@ -155,7 +144,7 @@ def train(
 
         bar = group_progress if progress else None
         evaluator = _evaluator(cfg, spec, algo)
-        hooks = _Hooks(tuple(seeds), checkpoint, log, snapshots, evaluator)
+        hooks = _Hooks(tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator)
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
     if checkpoint:  # kept until every batch is done: a resumed call retrains none twice
@@ -163,7 +152,9 @@ def train(
             checkpoint.clear(seeds)
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
-    frames = [_to_frame(seeds, r) for seeds, r in zip(groups, rows, strict=True)]
+    frames = [
+        _to_frame(seeds, r, metric_columns(cfg)) for seeds, r in zip(groups, rows, strict=True)
+    ]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
     evals = None
@@ -252,7 +243,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     state = jax.vmap(algo.init)(init_keys)
     start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:
-        saved = hooks.checkpoint.load(seeds, state, METRIC_COLUMNS)
+        saved = hooks.checkpoint.load(seeds, state, hooks.columns)
         if saved is not None:
             start = _Start(*saved)
     if hooks.evaluator:
@@ -266,7 +257,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
             done = sum(len(w) for _, _, w in rows)
             wall = float(rows[-1][2][-1]) if rows else 0.0
             hooks.checkpoint.save(
-                seeds, done, state, rows, wall, METRIC_COLUMNS, None, True, hooks.eval_rows()
+                seeds, done, state, rows, wall, hooks.columns, None, True, hooks.eval_rows()
             )
     return jax.tree.map(lambda x: x[: len(seeds)], state), rows
 
@@ -285,8 +276,9 @@ class _Hooks:
     """What a batch does besides training: checkpoints, metric logging, snapshots,
     evaluation."""
 
-    def __init__(self, seeds, checkpoint, log, snapshots, evaluator=None):
+    def __init__(self, seeds, columns, checkpoint, log, snapshots, evaluator=None):
         self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
+        self.columns = columns  # names of the metric arrays of `after`
         self.evaluator = evaluator
         self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
 
@@ -301,9 +293,7 @@ class _Hooks:
         """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
         n = len(self.seeds)
         if self.log:
-            self.log(
-                self.seeds, first, {c: x[:n] for c, x in zip(METRIC_COLUMNS, out, strict=True)}
-            )
+            self.log(self.seeds, first, {c: x[:n] for c, x in zip(self.columns, out, strict=True)})
         if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
             new = self.evaluator(self.seeds, done, state.params["policy"])
             if hasattr(self.log, "evaluation"):
@@ -316,7 +306,7 @@ class _Hooks:
                 state,
                 rows,
                 wall_s,
-                METRIC_COLUMNS,
+                self.columns,
                 extra,
                 False,
                 self.eval_rows(),
@@ -345,7 +335,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
                 algo.epsilon(episode),
             )
             state, info = algo.update(state, traj, episode, k_order)
-            return state, (traj.rewards.sum(), traj.length, *info)
+            return state, (traj.rewards.sum(), traj.length, *info.columns())
 
         return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
 
@@ -414,7 +404,7 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
             eps = algo.epsilon(episode)
             traj = rollout.collect(policy, None if eps is None else float(eps))
             state, info = update(state, traj, jnp.int32(episode), _order_keys(run_keys, episode))
-            out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info)]
+            out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info.columns())]
             out = [x[:, None] for x in out]
             wall = time.perf_counter() - t0
             rows.append((episode, out, np.array([wall])))
@@ -439,12 +429,10 @@ def _mean_moving_average(returns: np.ndarray) -> float:
     return float(returns[:, -w:].mean())
 
 
-def _to_frame(seeds, rows) -> tuple[pd.DataFrame, dict[int, str]]:
+def _to_frame(seeds, rows, columns) -> tuple[pd.DataFrame, dict[int, str]]:
     first = np.concatenate([np.arange(start, start + len(wall)) for start, _, wall in rows])
     wall = np.concatenate([w for _, _, w in rows])
-    cols = [
-        np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(METRIC_COLUMNS))
-    ]
+    cols = [np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(columns))]
     frames, status = [], {}
     for j, seed in enumerate(seeds):
         diverged = cols[-1][j].astype(bool)
@@ -460,7 +448,7 @@ def _to_frame(seeds, rows) -> tuple[pd.DataFrame, dict[int, str]]:
                     "length": length,
                     "env_steps": np.cumsum(length),
                     "wall_time_s": wall[:end],
-                    **{c: cols[i][j][:end] for i, c in enumerate(METRIC_COLUMNS[2:-1], 2)},
+                    **{c: cols[i][j][:end] for i, c in enumerate(columns[2:-1], 2)},
                 }
             ).astype({"updates": np.int64})
         )

@@ -27,6 +27,19 @@ class UpdateInfo(NamedTuple):
     policy_grad_norm: jax.Array  # mean over the optimizer steps of the global gradient norm
     value_grad_norm: jax.Array
     diverged: jax.Array
+    diagnostics: tuple = ()  # cfg.diagnostics: bcrl.metrics.DIAGNOSTIC_COLUMNS, in order
+
+    def columns(self) -> tuple:
+        """The per-episode metric values in the order of `metric_columns` (diverged last)."""
+        return (*self[:5], *self.diagnostics, self.diverged)
+
+
+def by_third(per_third: jax.Array) -> tuple:
+    """(3, 3) sums of [steps, policy loss, policy grad norm] per third -> the six means (NaN
+    where a third had no step)."""
+    n = per_third[:, 0]
+    mean = jnp.where((n > 0)[:, None], per_third[:, 1:] / jnp.maximum(n, 1)[:, None], jnp.nan)
+    return (*mean[:, 0], *mean[:, 1])
 
 
 def make_optimizer(cfg: TrainConfig, lr: float) -> optax.GradientTransformation:
@@ -100,20 +113,27 @@ class Algorithm:
     def epsilon(self, episode):
         return None  # sample from softmax(logits)
 
-    def sequential_steps(self, carry, sched, gather: Callable, gradient_at=None):
+    def sequential_steps(self, carry, sched, gather: Callable, gradient_at=None, third=None):
         """The heart of every policy-gradient update here: for each chunk of `sched`, in
         curriculum order, one optimizer step per network on
         `self.chunk_loss(params, *gather(indices, valid))`, evaluated with the parameters the
         previous chunk left. carry = (params, opt_state, stats); stats accumulates
         [policy loss, value loss, policy grad norm, value grad norm]. `gradient_at`: fixed
-        parameters to take every gradient at instead (the episode-start ablation)."""
+        parameters to take every gradient at instead (the episode-start ablation).
+        `third(indices, valid)` (diagnostics): which third of the episode a chunk lies in;
+        the carry then has a fourth member, (3, 3) sums of [steps, policy loss, policy grad
+        norm] per third."""
 
         def optimizer_step(carry, idx, valid):
-            params, opt_state, stats = carry
+            params, opt_state, stats, *per_third = carry
             loss_and_grad = jax.value_and_grad(self.chunk_loss, has_aux=True)
             at = params if gradient_at is None else gradient_at
             (_, losses), grads = loss_and_grad(at, *gather(idx, valid))
             params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
-            return params, opt_state, stats + jnp.stack([*losses, *norms])
+            stats = stats + jnp.stack([*losses, *norms])
+            if third is None:
+                return params, opt_state, stats
+            row = jnp.stack([1.0, losses[0], norms[0]])
+            return params, opt_state, stats, per_third[0].at[third(idx, valid)].add(row)
 
         return curriculum.apply_sequentially(optimizer_step, carry, sched)

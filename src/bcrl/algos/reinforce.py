@@ -26,6 +26,7 @@ from bcrl.algos.common import (
     Algorithm,
     TrainState,
     UpdateInfo,
+    by_third,
     episode_info,
     guard_divergence,
     make_optimizer,
@@ -100,8 +101,38 @@ class Reinforce(Algorithm):
             return traj.obs[idx], traj.actions[idx], g[idx], w, valid, *own
 
         at = state.params if self.cfg.gradient_at == "episode-start" else None
-        carry = (state.params, state.opt_state, jnp.zeros(4))
-        params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather, at)
+        if not self.cfg.diagnostics:
+            carry = (state.params, state.opt_state, jnp.zeros(4))
+            params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather, at)
+            new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
+            return new, episode_info(loss_sum, sched.n_chunks, new.diverged)
 
+        def third(idx, valid):
+            first = jnp.min(jnp.where(valid, idx, self.max_len))
+            return jnp.minimum(3 * first // jnp.maximum(traj.length, 1), 2)
+
+        carry = (state.params, state.opt_state, jnp.zeros(4), jnp.zeros((3, 3)))
+        params, opt_state, loss_sum, per_third = self.sequential_steps(
+            carry, sched, gather, at, third
+        )
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
-        return new, episode_info(loss_sum, sched.n_chunks, new.diverged)
+        info = episode_info(loss_sum, sched.n_chunks, new.diverged)
+        diag = (*self._credit(state.params, new.params, traj, g), *by_third(per_third))
+        return new, info._replace(diagnostics=diag)
+
+    def _credit(self, before, after, traj: Trajectory, g: jax.Array) -> tuple:
+        """|G_0 - V(s_0)| before and after (NaN without a baseline) and the mean over the
+        episode's states of KL(pi_before || pi_after)."""
+        if self.baseline:
+            err = [
+                jnp.abs(g[0] - self.value.apply(p["value"], traj.obs[0])[0])
+                for p in (before, after)
+            ]
+        else:
+            err = [jnp.float32(jnp.nan)] * 2
+        valid = traj.valid()
+        kl = self.dist.kl(
+            self.logits(before["policy"], traj.obs), self.logits(after["policy"], traj.obs)
+        )
+        mean_kl = jnp.sum(jnp.where(valid, kl, 0.0)) / jnp.maximum(valid.sum(), 1)
+        return (*err, mean_kl)

@@ -292,7 +292,7 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
 def write_report(
     root: Path, experiments: list[Experiment], seeds, timings: dict | None = None
 ) -> Path:
-    from bcrl.analysis import tuning_report
+    from bcrl.analysis import mechanism_report, tuning_report
     from bcrl.experiments import tuning
     from bcrl.experiments.spec import BEYOND, FIGURES, TUNED
 
@@ -369,6 +369,7 @@ def write_report(
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
             compared += comparison_rows(data, exp, panel)
+        out += mechanism_report.diagnostics_lines(data, exp, root)
         if exp.name in tunings:
             png = root / f"{exp.name}-tuning.png"
             tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
@@ -385,6 +386,9 @@ def write_report(
             *compared,
             "",
         ]
+    for exp in experiments:
+        if exp.switches_from and exp.name in present:
+            out += mechanism_report.what_helps_lines(data, exp)
     if not paper:
         path = root / "report.md"
         store.write_text(path, "\n".join(out) + "\n")

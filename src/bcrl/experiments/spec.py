@@ -60,6 +60,8 @@ class Experiment:
     tune: Tune | None = None
     tunes: str | None = None  # the paper figure a tuned spec re-runs
     resolved: bool = True  # False: a tuned spec before its rates are chosen
+    # the panel the other panels each switch one mechanism off from (the mechanism report)
+    switches_from: str | None = None
 
     def arms(self) -> list[TrainConfig]:
         """Each distinct run config once (a tuned spec: at its grid's first rate)."""
@@ -101,7 +103,9 @@ def _config(where: str, fields: dict) -> TrainConfig:
 
 def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
     _check_fields(
-        source, doc, {"name", "title", "env", "defaults", "presets", "panels", "tune", "tunes"}
+        source,
+        doc,
+        {"name", "title", "env", "defaults", "presets", "panels", "tune", "tunes", "switches_from"},
     )
     tune = None
     if "tune" in doc:
@@ -165,6 +169,12 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         raise ConfigError(
             f"{source}: tunes = {tunes!r} needs a [tune] table and one of {', '.join(FIGURES)}"
         )
+    base = doc.get("switches_from")
+    if base is not None and base not in {p.id for p in panels}:
+        raise ConfigError(
+            f"{source}: switches_from = {base!r} is not a panel id; panels: "
+            f"{', '.join(p.id for p in panels)}"
+        )
     return Experiment(
         doc["name"],
         doc.get("title", doc["name"]),
@@ -173,6 +183,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         tune=tune,
         tunes=tunes,
         resolved=tune is None,
+        switches_from=base,
     )
 
 
