@@ -785,9 +785,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")
     p.add_argument(
         "figure",
-        help="fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | tuned "
-        "(every arm at its own tuned rate) | mechanism | beyond | beyond-algorithms | "
-        "beyond-sparse | beyond-schedules | a spec file",
+        help="fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | "
+        "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | beyond | "
+        "beyond-algorithms | beyond-sparse | beyond-schedules | a spec file",
     )
     p.add_argument(
         "--seeds",

@@ -23,7 +23,7 @@ from bcrl.experiments.tuning import Tune, with_lr
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5")
 # #8: the paper's comparisons with every arm at its own tuned rate.
-TUNED = ("fig2-tuned", "fig3-tuned")
+TUNED = ("fig2-tuned", "fig3-tuned", "fig5-tuned")
 # #9: the per-step mechanism, one switch per panel.
 MECHANISM = ("mechanism",)
 # Issue #5's experiments beyond the paper; `bcrl reproduce beyond` runs them all.
