@@ -242,7 +242,9 @@ def test_mechanism_report_sections_from_the_store(tmp_path):
     assert "## What makes backward better here" in text
     section = text.split("## What makes backward better here")[1]
     rows = [r for r in section.split("\n## ")[0].splitlines() if r.startswith("|")][2:]
-    assert len(rows) == 2 and rows[0].endswith("| as trained |")  # panels a and b; e only logs diagnostics, it switches nothing
+    assert len(rows) == 2 and rows[0].endswith(
+        "| as trained |"
+    )  # panels a and b; e only logs diagnostics, it switches nothing
     # panel b's difference re-derived from the stored runs
     from bcrl.experiments import spec as specs
 

@@ -4,7 +4,8 @@
 a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
 Box (a diagonal Gaussian policy, `bcrl.policies`); observations are flat vectors (gymnax grid
 observations, as DeepSea's, are flattened). gymnax constructor options follow a '?':
-`gymnax:DeepSea-bsuite?size=10`.
+`gymnax:DeepSea-bsuite?size=10`. `navix:<id>` is a navix gridworld (`bcrl.envs.navix`), run
+through the gymnax interface (backend "gymnax": the whole rollout compiles).
 Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a gymnax
 `Environment` instance or a Gymnasium env factory; `bcrl.register_env`).
 """
@@ -32,7 +33,7 @@ _SUPPORTED = (
 @dataclass(frozen=True)
 class EnvSpec:
     id: str  # canonical id, e.g. "CartPole-v1" or "gymnax:CartPole-v1"
-    backend: str  # "gymnax" | "gymnasium"
+    backend: str  # "gymnax" (JAX envs, navix's too: compiled rollouts) | "gymnasium"
     name: str  # id without the backend prefix
     obs_dim: int
     n_actions: int  # discrete actions; 0 for a continuous action space
@@ -217,9 +218,14 @@ def check_gymnasium_env(env_id: str, factory) -> None:
 @lru_cache(maxsize=64)
 def resolve(env_id: str) -> EnvSpec:
     """Check an env id and describe it; raises ConfigError naming what is wrong."""
+    from bcrl.envs import navix
+
     env_id = canonical_id(env_id)
     if env_id.startswith(GYMNAX_PREFIX):
         return _resolve_gymnax(env_id)
+    if env_id.startswith(navix.NAVIX_PREFIX):
+        name = env_id[len(navix.NAVIX_PREFIX) :]
+        return EnvSpec(env_id, "gymnax", name, solve_threshold=None, **navix.describe(env_id))
     return _resolve_gymnasium(env_id)
 
 
@@ -309,8 +315,10 @@ def make_gymnax(spec: EnvSpec):
     variants."""
     import gymnax
 
-    from bcrl.envs import sparse
+    from bcrl.envs import navix, sparse
 
+    if spec.id.startswith(navix.NAVIX_PREFIX):
+        return navix.make(spec.name)
     base, _, opts = spec.name.partition("?")
     if base in _CUSTOM_GYMNAX:
         return _CUSTOM_GYMNAX[base][:2]
