@@ -16,45 +16,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl import order as curriculum
-from bcrl.algos.common import (
-    Algorithm,
-    TrainState,
-    UpdateInfo,
-    episode_info,
-    guard_divergence,
-    make_optimizer,
-)
-from bcrl.networks import MLP, init_mlp, policy_network
+from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
 from bcrl.returns import n_step_targets
 from bcrl.trajectory import Trajectory
 
 
-class A2C(Algorithm):
-    def __init__(self, cfg, spec):
-        super().__init__(cfg, spec)
-        self.policy = policy_network(cfg, self.dist)
-        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
-        self.optimizers = {
-            "policy": make_optimizer(cfg, cfg.lr),
-            "value": make_optimizer(cfg, cfg.critic_lr),
-        }
-
-    def init(self, key: jax.Array) -> TrainState:
-        k_pi, k_v = jax.random.split(key)
-        params = {
-            "policy": init_mlp(k_pi, self.policy, self.obs_dim),
-            "value": init_mlp(k_v, self.value, self.obs_dim),
-        }
-        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
-        return TrainState(params, opt_state, jnp.bool_(False))
-
-    def logits(self, policy_params, obs):
-        return self.policy.apply(policy_params, obs)
-
-    def v(self, value_params, obs):
-        return self.value.apply(value_params, obs)[..., 0]
-
+class A2C(ActorCritic):
     def chunk_loss(self, params, obs, actions, boot_obs, r_sum, coef, valid):
         v = self.v(params["value"], obs)
         y = r_sum + coef * jax.lax.stop_gradient(self.v(params["value"], boot_obs))
@@ -78,9 +45,6 @@ class A2C(Algorithm):
             .at[traj.length]
             .set(traj.last_obs)
         )
-        sched = curriculum.schedule(
-            self.order, self.granularity, traj.length, self.max_len, episode, key
-        )
 
         def gather(idx, valid):
             return (
@@ -92,7 +56,4 @@ class A2C(Algorithm):
                 valid,
             )
 
-        carry = (state.params, state.opt_state, jnp.zeros(4))
-        params, opt_state, stats = self.sequential_steps(carry, sched, gather)
-        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
-        return new, episode_info(stats, sched.n_chunks, new.diverged)
+        return self.train_on_episode(state, traj, episode, key, gather)

@@ -1,4 +1,5 @@
-"""What every algorithm shares: its state, optimizers, the divergence guard, per-step info."""
+"""What every algorithm shares: its state, optimizers, the divergence guard, per-step
+statistics, and the curriculum wiring of one episode (`Algorithm.train_on_episode`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import optax
 from bcrl import order as curriculum
 from bcrl import policies
 from bcrl.config import TrainConfig
+from bcrl.networks import MLP, init_mlp, policy_network
 
 
 class TrainState(NamedTuple):
@@ -32,6 +34,23 @@ class UpdateInfo(NamedTuple):
     def columns(self) -> tuple:
         """The per-episode metric values in the order of `metric_columns` (diverged last)."""
         return (*self[:5], *self.diagnostics, self.diverged)
+
+
+class StepStats(NamedTuple):
+    """Sums over an episode's optimizer steps (each loss taken before its step; each norm the
+    global gradient norm of its network)."""
+
+    policy_loss: jax.Array
+    value_loss: jax.Array
+    policy_grad_norm: jax.Array
+    value_grad_norm: jax.Array
+
+    @classmethod
+    def zero(cls) -> StepStats:
+        return cls(*jnp.zeros(4))
+
+    def add(self, other: StepStats) -> StepStats:
+        return StepStats(*(a + b for a, b in zip(self, other, strict=True)))
 
 
 def by_third(per_third: jax.Array) -> tuple:
@@ -59,22 +78,24 @@ def apply_gradients(optimizers: dict, params: dict, opt_state: dict, grads: dict
     return params, opt_state, norms
 
 
-def guard_divergence(old, new, stats: jax.Array):
+def guard_divergence(old, new, stats: StepStats):
     """A non-finite statistic or parameter marks the seed diverged; a diverged seed keeps its
     last finite state and takes no further steps."""
     finite = jnp.stack(
-        [jnp.isfinite(stats).all()] + [jnp.isfinite(x).all() for x in jax.tree.leaves(new.params)]
+        [jnp.isfinite(jnp.stack(stats)).all()]
+        + [jnp.isfinite(x).all() for x in jax.tree.leaves(new.params)]
     ).all()
     diverged = old.diverged | ~finite
     kept = jax.tree.map(lambda o, n: jnp.where(diverged, o, n), old, new)
     return kept._replace(diverged=diverged)
 
 
-def episode_info(stat_sum: jax.Array, n_steps: jax.Array, diverged: jax.Array) -> UpdateInfo:
-    """stat_sum: [policy loss, value loss, policy grad norm, value grad norm] summed over the
-    optimizer steps of an episode."""
-    mean = stat_sum / jnp.maximum(n_steps, 1).astype(jnp.float32)
-    return UpdateInfo(mean[0], mean[1], n_steps, mean[2], mean[3], diverged)
+def episode_info(stats: StepStats, n_steps: jax.Array, diverged: jax.Array) -> UpdateInfo:
+    """The per-episode means of `stats`, summed over the episode's n_steps optimizer steps."""
+    m = StepStats(*(x / jnp.maximum(n_steps, 1).astype(jnp.float32) for x in stats))
+    return UpdateInfo(
+        m.policy_loss, m.value_loss, n_steps, m.policy_grad_norm, m.value_grad_norm, diverged
+    )
 
 
 class Algorithm:
@@ -113,12 +134,34 @@ class Algorithm:
     def epsilon(self, episode):
         return None  # sample from softmax(logits)
 
+    def train_on_episode(
+        self, state: TrainState, traj, episode, key, gather: Callable, gradient_at=None, third=None
+    ) -> tuple[TrainState, UpdateInfo]:
+        """The curriculum wiring of one episode, the same for every policy-gradient
+        algorithm: the schedule of its chunks (order x granularity), one optimizer step per
+        chunk in that order (`sequential_steps`), the divergence guard, the episode's
+        statistics. An algorithm is then its `chunk_loss` and what `gather` gives it.
+        With `third` (diagnostics), info.diagnostics holds the per-third means."""
+        sched = curriculum.schedule(
+            self.order, self.granularity, traj.length, self.max_len, episode, key
+        )
+        carry = (state.params, state.opt_state, StepStats.zero())
+        if third is not None:
+            carry = (*carry, jnp.zeros((3, 3)))
+        params, opt_state, stats, *per_third = self.sequential_steps(
+            carry, sched, gather, gradient_at, third
+        )
+        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
+        info = episode_info(stats, sched.n_chunks, new.diverged)
+        if third is not None:
+            info = info._replace(diagnostics=by_third(per_third[0]))
+        return new, info
+
     def sequential_steps(self, carry, sched, gather: Callable, gradient_at=None, third=None):
         """The heart of every policy-gradient update here: for each chunk of `sched`, in
         curriculum order, one optimizer step per network on
         `self.chunk_loss(params, *gather(indices, valid))`, evaluated with the parameters the
-        previous chunk left. carry = (params, opt_state, stats); stats accumulates
-        [policy loss, value loss, policy grad norm, value grad norm]. `gradient_at`: fixed
+        previous chunk left. carry = (params, opt_state, StepStats). `gradient_at`: fixed
         parameters to take every gradient at instead (the episode-start ablation).
         `third(indices, valid)` (diagnostics): which third of the episode a chunk lies in;
         the carry then has a fourth member, (3, 3) sums of [steps, policy loss, policy grad
@@ -130,10 +173,43 @@ class Algorithm:
             at = params if gradient_at is None else gradient_at
             (_, losses), grads = loss_and_grad(at, *gather(idx, valid))
             params, opt_state, norms = apply_gradients(self.optimizers, params, opt_state, grads)
-            stats = stats + jnp.stack([*losses, *norms])
+            stats = stats.add(StepStats(*losses, *norms))
             if third is None:
                 return params, opt_state, stats
             row = jnp.stack([1.0, losses[0], norms[0]])
             return params, opt_state, stats, per_third[0].at[third(idx, valid)].add(row)
 
         return curriculum.apply_sequentially(optimizer_step, carry, sched)
+
+
+class ActorCritic(Algorithm):
+    """A policy network and, where `uses_value`, a value network (same hidden sizes), each
+    with its own optimizer: the networks of REINFORCE (with baseline), A2C and PPO."""
+
+    @property
+    def uses_value(self) -> bool:
+        return True
+
+    def __init__(self, cfg: TrainConfig, spec):
+        super().__init__(cfg, spec)
+        self.policy = policy_network(cfg, self.dist)
+        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
+        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
+        if self.uses_value:
+            self.optimizers["value"] = make_optimizer(cfg, cfg.critic_lr)
+
+    def init(self, key: jax.Array) -> TrainState:
+        k_pi, k_v = jax.random.split(key)
+        params = {"policy": init_mlp(k_pi, self.policy, self.obs_dim)}
+        if self.uses_value:
+            params["value"] = init_mlp(k_v, self.value, self.obs_dim)
+        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
+        return TrainState(params, opt_state, jnp.bool_(False))
+
+    def logits(self, policy_params, obs: jax.Array) -> jax.Array:
+        """The parameters of the action distribution `self.dist` (logits, or Gaussian means
+        and log standard deviations)."""
+        return self.policy.apply(policy_params, obs)
+
+    def v(self, value_params, obs: jax.Array) -> jax.Array:
+        return self.value.apply(value_params, obs)[..., 0]

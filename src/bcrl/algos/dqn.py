@@ -33,6 +33,7 @@ import optax
 from bcrl import order as curriculum
 from bcrl.algos.common import (
     Algorithm,
+    StepStats,
     UpdateInfo,
     apply_gradients,
     episode_info,
@@ -142,7 +143,7 @@ class DQN(Algorithm):
         copy = steps % self.cfg.target_every == 0
         target = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params["policy"], state.target)
         state = state._replace(params=params, opt_state=opt_state, target=target, steps=steps)
-        return state, stats + jnp.stack([loss, 0.0, norms[0], 0.0])
+        return state, stats.add(StepStats(loss, 0.0, norms[0], 0.0))
 
     def _backward_sweep(self, state, key, episode, ready):
         """dqn-ebu: EBU targets of one sampled episode, then its chunks in curriculum order."""
@@ -160,7 +161,7 @@ class DQN(Algorithm):
         def step(carry, idx, ok):
             return self._step(carry, ep.obs[idx], ep.actions[idx], y[idx], ok)
 
-        carry = curriculum.apply_sequentially(step, (state, jnp.zeros(4)), sched)
+        carry = curriculum.apply_sequentially(step, (state, StepStats.zero()), sched)
         return carry, sched.n_chunks
 
     def _uniform_replay(self, state, key, n_updates):
@@ -183,7 +184,7 @@ class DQN(Algorithm):
             y = rewards + self.cfg.gamma * jnp.where(alive, q_next, 0.0)
             return self._step(carry, obs, actions, y, jnp.ones(self.batch, bool))
 
-        carry = jax.lax.fori_loop(0, n_updates, step, (state, jnp.zeros(4)))
+        carry = jax.lax.fori_loop(0, n_updates, step, (state, StepStats.zero()))
         return carry, n_updates
 
     def update(
@@ -198,10 +199,11 @@ class DQN(Algorithm):
 
             def sweep(carry, k):
                 (state, stats), n = self._backward_sweep(carry[0], k, episode, ready)
-                return (state, carry[1] + stats, carry[2] + n), None
+                return (state, carry[1].add(stats), carry[2] + n), None
 
             keys = jax.random.split(key, self.cfg.replay_ratio)
-            (new, stats, n), _ = jax.lax.scan(sweep, (before, jnp.zeros(4), jnp.int32(0)), keys)
+            zero = (before, StepStats.zero(), jnp.int32(0))
+            (new, stats, n), _ = jax.lax.scan(sweep, zero, keys)
         else:
             n_updates = jnp.where(ready, -(-self.cfg.replay_ratio * traj.length // self.batch), 0)
             (new, stats), n = self._uniform_replay(before, key, n_updates)

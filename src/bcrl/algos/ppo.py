@@ -21,8 +21,9 @@ import jax
 import jax.numpy as jnp
 
 from bcrl import order as curriculum
-from bcrl.algos.a2c import A2C
 from bcrl.algos.common import (
+    ActorCritic,
+    StepStats,
     TrainState,
     UpdateInfo,
     episode_info,
@@ -32,8 +33,8 @@ from bcrl.returns import gae, normalize_returns
 from bcrl.trajectory import Trajectory
 
 
-class PPO(A2C):
-    """The networks, optimizers and init of A2C; the update differs."""
+class PPO(ActorCritic):
+    """Clipped-ratio policy steps and value steps on minibatches, several epochs per episode."""
 
     def chunk_loss(self, params, obs, actions, logp_old, adv, returns, valid):
         out = self.logits(params["policy"], obs)
@@ -70,7 +71,7 @@ class PPO(A2C):
             )
             return self.sequential_steps(carry, sched, gather), sched.n_chunks
 
-        carry = (state.params, state.opt_state, jnp.zeros(4))
+        carry = (state.params, state.opt_state, StepStats.zero())
         keys = jax.random.split(key, self.cfg.epochs)
         (params, opt_state, stats), n_chunks = jax.lax.scan(epoch, carry, keys)
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)

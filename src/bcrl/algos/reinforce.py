@@ -21,52 +21,28 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl import order as curriculum
-from bcrl.algos.common import (
-    Algorithm,
-    TrainState,
-    UpdateInfo,
-    by_third,
-    episode_info,
-    guard_divergence,
-    make_optimizer,
-)
-from bcrl.config import TrainConfig
-from bcrl.envs import EnvSpec
-from bcrl.networks import MLP, init_mlp, policy_network
+from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
 from bcrl.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.trajectory import Trajectory
 
 
-class Reinforce(Algorithm):
+class Reinforce(ActorCritic):
     """REINFORCE (algo='reinforce') or REINFORCE with a learned baseline ('reinforce-baseline')."""
 
-    def __init__(self, cfg: TrainConfig, spec: EnvSpec):
-        super().__init__(cfg, spec)
-        self.baseline = cfg.algo == "reinforce-baseline"
-        self.policy = policy_network(cfg, self.dist)
-        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
-        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
-        if self.baseline:
-            self.optimizers["value"] = make_optimizer(cfg, cfg.critic_lr)
+    @property
+    def uses_value(self) -> bool:
+        return self.cfg.algo == "reinforce-baseline"
 
-    def init(self, key: jax.Array) -> TrainState:
-        k_pi, k_v = jax.random.split(key)
-        params = {"policy": init_mlp(k_pi, self.policy, self.obs_dim)}
-        if self.baseline:
-            params["value"] = init_mlp(k_v, self.value, self.obs_dim)
-        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
-        return TrainState(params, opt_state, jnp.bool_(False))
-
-    def logits(self, policy_params, obs: jax.Array) -> jax.Array:
-        return self.policy.apply(policy_params, obs)
+    @property
+    def baseline(self) -> bool:
+        return self.uses_value
 
     def chunk_loss(self, params, obs, actions, returns, weights, valid, frozen_v=None):
         """Losses of one optimizer step on a chunk of steps (masked by `valid`); `frozen_v`:
         the episode-start baseline V_{phi_0}(s_t) of the chunk's steps (baseline = frozen)."""
         logp_a = self.dist.log_prob(self.logits(params["policy"], obs), actions)
         if self.baseline:
-            v = self.value.apply(params["value"], obs)[:, 0]
+            v = self.v(params["value"], obs)
             delta = returns - v
             advantage = delta if frozen_v is None else returns - frozen_v
             policy_loss = -jnp.sum(weights * jax.lax.stop_gradient(advantage) * logp_a)
@@ -87,13 +63,9 @@ class Reinforce(Algorithm):
         """Train on one episode: sequential optimizer steps over its chunks, in curriculum order."""
         g = self.returns(traj)
         w_t = discount_weights(self.max_len, self.cfg.gamma, self.cfg.discount_policy_gradient)
-        sched = curriculum.schedule(
-            self.order, self.granularity, traj.length, self.max_len, episode, key
-        )
-
         frozen_v = None
         if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
-            frozen_v = self.value.apply(state.params["value"], traj.obs)[:, 0]
+            frozen_v = self.v(state.params["value"], traj.obs)
 
         def gather(idx, valid):
             w = jnp.where(valid, w_t[idx], 0.0)
@@ -102,23 +74,15 @@ class Reinforce(Algorithm):
 
         at = state.params if self.cfg.gradient_at == "episode-start" else None
         if not self.cfg.diagnostics:
-            carry = (state.params, state.opt_state, jnp.zeros(4))
-            params, opt_state, loss_sum = self.sequential_steps(carry, sched, gather, at)
-            new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
-            return new, episode_info(loss_sum, sched.n_chunks, new.diverged)
+            return self.train_on_episode(state, traj, episode, key, gather, at)
 
         def third(idx, valid):
             first = jnp.min(jnp.where(valid, idx, self.max_len))
             return jnp.minimum(3 * first // jnp.maximum(traj.length, 1), 2)
 
-        carry = (state.params, state.opt_state, jnp.zeros(4), jnp.zeros((3, 3)))
-        params, opt_state, loss_sum, per_third = self.sequential_steps(
-            carry, sched, gather, at, third
-        )
-        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), loss_sum)
-        info = episode_info(loss_sum, sched.n_chunks, new.diverged)
-        diag = (*self._credit(state.params, new.params, traj, g), *by_third(per_third))
-        return new, info._replace(diagnostics=diag)
+        new, info = self.train_on_episode(state, traj, episode, key, gather, at, third)
+        credit = self._credit(state.params, new.params, traj, g)
+        return new, info._replace(diagnostics=(*credit, *info.diagnostics))
 
     def _credit(self, before, after, traj: Trajectory, g: jax.Array) -> tuple:
         """|G_0 - V(s_0)| before and after (NaN without a baseline) and the mean over the
