@@ -128,10 +128,18 @@ def test_the_mechanism_spec_switches_one_thing_per_panel():
 
     exp = spec.load("mechanism")
     base = {r.label: r.config for r in exp.panels[0].runs}
+    changed = {}
     for p in exp.panels[1:]:
         for r in p.runs:
-            diff = {k for k, v in r.config.to_dict().items() if v != base[r.label].to_dict()[k]}
-            assert len(diff) == 1, (p.id, diff)  # one switch, same rate and budget
+            cfg = r.config.replace(diagnostics=False)  # logging only: trains the same
+            diff = {k for k, v in cfg.to_dict().items() if v != base[r.label].to_dict()[k]}
+            changed[p.id, r.label] = diff
+    for panel, field in (("b", "baseline"), ("c", "gradient_at"), ("d", "hidden")):
+        # one switch, same rate and budget
+        assert changed[panel, "forward"] == changed[panel, "backward"] == {field}
+    assert changed["e", "forward"] == changed["e", "backward"] == set()
+    # f: backward at forward's rate, nothing else
+    assert changed["f", "forward"] == set() and changed["f", "backward"] == {"lr"}
 
 
 def _diagnosed(**kw):
