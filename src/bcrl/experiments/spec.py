@@ -169,10 +169,10 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         raise ConfigError(
             f"{source}: tunes = {tunes!r} needs a [tune] table and one of {', '.join(FIGURES)}"
         )
-    base = doc.get("switches_from")
-    if base is not None and base not in {p.id for p in panels}:
+    switches_from = doc.get("switches_from")
+    if switches_from is not None and switches_from not in {p.id for p in panels}:
         raise ConfigError(
-            f"{source}: switches_from = {base!r} is not a panel id; panels: "
+            f"{source}: switches_from = {switches_from!r} is not a panel id; panels: "
             f"{', '.join(p.id for p in panels)}"
         )
     return Experiment(
@@ -183,7 +183,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         tune=tune,
         tunes=tunes,
         resolved=tune is None,
-        switches_from=base,
+        switches_from=switches_from,
     )
 
 
