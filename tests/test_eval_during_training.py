@@ -228,3 +228,29 @@ def test_plot_eval_of_a_run_without_evaluations_says_how_to_get_them(tmp_path, c
     )
     assert main(["plot", str(out), "--eval", "sampled", "--out", str(tmp_path / "x.png")]) == 2
     assert "--eval-every N" in capsys.readouterr().err
+
+
+def test_a_report_scores_evaluated_runs_on_their_final_evaluation(tmp_path):
+    from bcrl.analysis import stats
+    from bcrl.experiments import spec
+    from test_reproduce import SMALL
+
+    path = tmp_path / "small.toml"
+    path.write_text(
+        SMALL.replace("hidden = [8]", "hidden = [8]\neval_every = 3\neval_episodes = 2")
+    )
+    out = tmp_path / "store"
+    assert (
+        main(["reproduce", str(path), "--num-seeds", "3", "--out", str(out), "--no-progress"]) == 0
+    )
+    text = (out / "report.md").read_text()
+    assert "final evaluation, deterministic, IQM [95% CI] |" in text
+    cfg = spec.load(str(path)).panels[0].runs[1].config  # backward
+    finals = []
+    for s in range(3):
+        ev = store.read_evaluations(out, cfg, s)
+        det = ev[ev["mode"] == "deterministic"]
+        finals.append(det[det.episode == det.episode.max()]["mean"].item())
+    p, lo, hi = stats.iqm_ci(np.array(finals))
+    row = next(r for r in text.splitlines() if r.startswith("| backward |"))
+    assert row.endswith(f" {p:.1f} [{lo:.1f}, {hi:.1f}] |")

@@ -29,6 +29,16 @@ class PanelRun:
     metrics: list[pd.DataFrame]  # one per seed
     threshold: float | None
     window: int = WINDOW  # episodes averaged by the "solved" rule (1: a single episode)
+    evaluations: list | None = None  # per seed, its eval rows; None: not evaluated in training
+
+    @property
+    def final_eval(self) -> np.ndarray:
+        """Per seed, the deterministic policy's mean return at its last evaluation point."""
+        out = []
+        for ev in self.evaluations or []:
+            det = ev[ev["mode"] == "deterministic"]
+            out.append(det.loc[det["episode"].idxmax(), "mean"])
+        return np.array(out, float)
 
     def _solved(self) -> list[int | None]:
         return [
@@ -86,19 +96,21 @@ class StoreData:
 
     def run(self, run: Run) -> PanelRun:
         if run.config not in self.cache:
-            ms, thr = [], None
+            ms, evs, thr = [], [], None
             for s in self.seeds:
                 got = store.read_run(self.root, run.config, s)
                 if got is None:
                     continue
                 thr = got[0]["env"]["solve_threshold"]
                 ms.append(got[1])
+                evs.append(store.read_evaluations(self.root, run.config, s))
             if not ms:
                 raise KeyError(f"no finished runs of {store.config_key(run.config)}")
-            self.cache[run.config] = (ms, thr)
-        ms, thr = self.cache[run.config]
+            evaluated = all(e is not None and len(e) for e in evs)
+            self.cache[run.config] = (ms, thr, evs if evaluated else None)
+        ms, thr, evs = self.cache[run.config]
         window, thr = self.solved_rule(run.config.env, thr)
-        return PanelRun(run.label, run.config, ms, thr, window)
+        return PanelRun(run.label, run.config, ms, thr, window, evs)
 
     def _panel(self, figure: str, panel: str):
         for p in self.experiments[figure].panels:
@@ -224,23 +236,28 @@ def _fmt(p, lo, hi, digits=0):
 
 
 def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
+    runs = dict(data.panel_runs(exp.name, panel.id))
+    ref = data.reference(exp.name, panel.id)
+    rows = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
+    # runs evaluated during training are also scored on their evaluation returns (training
+    # returns mix how well an order explores with how well it learns)
+    evaluated = all(r.evaluations is not None for _, r in rows)
     lines = [
         f"**{panel.title}** (episode budget {_budgets(panel)})",
         "",
         "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | final 100-ep avg, "
-        "IQM [95% CI] | diverged |",
-        "|---|---|---|---|---|---|",
+        "IQM [95% CI] | diverged |"
+        + (" final evaluation, deterministic, IQM [95% CI] |" if evaluated else ""),
+        "|---|---|---|---|---|---|" + ("---|" if evaluated else ""),
     ]
-    runs = dict(data.panel_runs(exp.name, panel.id))
-    ref = data.reference(exp.name, panel.id)
-    rows = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
     for label, r in rows:
         final = stats.iqm_ci(r.final)
         digits = 3 if max(map(abs, final)) < 1 else 1
+        ev = f" {_fmt(*stats.iqm_ci(r.final_eval), digits)} |" if evaluated else ""
         lines.append(
             f"| {label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
             f"{r.solved_fraction:.0%} | {_fmt(*final, digits)} | "
-            f"{int(r.diverged.sum())} |"
+            f"{int(r.diverged.sum())} |{ev}"
         )
     if "backward" in runs and "forward" in runs:
         p = stats.probability_of_improvement(-runs["backward"].solve, -runs["forward"].solve)
