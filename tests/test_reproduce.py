@@ -310,3 +310,34 @@ def test_a_report_of_a_non_paper_spec_is_titled_by_the_spec(tmp_path):
         main(["reproduce", str(path), "--num-seeds", "1", "--out", str(out), "--no-progress"]) == 0
     )
     assert (out / "report.md").read_text().startswith("# My ablation\n")
+
+
+def test_reproduce_and_report_from_python(tmp_path):
+    """bcrl.reproduce / bcrl.report do what the commands do (the CLI only parses and prints)."""
+    import bcrl
+
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    out = tmp_path / "store"
+    summary = bcrl.reproduce(str(path), out, seeds=[0, 1], log=lambda s: None)
+    assert summary["runs"] == 4 and summary["report"] == out / "report.md"
+    first = (out / "report.md").read_text()
+    (out / "report.md").unlink()
+    assert bcrl.report(out) == out / "report.md" and (out / "report.md").read_text() == first
+    with pytest.raises(ConfigError, match="--workers must be at least 1"):
+        bcrl.reproduce(str(path), tmp_path / "other", workers=0)
+    assert not (tmp_path / "other").exists()  # refused before anything was written
+
+
+def test_bcrl_report_rereads_a_store_filled_from_a_spec_file(tmp_path):
+    """`bcrl report DIR` looked the store's experiment up by name among the packaged specs and
+    failed ("unknown experiment 'small'") on every store filled from a user's spec file."""
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    out = tmp_path / "store"
+    assert (
+        main(["reproduce", str(path), "--num-seeds", "1", "--out", str(out), "--no-progress"]) == 0
+    )
+    path.unlink()  # the store keeps its own copy
+    assert main(["report", str(out)]) == 0
+    assert (out / "specs" / "small.toml").read_text() == SMALL

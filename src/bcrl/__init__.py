@@ -16,6 +16,9 @@ _LAZY = {
     "TrainResult": "bcrl.training",
     "train": "bcrl.training",
     "register_env": "bcrl.envs",
+    "reproduce": "bcrl.experiments.api",
+    "report": "bcrl.experiments.api",
+    "sweep": "bcrl.experiments.api",
 }
 
 
@@ -27,4 +30,15 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'bcrl' has no attribute {name!r}")
 
 
-__all__ = ["ConfigError", "Policy", "TrainConfig", "TrainResult", "load", "register_env", "train"]
+__all__ = [
+    "ConfigError",
+    "Policy",
+    "TrainConfig",
+    "TrainResult",
+    "load",
+    "register_env",
+    "report",
+    "reproduce",
+    "sweep",
+    "train",
+]

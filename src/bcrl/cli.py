@@ -187,21 +187,9 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options
 
 
 def _check_out_dir(path) -> None:
-    """An output folder must be creatable and writable before any training starts."""
-    import os
-    import tempfile
+    from bcrl.experiments.api import check_out_dir
 
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"output folder {str(p)!r} is a file; choose a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=p):
-            pass
-    except OSError as e:
-        raise ConfigError(f"output folder {str(p)!r} is not writable ({e.strerror})") from None
-    if not os.access(p, os.W_OK):
-        raise ConfigError(f"output folder {str(p)!r} is not writable")
+    check_out_dir(path)
 
 
 def _positive(name: str, value) -> None:
@@ -436,82 +424,33 @@ def _progress_bar(label: str, total: int):
 
 
 def cmd_reproduce(args) -> int:
-    from bcrl import store
-    from bcrl.analysis.report import write_report
-    from bcrl.experiments import runner, spec
+    from bcrl.experiments import api, spec
 
-    out = Path(args.out)
-    exps = spec.select(args.figure, quick=args.quick)
     seeds = _seed_list(
         args, tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
     )
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    if args.seed_batch is not None and args.seed_batch < 1:
-        raise ConfigError(f"--seed-batch must be at least 1, got {args.seed_batch}")
-    for exp in exps:
-        if exp.tune:
-            exp.tune.check_disjoint(seeds)
-    _check_out_dir(out)
-    make = None if args.no_progress else _progress_bar
-    with store.StoreLock(out):
-        runner.write_manifest(out, [e.name for e in exps], seeds, args.quick)
-        summary = runner.reproduce(
-            exps,
-            out,
-            seeds,
-            make_progress=make,
-            workers=args.workers,
-            seed_batch=args.seed_batch,
-            lock=False,
-        )
-    times = runner.figure_timings(out, exps)
-    for name, t in times.items():
+    summary = api.reproduce(
+        args.figure,
+        args.out,
+        seeds,
+        quick=args.quick,
+        workers=args.workers,
+        seed_batch=args.seed_batch,
+        make_progress=None if args.no_progress else _progress_bar,
+    )
+    for name, t in summary["timings"].items():
         print(f"{name}: {t:.0f} s of training in total")
-    print(f"ran {summary['runs']} runs in {summary['wall_time_s']:.0f} s; store: {out}")
-    path = write_report(out, exps, list(seeds), times)
-    print(f"wrote {path}")
+    print(f"ran {summary['runs']} runs in {summary['wall_time_s']:.0f} s; store: {args.out}")
+    print(f"wrote {summary['report']}")
     return 0
 
 
 def cmd_report(args) -> int:
-    from bcrl import store
-    from bcrl.analysis.report import seeds_in_store, write_report
-    from bcrl.experiments import runner, spec
+    from bcrl.experiments import api
 
-    root = Path(args.dir)
-    manifest = root / runner.MANIFEST
-    if not manifest.is_file():
-        if not (root / store.RUNS).is_dir():
-            raise ConfigError(
-                f"{root} is not a run store (no {runner.MANIFEST}, no runs/); make one with "
-                "`bcrl reproduce` or `bcrl sweep`"
-            )
-        from bcrl.analysis.store_runs import sweep_report
-
-        title = root.name
-        if (root / "sweep.json").is_file():
-            try:
-                title = str(store.read_json(root / "sweep.json").get("name", title))
-            except (OSError, ValueError, AttributeError):
-                pass
-        path = sweep_report(root, title)
-        print(f"wrote {path} and {root / 'report.png'}")
-        return 0
-    try:
-        m = store.read_json(manifest)
-        names, quick = list(m["experiments"]), m.get("quick", False)
-        if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
-            raise TypeError("wrong types")
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ConfigError(
-            f"{manifest} is damaged ({type(e).__name__}); it lists the experiments of the store: "
-            "restore it, or rerun `bcrl reproduce NAME --out DIR` to write it again"
-        ) from None
-    exps = [spec.load(n, quick=quick) for n in names]
-    seeds = seeds_in_store(root, exps)
-    path = write_report(root, exps, seeds, runner.figure_timings(root, exps))
-    print(f"wrote {path} and {', '.join(e.name + '.png' for e in exps)}")
+    path = api.report(args.dir)
+    figures = sorted(p.name for p in Path(args.dir).glob("*.png"))
+    print(f"wrote {path} and {', '.join(figures)}")
     return 0
 
 
@@ -649,41 +588,21 @@ def cmd_export(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from bcrl import store
-    from bcrl.experiments import runner, sweep
+    from bcrl.experiments import api
 
-    if args.backend not in ("local", "ray"):
-        raise ConfigError(f"unknown backend {args.backend!r}; allowed: local, ray")
-    if args.backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
-    if args.seed_batch is not None and args.seed_batch < 1:
-        raise ConfigError(f"--seed-batch must be at least 1, got {args.seed_batch}")
-    exp, seeds = sweep.load(args.spec, max_configs=args.max_configs)
-    sweep.claim_folder(args.out, exp, write=False)  # refuse before touching the folder
-    _check_out_dir(args.out)
-    make = None if args.no_progress else _progress_bar
-    with store.StoreLock(args.out):
-        sweep.claim_folder(args.out, exp)
-        summary = runner.reproduce(
-            [exp],
-            Path(args.out),
-            seeds,
-            make_progress=make,
-            workers=args.workers,
-            seed_batch=args.seed_batch,
-            backend=args.backend,
-            address=args.address,
-            lock=False,
-        )
-    n = len(exp.configs()) * len(seeds)
+    summary = api.sweep(
+        args.spec,
+        args.out,
+        workers=args.workers,
+        seed_batch=args.seed_batch,
+        backend=args.backend,
+        address=args.address,
+        max_configs=args.max_configs,
+        make_progress=None if args.no_progress else _progress_bar,
+    )
     print(
-        f"{exp.name}: {summary['runs']} runs trained now, {n} in the sweep, "
-        f"{len(summary['failures'])} configs failed; store: {args.out}"
+        f"{summary['name']}: {summary['runs']} runs trained now, {summary['planned']} in the "
+        f"sweep, {len(summary['failures'])} configs failed; store: {args.out}"
     )
     for key, err in summary["failures"].items():
         print(f"  FAILED {key}: {err}")

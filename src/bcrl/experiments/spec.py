@@ -208,6 +208,11 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
     return parse(doc, source, quick)
 
 
+def packaged(name: str) -> bool:
+    """A spec shipped with bcrl (or a group of them), as opposed to a spec file."""
+    return name in FIGURES + BEYOND + TUNED + MECHANISM or name in GROUPS
+
+
 def select(which: str, quick: bool = False) -> list[Experiment]:
     names = GROUPS.get(which, (which,))
     return [load(n, quick) for n in names]

@@ -1,0 +1,180 @@
+"""The experiments as Python calls: `bcrl.reproduce`, `bcrl.report`, `bcrl.sweep` (what the
+commands of the same names run; the CLI only parses and prints). Bad input raises
+`bcrl.ConfigError` before anything is written."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from bcrl.errors import ConfigError
+
+SPECS = "specs"  # a store's copies of the spec files it was trained from
+
+
+def _check_parallelism(workers: int, seed_batch: int | None) -> None:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    if seed_batch is not None and (
+        isinstance(seed_batch, bool) or not isinstance(seed_batch, int) or seed_batch < 1
+    ):
+        raise ConfigError(f"--seed-batch must be at least 1, got {seed_batch}")
+
+
+def check_out_dir(path) -> None:
+    """An output folder must be creatable and writable before any training starts."""
+    import os
+    import tempfile
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"output folder {str(p)!r} is a file; choose a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=p):
+            pass
+    except OSError as e:
+        raise ConfigError(f"output folder {str(p)!r} is not writable ({e.strerror})") from None
+    if not os.access(p, os.W_OK):
+        raise ConfigError(f"output folder {str(p)!r} is not writable")
+
+
+def reproduce(
+    figure: str,
+    out: str | Path,
+    seeds: Sequence[int] | None = None,
+    *,
+    quick: bool = False,
+    workers: int = 1,
+    seed_batch: int | None = None,
+    make_progress: Callable | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict:
+    """Train a paper figure, a group (all, tuned, beyond) or a spec file into the resumable
+    store `out`, then write its report. Returns the runner's summary with `timings`
+    (training seconds per experiment) and `report` (the report's path)."""
+    from bcrl import store
+    from bcrl.analysis.report import write_report
+    from bcrl.experiments import runner, spec
+
+    out = Path(out)
+    exps = spec.select(figure, quick=quick)
+    if seeds is None:
+        seeds = range(spec.QUICK["seeds"] if quick else spec.DEFAULT_SEEDS)
+    seeds = list(seeds)
+    _check_parallelism(workers, seed_batch)
+    for exp in exps:
+        if exp.tune:
+            exp.tune.check_disjoint(seeds)
+    check_out_dir(out)
+    opts = {} if log is None else {"log": log}
+    with store.StoreLock(out):
+        runner.write_manifest(out, [e.name for e in exps], seeds, quick)
+        if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
+            store.write_text(out / SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
+        summary = runner.reproduce(
+            exps,
+            out,
+            seeds,
+            make_progress=make_progress,
+            workers=workers,
+            seed_batch=seed_batch,
+            lock=False,
+            **opts,
+        )
+    summary["timings"] = runner.figure_timings(out, exps)
+    summary["report"] = write_report(out, exps, seeds, summary["timings"])
+    return summary
+
+
+def report(directory: str | Path) -> Path:
+    """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's."""
+    from bcrl import store
+    from bcrl.analysis.report import seeds_in_store, write_report
+    from bcrl.experiments import runner, spec
+
+    root = Path(directory)
+    manifest = root / runner.MANIFEST
+    if not manifest.is_file():
+        if not (root / store.RUNS).is_dir():
+            raise ConfigError(
+                f"{root} is not a run store (no {runner.MANIFEST}, no runs/); make one with "
+                "`bcrl reproduce` or `bcrl sweep`"
+            )
+        from bcrl.analysis.store_runs import sweep_report
+
+        title = root.name
+        if (root / "sweep.json").is_file():
+            try:
+                title = str(store.read_json(root / "sweep.json").get("name", title))
+            except (OSError, ValueError, AttributeError):
+                pass
+        return sweep_report(root, title)
+    try:
+        m = store.read_json(manifest)
+        names, quick = list(m["experiments"]), m.get("quick", False)
+        if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
+            raise TypeError("wrong types")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(
+            f"{manifest} is damaged ({type(e).__name__}); it lists the experiments of the store: "
+            "restore it, or rerun `bcrl reproduce NAME --out DIR` to write it again"
+        ) from None
+    exps = []
+    for n in names:
+        if not spec.packaged(n) and not (root / SPECS / f"{n}.toml").is_file():
+            raise ConfigError(
+                f"{root}: experiment {n!r} came from a spec file the store does not keep (stores "
+                f"filled before 2026-12-15 did not); rerun `bcrl reproduce SPEC --out {root}` "
+                "(it trains nothing already stored) to keep it"
+            )
+        source = n if spec.packaged(n) else str(root / SPECS / f"{n}.toml")
+        exps.append(spec.load(source, quick=quick))
+    seeds = seeds_in_store(root, exps)
+    return write_report(root, exps, seeds, runner.figure_timings(root, exps))
+
+
+def sweep(
+    spec_path: str | Path,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    seed_batch: int | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    max_configs: int | None = None,  # default: sweep.MAX_SWEEP_CONFIGS
+    make_progress: Callable | None = None,
+) -> dict:
+    """Train every config x seed of a sweep spec into the resumable store `out` (locally or
+    on Ray). Returns the runner's summary with `planned` (configs x seeds of the sweep)."""
+    from bcrl import store
+    from bcrl.experiments import runner
+    from bcrl.experiments import sweep as sweeps
+
+    if backend not in ("local", "ray"):
+        raise ConfigError(f"unknown backend {backend!r}; allowed: local, ray")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
+    _check_parallelism(workers, seed_batch)
+    exp, seeds = sweeps.load(str(spec_path), max_configs=max_configs or sweeps.MAX_SWEEP_CONFIGS)
+    sweeps.claim_folder(str(out), exp, write=False)  # refuse before touching the folder
+    check_out_dir(Path(out))
+    with store.StoreLock(out):
+        sweeps.claim_folder(str(out), exp)
+        summary = runner.reproduce(
+            [exp],
+            Path(out),
+            seeds,
+            make_progress=make_progress,
+            workers=workers,
+            seed_batch=seed_batch,
+            backend=backend,
+            address=address,
+            lock=False,
+        )
+    summary["name"] = exp.name
+    summary["planned"] = len(exp.configs()) * len(seeds)
+    return summary
