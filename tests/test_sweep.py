@@ -151,3 +151,13 @@ def test_sigkill_at_several_points_then_rerun_completes_every_run_exactly_once(t
             assert json.loads((d / "run.json").read_text())["seed"] == s
     assert not list(out.rglob(".*.tmp"))
     assert runner.plan([exp], out, seeds) == []
+
+
+def test_a_sweep_from_python(tmp_path):
+    import bcrl
+
+    summary = bcrl.sweep(write(tmp_path), tmp_path / "store")
+    assert summary["planned"] == 8 and summary["runs"] == 8 and not summary["failures"]
+    assert bcrl.sweep(write(tmp_path), tmp_path / "store")["runs"] == 0  # resumable
+    with pytest.raises(bcrl.ConfigError, match="4 configs, more than --max-configs 3"):
+        bcrl.sweep(write(tmp_path), tmp_path / "other", max_configs=3)

@@ -142,7 +142,7 @@ def sweep(
     seed_batch: int | None = None,
     backend: str = "local",
     address: str | None = None,
-    max_configs: int | None = None,  # default: sweep.MAX_SWEEP_CONFIGS
+    max_configs: int | None = None,  # default: sweep.load's
     make_progress: Callable | None = None,
 ) -> dict:
     """Train every config x seed of a sweep spec into the resumable store `out` (locally or
@@ -159,7 +159,8 @@ def sweep(
         except ImportError:
             raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
     _check_parallelism(workers, seed_batch)
-    exp, seeds = sweeps.load(str(spec_path), max_configs=max_configs or sweeps.MAX_SWEEP_CONFIGS)
+    limit = {} if max_configs is None else {"max_configs": max_configs}
+    exp, seeds = sweeps.load(str(spec_path), **limit)
     sweeps.claim_folder(str(out), exp, write=False)  # refuse before touching the folder
     check_out_dir(Path(out))
     with store.StoreLock(out):
