@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -99,9 +100,10 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         )
     try:
         cfg = TrainConfig.from_dict(meta["config"])
-        spec = envs.EnvSpec(
-            **{k: tuple(v) if isinstance(v, list) else v for k, v in meta["env"].items()}
-        )
+        fields: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in meta["env"].items()
+        }
+        spec = envs.EnvSpec(**fields)
     except (KeyError, TypeError) as e:
         raise ConfigError(f"{meta_path}: not a valid agent description ({e})") from None
     envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
@@ -117,7 +119,7 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         ) from None
     want = jax.tree.map(np.shape, template)
     got = jax.tree.map(np.shape, params)
-    if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
+    if jax.tree.structure(want) != jax.tree.structure(got) or want != got:  # type: ignore[operator]
         raise ConfigError(
             f"{path}/seed_{seed}/policy.msgpack does not fit the network agent.json describes "
             f"(hidden {list(cfg.hidden)}, {spec.obs_dim} inputs): the file was changed or mixed up"

@@ -251,7 +251,7 @@ def cmd_train(args) -> int:
             raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'") from None
         from bcrl.tensorboard import WandbSink
 
-        log = WandbSink(args.wandb, cfg)
+        log = WandbSink(args.wandb, cfg)  # type: ignore[assignment]  # both are EpisodeSinks
     try:
         result = _run(
             cfg,
@@ -514,7 +514,7 @@ def cmd_plot(args) -> int:
 
     where = store_runs.parse_where(args.where)
     name = store.EVAL if args.eval else "metrics.parquet"
-    runs = {}
+    runs: dict[str, pd.DataFrame] = {}
     for d in args.dirs:
         if (Path(d) / store.RUNS).is_dir():  # a run store: its configs, filtered and grouped
             found = store_runs.select(store_runs.configs_in(Path(d)), where)
@@ -766,7 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _commands(parser) -> list[tuple[str, str]]:
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    return [(c.dest, c.help) for c in sub._choices_actions]
+    return [(c.dest, c.help or "") for c in sub._choices_actions]
 
 
 def _add_batch_options(p, default: int | None, help_text: str) -> None:

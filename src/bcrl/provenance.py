@@ -12,7 +12,7 @@ _PACKAGES = ("bcrl", "jax", "jaxlib", "flax", "optax", "gymnax", "gymnasium", "n
 
 
 def versions() -> dict:
-    out = {}
+    out: dict[str, str | None] = {}
     for name in _PACKAGES:
         try:
             out[name] = metadata.version(name)

@@ -73,11 +73,11 @@ def render(
         env.close()
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".gif":
-        imageio.mimsave(out, frames, duration=1000 / fps, loop=0)  # ms per frame, repeat
+        imageio.mimsave(out, frames, duration=1000 / fps, loop=0)  # type: ignore[arg-type]
     else:
         with warnings.catch_warnings():  # ffmpeg runs as a subprocess; JAX warns on fork
             warnings.simplefilter("ignore", RuntimeWarning)
-            imageio.mimsave(out, frames, fps=fps, macro_block_size=1)
+            imageio.mimsave(out, frames, fps=fps, macro_block_size=1)  # type: ignore[arg-type]
     return Recording(out, returns, steps)
 
 

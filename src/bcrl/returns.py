@@ -56,7 +56,7 @@ def n_step_targets(
         r_sum = discounted_returns(rewards, valid, gamma)
     else:
         r = jnp.where(valid, rewards, 0.0)
-        r_sum = sum(gamma**k * jnp.pad(r[k:], (0, k)) for k in range(n))
+        r_sum = sum((gamma**k * jnp.pad(r[k:], (0, k)) for k in range(1, n)), start=r)
     boot = jnp.where(valid, t + m, 0)
     ends_in_terminal = (boot == length) & terminated
     coef = jnp.where(valid & ~ends_in_terminal, gamma ** m.astype(jnp.float32), 0.0)

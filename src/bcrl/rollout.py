@@ -158,7 +158,8 @@ class GymnasiumRollout:
                 break
         length[active] = self.max_len  # hit our cap without the env's own time limit
         last_obs[active] = current[active]
-        return Trajectory(obs, actions, rewards, length, terminated, last_obs)
+        # NumPy arrays: the jitted update takes them as it takes jax.Arrays
+        return Trajectory(obs, actions, rewards, length, terminated, last_obs)  # type: ignore[arg-type]
 
     def rng_state(self) -> dict:
         """The RNG states of the action samplers and envs, JSON-serializable (checkpoints)."""

@@ -71,7 +71,7 @@ class TensorBoardSink(EpisodeSink):
     def __init__(self, directory: str | Path):
         super().__init__()
         self.directory = Path(directory)
-        self.writers = {}
+        self.writers: dict = {}  # seed -> tensorboardX SummaryWriter
 
     def _writer(self, seed: int):
         if seed not in self.writers:
@@ -100,7 +100,8 @@ class WandbSink(EpisodeSink):
 
     def __init__(self, project: str, cfg, directory: str | Path | None = None):
         super().__init__()
-        self.project, self.cfg, self.directory, self.runs = project, cfg, directory, {}
+        self.project, self.cfg, self.directory = project, cfg, directory
+        self.runs: dict = {}  # seed -> wandb run
 
     def _run(self, seed: int):
         if seed not in self.runs:

@@ -189,7 +189,7 @@ def _enable_compile_cache() -> None:
     """JAX's persistent compilation cache: a repeated config skips XLA compilation (tracing
     still runs). Programs that compile in under 0.5 s are not worth a file."""
     d = compile_cache_dir()
-    if d is None or jax.config.jax_compilation_cache_dir == str(d):
+    if d is None or getattr(jax.config, "jax_compilation_cache_dir", None) == str(d):
         return
     try:
         d.mkdir(parents=True, exist_ok=True)

@@ -145,7 +145,7 @@ class Algorithm:
         sched = curriculum.schedule(
             self.order, self.granularity, traj.length, self.max_len, episode, key
         )
-        carry = (state.params, state.opt_state, StepStats.zero())
+        carry: tuple = (state.params, state.opt_state, StepStats.zero())
         if third is not None:
             carry = (*carry, jnp.zeros((3, 3)))
         params, opt_state, stats, *per_third = self.sequential_steps(
@@ -209,7 +209,8 @@ class ActorCritic(Algorithm):
     def logits(self, policy_params, obs: jax.Array) -> jax.Array:
         """The parameters of the action distribution `self.dist` (logits, or Gaussian means
         and log standard deviations)."""
-        return self.policy.apply(policy_params, obs)
+        return self.policy.apply(policy_params, obs)  # type: ignore[return-value]
 
     def v(self, value_params, obs: jax.Array) -> jax.Array:
-        return self.value.apply(value_params, obs)[..., 0]
+        out: jax.Array = self.value.apply(value_params, obs)  # type: ignore[assignment]
+        return out[..., 0]

@@ -145,6 +145,7 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
     except KeyError as e:
         return stats.INCONCLUSIVE, f"no data ({e})"
     if check.kind in ("within", "beyond"):
+        assert x is not None and check.budget is not None, "names its run and budget"
         never = np.where(x.solved_mask, x.solve, stats.NEVER)
         v, (p, lo, hi) = stats.verdict_solve_time(
             never, check.kind, check.budget, x.config.episodes
@@ -156,6 +157,7 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
             f"{x.config.episodes} (claim {word} {check.budget:g})"
         )
     if check.kind in ("better", "no_difference"):
+        assert x is not None, "a comparison names its run"  # only 'diverges' reads '*'
         y = data(check.figure, check.panel, check.y)
         rule = stats.verdict_better if check.kind == "better" else stats.verdict_no_difference
         auc = stats.difference_ci(x.mean_return, y.mean_return)

@@ -491,7 +491,10 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
     versions, machines, and the summed training time."""
     from collections import Counter
 
-    commits, libs, machines, n = Counter(), Counter(), Counter(), 0
+    commits: Counter[str] = Counter()
+    libs: Counter[str] = Counter()
+    machines: Counter[str] = Counter()
+    n = 0
     configs = {store.config_key(c): c for exp in experiments for c in exp.configs()}
     for cfg in configs.values():  # figures share runs: each once
         for seed in seeds:

@@ -85,7 +85,9 @@ def difference_ci(
     return float(trim_mean(x, 0.25) - trim_mean(y, 0.25)), float(lo), float(hi)
 
 
-def bootstrap_iqm(x: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0):
+def bootstrap_iqm(
+    x: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0
+) -> tuple[float, float, float]:
     """IQM of per-seed scores with a 95% percentile bootstrap CI over seeds (for one task the
     same resampling as rliable's stratified bootstrap, in NumPy: the tuning tables need
     hundreds of them)."""

@@ -63,10 +63,10 @@ def lines(results: dict) -> list[str]:
             if label == base:
                 continue
             d_mean = stats.difference_ci(
-                [m for _, m, _ in per[label]], [m for _, m, _ in per[base]]
+                np.array([m for _, m, _ in per[label]]), np.array([m for _, m, _ in per[base]])
             )
             d_final = stats.difference_ci(
-                [f for _, _, f in per[label]], [f for _, _, f in per[base]]
+                np.array([f for _, _, f in per[label]]), np.array([f for _, _, f in per[base]])
             )
             out.append(
                 f"{label} - {base}: mean return {_fmt(d_mean)}, final return {_fmt(d_final)}"

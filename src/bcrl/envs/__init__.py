@@ -278,8 +278,8 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
                 f"env {env_id!r} has a {type(obs_space).__name__} observation space; {_SUPPORTED}"
             )
         discrete = isinstance(act_space, gym.spaces.Discrete)
-        obs_dim = _check_spaces(env_id, act_space, obs_space.shape, discrete)
-        max_steps = env.spec.max_episode_steps or 10_000
+        obs_dim = _check_spaces(env_id, act_space, tuple(obs_space.shape or ()), discrete)
+        max_steps = (env.spec.max_episode_steps if env.spec else None) or 10_000
         return EnvSpec(
             id=env_id,
             backend="gymnasium",
@@ -295,14 +295,15 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
 
 def _gymnax_options(env_id: str, text: str) -> dict:
     """'size=10,seed=3' -> {'size': 10, 'seed': 3} (integers, floats or words)."""
-    options = {}
+    options: dict[str, int | float | str] = {}
     for part in filter(None, text.split(",")):
-        key, sep, value = part.partition("=")
+        key, sep, text_value = part.partition("=")
         if not sep or not key.isidentifier():
             raise ConfigError(f"bad option {part!r} in env {env_id!r}; write e.g. ?size=10")
+        value: int | float | str = text_value
         for parse in (int, float):
             try:
-                value = parse(value)
+                value = parse(text_value)
                 break
             except ValueError:
                 pass

@@ -45,7 +45,7 @@ def register_gymnasium() -> None:
         base = gym.spec(inner)
         gym.register(
             env_id,
-            entry_point=_make_sparse,
+            entry_point=_make_sparse,  # type: ignore[arg-type]  # a factory taking kwargs
             kwargs={"inner_id": inner},
             max_episode_steps=base.max_episode_steps,
             reward_threshold=base.reward_threshold,

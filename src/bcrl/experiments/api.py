@@ -67,7 +67,6 @@ def reproduce(
         if exp.tune:
             exp.tune.check_disjoint(seeds)
     check_out_dir(out)
-    opts = {} if log is None else {"log": log}
     with store.StoreLock(out):
         runner.write_manifest(out, [e.name for e in exps], seeds, quick)
         if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
@@ -80,7 +79,7 @@ def reproduce(
             workers=workers,
             seed_batch=seed_batch,
             lock=False,
-            **opts,
+            **({} if log is None else {"log": log}),  # type: ignore[arg-type]
         )
     summary["timings"] = runner.figure_timings(out, exps)
     summary["report"] = write_report(out, exps, seeds, summary["timings"])
@@ -161,10 +160,11 @@ def sweep(
     _check_parallelism(workers, seed_batch)
     limit = {} if max_configs is None else {"max_configs": max_configs}
     exp, seeds = sweeps.load(str(spec_path), **limit)
-    sweeps.claim_folder(str(out), exp, write=False)  # refuse before touching the folder
-    check_out_dir(Path(out))
+    out = Path(out)
+    sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
+    check_out_dir(out)
     with store.StoreLock(out):
-        sweeps.claim_folder(str(out), exp)
+        sweeps.claim_folder(out, exp)
         summary = runner.reproduce(
             [exp],
             Path(out),

@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from bcrl import store
 from bcrl.checkpoint import Checkpointer
@@ -260,6 +261,7 @@ def reproduce(
     root = Path(root)
     tuned = [e for e in experiments if not e.resolved]
     for exp in tuned:
+        assert exp.tune is not None  # unresolved: it has a [tune] table
         exp.tune.check_disjoint(seeds)
     store.remove_stale_temp_files(root)
     opts = dict(
@@ -271,7 +273,7 @@ def reproduce(
         address=address,
     )
     t0 = time.perf_counter()
-    total = {"configs_run": 0, "runs": 0, "config_wall_time_s": {}, "failures": {}}
+    total: dict[str, Any] = {"configs_run": 0, "runs": 0, "config_wall_time_s": {}, "failures": {}}
 
     def add(summary):
         total["configs_run"] += summary["configs_run"]
@@ -286,6 +288,7 @@ def reproduce(
             while True:  # each pass trains what the store says is missing, extensions included
                 todo = []
                 for arm in arms:
+                    assert exp.tune is not None
                     t = tuning.tune_arm(root, arm, exp.tune)
                     todo += [(c, list(m)) for c, m in t.missing]
                     if t.chosen is not None:
@@ -318,7 +321,8 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         + (f" with {workers} workers" if workers > 1 else "")
     )
     t0, done = time.perf_counter(), 0
-    times, failures = {}, {}
+    times: dict[str, float] = {}
+    failures: dict[str, str] = {}
     # parallel backends take one task per seed batch, the serial loop one per config
     tasks = todo if workers == 1 and backend != "ray" else _seed_batches(todo, seed_batch)
 

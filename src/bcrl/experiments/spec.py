@@ -16,6 +16,7 @@ import tomllib
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
@@ -31,7 +32,13 @@ BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
 DEFAULT_SEEDS = 10
-QUICK = {"seeds": 2, "episodes": 12, "reference_lrs": (1e-3,), "tune_lrs": 2, "tune_seeds": 2}
+QUICK: dict[str, Any] = {
+    "seeds": 2,
+    "episodes": 12,
+    "reference_lrs": (1e-3,),
+    "tune_lrs": 2,
+    "tune_seeds": 2,
+}
 
 _RUN_FIELDS = {"label"} | {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
 _REF_FIELDS = _RUN_FIELDS - {"label", "granularity", "order", "lr", "value_lr"}
@@ -65,7 +72,7 @@ class Experiment:
 
     def arms(self) -> list[TrainConfig]:
         """Each distinct run config once (a tuned spec: at its grid's first rate)."""
-        seen = {}
+        seen: dict[TrainConfig, None] = {}
         for p in self.panels:
             for r in p.runs + p.reference:
                 seen.setdefault(r.config, None)
@@ -74,7 +81,7 @@ class Experiment:
     def configs(self) -> list[TrainConfig]:
         if not self.resolved:
             raise ValueError(f"{self.name}: rates not chosen yet (tuning.resolve first)")
-        seen = {}
+        seen: dict[TrainConfig, None] = {}
         for p in self.panels:
             for r in p.runs + p.reference:
                 seen.setdefault(r.config, None)
@@ -132,7 +139,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
             raise ConfigError(f"{where}: no runs")
         episodes = p.get("episodes", 1000)
         base = {"env": p.get("env", doc["env"]), **defaults}
-        runs = []
+        runs: list[Run] = []
         for r in p["runs"]:
             _check_fields(where, r, _RUN_FIELDS | {"preset"})
             if r.get("preset", "") not in presets and "preset" in r:

@@ -138,6 +138,8 @@ class ArmTuning:
     chosen: float | None  # None while runs are missing or an extension is due
 
     def config(self) -> TrainConfig:
+        if self.chosen is None:
+            raise ValueError("no rate chosen yet: tuning runs are missing")
         return with_lr(self.arm, self.chosen)
 
 
@@ -173,8 +175,9 @@ def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
             if todo:
                 missing.append((cfg, todo))
                 continue
-            scores[lr] = np.array([got[s][0] for s in tune.seeds])
-            diverged[lr] = any(got[s][1] for s in tune.seeds)
+            done = {s: v for s, v in got.items() if v is not None}
+            scores[lr] = np.array([done[s][0] for s in tune.seeds])
+            diverged[lr] = any(done[s][1] for s in tune.seeds)
         if missing:
             return ArmTuning(arm, tuple(rates), scores, diverged, tuple(missing), None)
         best = choose(rates, scores, diverged)
@@ -214,7 +217,7 @@ def stored_configs(root, exp) -> list[TrainConfig]:
     chosen configs, a plain one's runs."""
     if exp.resolved:
         return exp.configs()
-    out = {}
+    out: dict[TrainConfig, None] = {}
     for t in tune_experiment(root, exp).values():
         for lr in t.rates:
             out.setdefault(exp.tune.run_config(t.arm, lr), None)
