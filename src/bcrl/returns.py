@@ -1,4 +1,8 @@
-"""Discounted returns-to-go and the paper's return normalization (Equation 1)."""
+"""Discounted returns-to-go, the paper's return normalization (Equation 1), n-step targets and
+generalized advantage estimates: pure functions of one padded episode (vmap them over seeds).
+
+Every function takes `valid`, a (max_len,) bool mask of the episode's real steps, and gives 0
+at padded steps."""
 
 from __future__ import annotations
 
@@ -9,7 +13,13 @@ NORMALIZE_EPS = 1e-8
 
 
 def discounted_returns(rewards: jax.Array, valid: jax.Array, gamma: float) -> jax.Array:
-    """G_t = r_t + gamma * G_{t+1} over the valid steps; padded steps get 0."""
+    """Returns-to-go G_t = r_t + gamma * G_{t+1} (G_T = 0), the REINFORCE target (Williams 1992).
+
+    Args:
+        rewards: (max_len,) r_t. valid: (max_len,) bool. gamma: the discount in [0, 1].
+    Returns:
+        (max_len,) G_t; 0 at padded steps.
+    """
     rewards = jnp.where(valid, rewards, 0.0)
 
     def back(g_next, r):
@@ -23,9 +33,13 @@ def discounted_returns(rewards: jax.Array, valid: jax.Array, gamma: float) -> ja
 def normalize_returns(
     returns: jax.Array, valid: jax.Array, eps: float = NORMALIZE_EPS
 ) -> jax.Array:
-    """Equation 1: (G - mean G) / (std G + eps) over the valid steps of one episode.
+    """Ko (2023), Equation 1: (G_t - mean G) / (std G + eps) over the valid steps of one
+    episode (population std). A one-step episode (std 0) gives 0, not NaN.
 
-    A one-step episode (std 0) gives 0, not NaN. Padded steps stay 0.
+    Args:
+        returns: (max_len,) G_t. valid: (max_len,) bool. eps: added to the std.
+    Returns:
+        (max_len,) normalized returns; 0 at padded steps.
     """
     n = jnp.maximum(valid.sum(), 1)
     mean = jnp.where(valid, returns, 0.0).sum() / n
@@ -42,11 +56,18 @@ def discount_weights(max_len: int, gamma: float, enabled: bool) -> jax.Array:
 def n_step_targets(
     rewards: jax.Array, valid: jax.Array, terminated: jax.Array, gamma: float, n: int
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The parameter-free parts of n-step targets y_t = R_t + coef_t * V(s_{boot_t}).
+    """The parameter-free parts of the n-step targets y_t = R_t + coef_t * V(s_{boot_t}) of
+    A2C (Mnih et al. 2016), so that V can be evaluated with the current parameters at each step.
 
     R_t = sum_{k<m} gamma^k r_{t+k} with m = min(n, T - t) (n = 0: the whole rest of the
     episode); boot_t = t + m, an index into the T + 1 states s_0 .. s_T; coef_t = gamma^m, or 0
-    when s_{boot_t} is the terminal state. Padded steps get 0 everywhere.
+    when s_{boot_t} is the terminal state (a time limit still bootstraps).
+
+    Args:
+        rewards, valid: (max_len,). terminated: () bool, the episode ended in a terminal state.
+        gamma: the discount. n: steps before bootstrapping (0: none).
+    Returns:
+        (R, boot, coef), each (max_len,); 0 at padded steps.
     """
     max_len = rewards.shape[-1]
     length = valid.sum()
@@ -71,10 +92,16 @@ def gae(
     gamma: float,
     lam: float,
 ) -> jax.Array:
-    """Generalized advantage estimates over one episode.
+    """Generalized advantage estimates over one episode (Schulman et al. 2016), PPO's
+    advantages (Schulman et al. 2017).
 
-    values[t] = V(s_t); last_value = V(s_T), which the caller sets to 0 when s_T is terminal.
     delta_t = r_t + gamma V(s_{t+1}) - V(s_t); A_t = delta_t + gamma lam A_{t+1}.
+
+    Args:
+        rewards, values, valid: (max_len,); values[t] = V(s_t). last_value: () V(s_T), which
+        the caller sets to 0 when s_T is terminal. gamma: the discount. lam: GAE's lambda.
+    Returns:
+        (max_len,) A_t; 0 at padded steps.
     """
     length = valid.sum()
     t = jnp.arange(rewards.shape[-1])
