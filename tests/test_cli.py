@@ -94,17 +94,26 @@ def test_parse_errors_exit_2_too(capsys):
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
-def test_lunarlander_v2_is_an_alias_with_a_notice():
+def test_lunarlander_v2_is_an_alias_with_a_notice(capsys):
     from bcrl import envs
 
     envs.resolve.cache_clear()
     spec = envs.resolve("LunarLander-v2")
     assert spec.id == "LunarLander-v3" and spec.solve_threshold == 200
+    assert "LunarLander-v2 is not in Gymnasium 1.x; using LunarLander-v3" in capsys.readouterr().err
 
 
 def test_python_dash_m_matches_the_console_script():
+    import shutil
+    from pathlib import Path
+
+    script = shutil.which("bcrl", path=str(Path(sys.executable).parent))
+    assert script is not None, "the bcrl console script is installed beside the interpreter"
     r = bcrl("--help")
-    assert r.returncode == 0 and "train" in r.stdout and "compare" in r.stdout
+    c = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == c.returncode == 0 and "train" in r.stdout and "compare" in r.stdout
+    # the same parser: only the program name may differ
+    assert r.stdout.replace("python -m bcrl", "bcrl") == c.stdout
 
 
 def test_compare_prints_both_orders_side_by_side_and_saves_a_plot(tmp_path, capsys):

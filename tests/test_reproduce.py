@@ -15,8 +15,6 @@ from bcrl.experiments import runner, spec
 @pytest.fixture(autouse=True)
 def few_bootstrap_reps(monkeypatch):
     monkeypatch.setattr(stats, "BOOTSTRAP_REPS", 100)
-    monkeypatch.setattr(stats.iqm_ci, "__defaults__", (100,))
-    monkeypatch.setattr(stats.probability_of_improvement, "__defaults__", (100,))
 
 
 @pytest.mark.parametrize("name", spec.FIGURES)

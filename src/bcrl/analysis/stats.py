@@ -9,6 +9,7 @@ from contextlib import contextmanager
 import numpy as np
 
 # rliable's bootstrap (through arch) costs ~2 ms a replicate; 2000 keeps a full report to minutes.
+# Read at call time (reps=None), so tests may lower it in one place.
 BOOTSTRAP_REPS = 2000
 # arch warns about RandomState on every call; rliable 1.2 passes one.
 warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
@@ -39,7 +40,7 @@ def iqm(scores: np.ndarray) -> float:
     return float(trim_mean(np.asarray(scores, float), 0.25))
 
 
-def iqm_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, float, float]:
+def iqm_ci(scores: np.ndarray, reps: int | None = None) -> tuple[float, float, float]:
     """IQM of one config's per-seed scores with its 95% stratified bootstrap CI."""
     from rliable import library as rly
     from rliable import metrics
@@ -47,13 +48,16 @@ def iqm_ci(scores: np.ndarray, reps: int = BOOTSTRAP_REPS) -> tuple[float, float
     x = np.asarray(scores, float).reshape(-1, 1)
     with _seeded():
         point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps, random_state=_rng()
+            {"x": x},
+            lambda s: np.array([metrics.aggregate_iqm(s)]),
+            reps=reps or BOOTSTRAP_REPS,
+            random_state=_rng(),
         )
     return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
 
 
 def probability_of_improvement(
-    x: np.ndarray, y: np.ndarray, reps: int = BOOTSTRAP_REPS
+    x: np.ndarray, y: np.ndarray, reps: int | None = None
 ) -> tuple[float, float, float]:
     """P(a run of X scores higher than a run of Y), with its 95% CI (rliable, ties count 1/2)."""
     from rliable import library as rly
@@ -64,20 +68,21 @@ def probability_of_improvement(
         point, ci = rly.get_interval_estimates(
             {"p": [sx, sy]},
             lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-            reps=reps,
+            reps=reps or BOOTSTRAP_REPS,
             random_state=_rng(),
         )
     return float(point["p"][0]), float(ci["p"][0, 0]), float(ci["p"][1, 0])
 
 
 def difference_ci(
-    x: np.ndarray, y: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0
+    x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0
 ) -> tuple[float, float, float]:
     """IQM(x) - IQM(y) with a 95% CI from resampling the seeds of each side independently."""
     from scipy.stats import trim_mean
 
     x, y = np.asarray(x, float), np.asarray(y, float)
     rng = np.random.default_rng(k)
+    reps = reps or BOOTSTRAP_REPS
     bx = rng.choice(x, (reps, len(x)))
     by = rng.choice(y, (reps, len(y)))
     d = trim_mean(bx, 0.25, axis=1) - trim_mean(by, 0.25, axis=1)
@@ -85,16 +90,15 @@ def difference_ci(
     return float(trim_mean(x, 0.25) - trim_mean(y, 0.25)), float(lo), float(hi)
 
 
-def bootstrap_iqm(
-    x: np.ndarray, reps: int = BOOTSTRAP_REPS, k: int = 0
-) -> tuple[float, float, float]:
+def bootstrap_iqm(x: np.ndarray, reps: int | None = None, k: int = 0) -> tuple[float, float, float]:
     """IQM of per-seed scores with a 95% percentile bootstrap CI over seeds (for one task the
     same resampling as rliable's stratified bootstrap, in NumPy: the tuning tables need
     hundreds of them)."""
     from scipy.stats import trim_mean
 
     x = np.asarray(x, float)
-    boot = trim_mean(np.random.default_rng(k).choice(x, (reps, len(x))), 0.25, axis=1)
+    draws = np.random.default_rng(k).choice(x, (reps or BOOTSTRAP_REPS, len(x)))
+    boot = trim_mean(draws, 0.25, axis=1)
     lo, hi = np.quantile(boot, [(1 - CI) / 2, 1 - (1 - CI) / 2])
     return float(trim_mean(x, 0.25)), float(lo), float(hi)
 
