@@ -116,8 +116,17 @@ class TrainConfig:
         return Granularity.parse(self.granularity)
 
     @property
-    def critic_lr(self) -> float:
+    def value_rate(self) -> float:
+        """The value network's learning rate: value_lr, or lr where it is not set."""
         return self.lr if self.value_lr is None else self.value_lr
+
+    @property
+    def critic_lr(self) -> float:
+        """The old name of `value_rate` (a second name for value_lr's concept)."""
+        import warnings
+
+        warnings.warn("TrainConfig.critic_lr is now TrainConfig.value_rate", DeprecationWarning, 2)
+        return self.value_rate
 
     def _validate_types(self) -> None:
         """Each field has its default's type: a TOML or API value like ["no"] for a boolean,

@@ -35,7 +35,7 @@ class Order:
     """
 
     kind: str
-    switch_episode: int = 0
+    horizon: int = 0  # K: the episodes the curriculum lasts (where it switches, or fades out)
 
     @classmethod
     def parse(cls, text: str) -> Order:
@@ -54,7 +54,15 @@ class Order:
         return cls(name)
 
     def __str__(self) -> str:
-        return f"{self.kind}:{self.switch_episode}" if self.switch_episode else self.kind
+        return f"{self.kind}:{self.horizon}" if self.horizon else self.kind
+
+    @property
+    def switch_episode(self) -> int:
+        """The old name of `horizon` (it also named anneal's horizon, not only a switch)."""
+        import warnings
+
+        warnings.warn("Order.switch_episode is now Order.horizon", DeprecationWarning, 2)
+        return self.horizon
 
 
 @dataclass(frozen=True)
@@ -114,9 +122,9 @@ def ordered_steps(
     elif order.kind == "backward":
         idx = backward
     elif order.kind == "backward-then-forward":
-        idx = jnp.where(episode < order.switch_episode, backward, forward)
+        idx = jnp.where(episode < order.horizon, backward, forward)
     elif order.kind == "anneal":
-        p_backward = jnp.maximum(0.0, 1.0 - episode / order.switch_episode)
+        p_backward = jnp.maximum(0.0, 1.0 - episode / order.horizon)
         idx = jnp.where(jax.random.uniform(key) < p_backward, backward, forward)
     else:  # random: sort random keys, with padding sorted last
         u = jnp.where(valid, jax.random.uniform(key, (max_len,)), 2.0)

@@ -196,7 +196,7 @@ class ActorCritic(Algorithm):
         self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
         self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
         if self.uses_value:
-            self.optimizers["value"] = make_optimizer(cfg, cfg.critic_lr)
+            self.optimizers["value"] = make_optimizer(cfg, cfg.value_rate)
 
     def init(self, key: jax.Array) -> TrainState:
         k_pi, k_v = jax.random.split(key)
