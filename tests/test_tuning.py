@@ -159,7 +159,7 @@ def test_packaged_tuned_spec_gives_every_arm_the_same_grid():
 
 
 def _panel_run(curves, threshold=475.0, window=100, episodes=None):
-    from bcrl.analysis.report import PanelRun
+    from bcrl.analysis.data import PanelRun
 
     ms = [pd.DataFrame({"return": np.asarray(c, float)}) for c in curves]
     n = episodes or max(len(c) for c in curves)
@@ -215,7 +215,7 @@ def test_tuned_claims_read_the_tuned_figure():
 
 def test_plot_and_report_compute_the_same_iqm():
     from bcrl.analysis import stats
-    from bcrl.analysis.report import _iqm_band
+    from bcrl.analysis.figures import _iqm_band
     from bcrl.plots import iqm_by_column
 
     x = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55], float)[:, None]

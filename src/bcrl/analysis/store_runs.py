@@ -115,7 +115,8 @@ def sweep_report(root: Path, title: str) -> Path:
     config, a table per varying field, and backward against the other orders where order
     varies, by the rule of the other reports."""
     from bcrl.analysis import stats
-    from bcrl.analysis.report import PanelRun, _fmt
+    from bcrl.analysis.data import PanelRun
+    from bcrl.analysis.report import _fmt
     from bcrl.plots import plot_learning_curves
 
     runs = configs_in(root)

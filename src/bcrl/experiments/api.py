@@ -89,7 +89,8 @@ def reproduce(
 def report(directory: str | Path) -> Path:
     """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's."""
     from bcrl import store
-    from bcrl.analysis.report import seeds_in_store, write_report
+    from bcrl.analysis.data import seeds_in_store
+    from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
 
     root = Path(directory)

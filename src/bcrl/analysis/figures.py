@@ -1,0 +1,99 @@
+"""The report's figures: the paper's panel layout as IQM curves across seeds with bootstrap
+bands, by episode and by environment steps."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from bcrl.analysis.data import PanelRun, StoreData
+from bcrl.experiments.spec import Experiment
+from bcrl.metrics import moving_average, window_for
+
+
+def _iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
+    """IQM across seeds (rows) at each column, with a 95% bootstrap band over seeds."""
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(k)
+    idx = rng.integers(0, curves.shape[0], (reps, curves.shape[0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        point = trim_mean(curves, 0.25, axis=0)
+        boot = np.stack([trim_mean(curves[i], 0.25, axis=0) for i in idx])
+        lo, hi = np.nanquantile(boot, [0.025, 0.975], axis=0)
+    return point, lo, hi
+
+
+def episode_curves(run: PanelRun, n_points: int = 300):
+    """(x, seeds x points) 100-episode moving averages on a grid of episodes. A seed that
+    stopped early (diverged) holds its last value."""
+    n = run.config.episodes
+    w = window_for(n)
+    x = np.unique(np.linspace(w, n, min(n_points, n - w + 1)).astype(int))
+    rows = []
+    for m in run.metrics:
+        ma = moving_average(m["return"].to_numpy(), w)
+        ma = np.concatenate([ma, np.full(max(0, n - len(ma)), ma[-1] if len(ma) else np.nan)])
+        rows.append(ma[x - 1])
+    return x, np.array(rows)
+
+
+def step_curves(run: PanelRun, n_points: int = 300):
+    """The same moving averages against environment steps (sample efficiency); each seed is
+    interpolated onto a common grid up to the smallest total of steps among the seeds."""
+    w = window_for(run.config.episodes)
+    totals = [m["env_steps"].to_numpy()[-1] for m in run.metrics]
+    first = max(m["env_steps"].to_numpy()[min(w, len(m)) - 1] for m in run.metrics)
+    x = np.linspace(first, max(min(totals), first), n_points)
+    rows = []
+    for m in run.metrics:
+        ma = moving_average(m["return"].to_numpy(), w)
+        ok = ~np.isnan(ma)
+        rows.append(
+            np.interp(x, m["env_steps"].to_numpy()[ok], ma[ok])
+            if ok.any()
+            else np.full_like(x, np.nan)
+        )
+    return x, np.array(rows)
+
+
+def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(exp.panels)
+    fig, axes = plt.subplots(2, n, figsize=(max(5 * n, 8), 7.5), squeeze=False)
+    for j, panel in enumerate(exp.panels):
+        runs = dict(data.panel_runs(exp.name, panel.id))
+        ref = data.reference(exp.name, panel.id)
+        for row, curves in enumerate((episode_curves, step_curves)):
+            ax = axes[row, j]
+            for label, run in runs.items():
+                x, c = curves(run)
+                point, lo, hi = _iqm_band(c)
+                tag = " (diverged)" if run.diverged.any() else ""
+                ax.plot(x, point, label=f"{label}{tag}")
+                ax.fill_between(x, lo, hi, alpha=0.2)
+            if ref is not None:
+                x, c = curves(ref)
+                ax.plot(x, _iqm_band(c)[0], "k:", label=f"reference: {ref.label}")
+            thr = next(iter(runs.values())).threshold
+            if thr is not None:
+                ax.axhline(thr, color="gray", ls="--", lw=1)
+            ax.set_xlabel("episode" if row == 0 else "environment steps")
+            ax.set_ylabel("100-episode average return (IQM, 95% CI)")
+            if row == 0:
+                ax.set_title(panel.title, fontsize=10)
+            ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{exp.title} ({len(data.seeds)} seeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ---- tables and the report ---------------------------------------------------------------------
