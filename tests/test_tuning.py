@@ -288,3 +288,39 @@ def test_tuning_budget_refused_when_not_a_positive_integer(tmp_path):
         path.write_text(TUNED.replace("extend = 0", f"extend = 0\nepisodes = {bad}"))
         with pytest.raises(ConfigError, match="episodes must be a positive integer"):
             spec.load(str(path))
+
+
+def test_a_panel_tuned_but_not_evaluated_does_not_hide_the_evaluated_ones(tmp_path):
+    """The report showed a tuned spec as 'Not run yet' as a whole while one of its panels was
+    tuned but its evaluation runs were not trained yet."""
+    two = TUNED + (
+        '[[panels]]\nid = "b"\nepisodes = 5\n'
+        'runs = [{ label = "forward", order = "forward", algo = "reinforce" },'
+        ' { label = "backward", order = "backward", algo = "reinforce" }]\n'
+    )
+    path = tmp_path / "two.toml"
+    path.write_text(two)
+    out = tmp_path / "store"
+    assert (
+        main(["reproduce", str(path), "--num-seeds", "1", "--out", str(out), "--no-progress"]) == 0
+    )
+    exp = spec.load(str(path))
+    for arm, t in tuning.tune_experiment(out, exp).items():
+        if arm.algo == "reinforce":  # as if stopped after panel b's tuning
+            for f in store.seed_dir(out, t.config(), 0).iterdir():
+                f.unlink()
+    assert main(["report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "**tiny-tuned**: panel a is tuned and evaluated" in text
+    assert "Not run yet" not in text and "| backward | 1 |" in text
+
+
+def test_an_iqm_mixing_solved_and_unsolved_seeds_is_not_printed_as_a_count():
+    """The claims table printed 'IQM episodes-to-solve 666667395' when some seeds solved."""
+    from bcrl.analysis.claims import _episodes
+    from bcrl.analysis.stats import NEVER, iqm
+
+    mixed = iqm(np.array([900, 1500, 2000, 2500] + [NEVER] * 6))
+    assert _episodes(mixed, 3000) == "> 3000"
+    assert _episodes(iqm(np.array([NEVER] * 10)), 3000) == "never"
+    assert _episodes(1234.4, 3000) == "1234"

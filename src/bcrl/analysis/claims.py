@@ -151,9 +151,10 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
             never, check.kind, check.budget, x.config.episodes
         )
         word = "<=" if check.kind == "within" else ">"
+        n = x.config.episodes
         return v, (
-            f"{check.x}: IQM episodes-to-solve {_episodes(p)} [{_episodes(lo)}, "
-            f"{_episodes(hi)}], {x.solved_fraction:.0%} of seeds solved in "
+            f"{check.x}: IQM episodes-to-solve {_episodes(p, n)} [{_episodes(lo, n)}, "
+            f"{_episodes(hi, n)}], {x.solved_fraction:.0%} of seeds solved in "
             f"{x.config.episodes} (claim {word} {check.budget:g})"
         )
     if check.kind in ("better", "no_difference"):
@@ -188,8 +189,12 @@ def _fmt(d) -> str:
     return f"{d[0]:.0f} [{d[1]:.0f}, {d[2]:.0f}]"
 
 
-def _episodes(v: float) -> str:
-    return "never" if v >= stats.NEVER else f"{v:.0f}"
+def _episodes(v: float, budget: int) -> str:
+    """An IQM of episodes-to-solve, where unsolved seeds count as never: "never" when the
+    middle half is all unsolved, "> budget" when it mixes solved and unsolved seeds."""
+    if v >= stats.NEVER:
+        return "never"
+    return f"> {budget}" if v > budget else f"{v:.0f}"
 
 
 def _safe_check(check: Check, data) -> tuple[str, str]:

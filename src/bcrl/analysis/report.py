@@ -100,7 +100,10 @@ def write_report(
 
     root = Path(root)
     tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
-    resolved = {n: tuning.resolve(e, tunings[n]) for n, e in _by_name(experiments, tunings)}
+    resolved = {
+        n: _evaluated(root, tuning.resolve(e, tunings[n]), seeds)
+        for n, e in _by_name(experiments, tunings)
+    }
     pending = [e for e in experiments if e.name in resolved and resolved[e.name] is None]
     originals = {e.name: e for e in experiments}  # a tuned spec's arms, before resolution
     order = [resolved.get(e.name) or e for e in experiments]
@@ -148,7 +151,11 @@ def write_report(
     for name, r in resolved.items():
         if r is not None and len(r.panels) < len(originals[name].panels):
             out += [
-                f"**{name}**: panels {', '.join(p.id for p in r.panels)} are tuned and "
+                f"**{name}**: "
+                + ("panels " if len(r.panels) > 1 else "panel ")
+                + ", ".join(p.id for p in r.panels)
+                + (" are" if len(r.panels) > 1 else " is")
+                + " tuned and "
                 "evaluated; " + tuning_report.progress_line(originals[name], tunings[name]),
                 "",
             ]
@@ -257,6 +264,24 @@ def _claim_cells(claim, view, data, seeds) -> tuple[str, str]:
     if fewest < len(seeds):  # no verdict from an unfinished config
         verdict = f"pending ({fewest} of {len(seeds)} seeds)"
     return "; ".join(measured), verdict
+
+
+def _evaluated(root: Path, exp: Experiment | None, seeds) -> Experiment | None:
+    """A resolved tuned experiment cut to the panels whose every run has an evaluation seed
+    stored (a panel tuned but not yet evaluated waits), or None when no panel has."""
+    from dataclasses import replace
+
+    if exp is None:
+        return None
+    panels = tuple(
+        p
+        for p in exp.panels
+        if all(
+            any(store.run_status(root, r.config, s) is not None for s in seeds)
+            for r in p.runs + p.reference
+        )
+    )
+    return replace(exp, panels=panels) if panels else None
 
 
 def _by_name(experiments, tunings):

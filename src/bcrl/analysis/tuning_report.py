@@ -142,7 +142,9 @@ def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
             f"No such group in this store: **the {short}-episode tuning budget is unchecked**.",
             "",
         ]
-    fields = varying_fields([c["config"] for c in checks]) or ["algo"]
+    rate_fields = ("lr", "value_lr")  # what a group varies in, not what tells groups apart
+    fields = [f for f in varying_fields([c["config"] for c in checks]) if f not in rate_fields]
+    fields = fields or ["algo"]
     out += [
         f"| runs | seeds | rate scores at {short} episodes | at the full budget | best agrees "
         "| Kendall tau |",
@@ -159,10 +161,11 @@ def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
             f"{c['tau']:.2f} |"
         )
     agree = sum(c["same_best"] and c["tau"] == 1.0 for c in checks)
+    best = sum(bool(c["same_best"]) for c in checks)
     out += [
         "",
         f"The ranking at {short} episodes is the full budget's on {agree} of {len(checks)} "
-        "groups"
+        f"groups; its best rate is the full budget's on {best} of {len(checks)}"
         + ("." if agree else f": **no group supports the {short}-episode tuning budget**."),
         "",
     ]
