@@ -73,3 +73,16 @@ def sweep_process(spec, out, *extra):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs():
+    """One pytest process compiles thousands of XLA programs; each keeps memory maps, and the
+    whole suite in one process reached the kernel's limit of 65,530 maps (vm.max_map_count),
+    where XLA aborts (SIGABRT). Dropping JAX's caches after each test module keeps it low."""
+    yield
+    from bcrl import training
+
+    training._BUNDLES.clear()
+    training._batched_update.cache_clear()
+    jax.clear_caches()
