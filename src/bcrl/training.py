@@ -4,9 +4,12 @@ Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of epis
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
 one compiled call updates all seeds.
 
-Longer than most modules because both episode loops (gymnax, Gymnasium), the batch hooks and
-the pre-flight checks (memory, compilation cache) share its private state; merging the twin
-loops into one over a backend is #10's refactor.
+One job: the training loop of `bcrl.train`. It is one module (~450 lines) because the two
+episode loops (compiled gymnax blocks, host-stepped Gymnasium episodes), the hooks they share
+(checkpoints, metric sinks, snapshots, evaluation) and the batch bookkeeping that makes results
+independent of batching and resumable bit for bit all read the same private state (`_Start`,
+`_Hooks`, the row layout); split apart, each piece would export that state. The pre-flight
+checks (memory, compilation cache) are the only separable part, and are short.
 """
 
 from __future__ import annotations
