@@ -14,7 +14,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from bcrl.config import ADDED_FIELDS, MAX_SEEDS, TrainConfig, parse_hidden, parse_seeds
+from bcrl.config import MAX_SEEDS, TrainConfig, parse_hidden, parse_seeds
 from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -70,91 +70,58 @@ def _float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
-def _add_train_options(p: argparse.ArgumentParser, defaults: TrainConfig) -> None:
-    p.add_argument(
-        "--env",
-        default=defaults.env,
-        help="Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME",
-    )
-    p.add_argument(
-        "--algo",
-        default=defaults.algo,
-        help="reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu",
-    )
-    p.add_argument(
-        "--granularity", default=defaults.granularity, help="step (default) | chunk:K | episode"
-    )
-    p.add_argument(
-        "--normalize-returns",
-        action="store_true",
-        help="Equation 1: standardize the episode's returns before the updates",
-    )
-    p.add_argument(
-        "--discount-policy-gradient",
-        action="store_true",
-        help="multiply the step-t policy gradient by gamma^t (textbook; off by default)",
-    )
-    p.add_argument(
-        "--hidden",
-        default=",".join(map(str, defaults.hidden)),
-        help="hidden layer sizes, e.g. 128,128 or 256,256,256",
-    )
-    p.add_argument("--activation", default=defaults.activation, help="relu | tanh")
-    p.add_argument("--optimizer", default=defaults.optimizer, help="adam | sgd")
-    p.add_argument("--lr", type=_float, default=defaults.lr, help="policy learning rate")
-    p.add_argument(
-        "--value-lr", type=_float, default=None, help="value learning rate (default: --lr)"
-    )
-    p.add_argument("--gamma", type=_float, default=defaults.gamma, help="discount factor")
-    p.add_argument("--episodes", type=int, default=defaults.episodes, help="episodes per seed")
-    p.add_argument(
-        "--seeds", default="0", help="which seeds: a range, list or one seed (0-9, 0,4,7, 3)"
-    )
-    p.add_argument(
-        "--num-seeds", type=int, default=None, help="N seeds, 0 .. N-1 (instead of --seeds)"
-    )
-    p.add_argument(
-        "--episodes-per-call",
-        type=int,
-        default=defaults.episodes_per_call,
-        help="gymnax: episodes per compiled call",
-    )
-    _add_batch_options(p, None, "seeds per vmapped batch (default: all; 2 is fastest on 2 cores)")
+# Options with a command-line form of their own: hidden sizes as text, seeds as text or a
+# count, and the order, which `compare` replaces by --orders.
+_OWN_FORM = ("hidden", "seeds", "order")
+
+
+def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> None:
+    """One option per TrainConfig field, with the field's default and help (prefixed by the
+    algorithms it applies to where it does not apply to all)."""
+    from bcrl.config import ALGOS
+
     for f in dataclasses.fields(TrainConfig):
-        if f.name in ADDED_FIELDS:
-            kind = (
-                str if isinstance(f.default, str) else int if isinstance(f.default, int) else _float
-            )
+        if f.name == "order" and not with_order:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        text = TrainConfig.help(f.name)
+        applies = TrainConfig.applies(f.name)
+        if applies != ALGOS:
+            text = f"[{', '.join(applies)}] {text}"
+        if f.name == "hidden":
+            p.add_argument(flag, default=",".join(map(str, TrainConfig().hidden)), help=text)
+        elif f.name == "seeds":
+            p.add_argument(flag, default="0", help=text)
             p.add_argument(
-                "--" + f.name.replace("_", "-"),
-                type=kind,
-                default=f.default,
-                help=f.metadata["help"],
+                "--num-seeds", type=int, default=None, help="N seeds, 0 .. N-1 (instead of --seeds)"
             )
+        elif isinstance(f.default, bool):
+            p.add_argument(flag, action="store_true", help=text)
+        elif isinstance(f.default, str):
+            p.add_argument(flag, default=f.default, help=text)
+        elif isinstance(f.default, int) or f.name == "seed_batch":
+            p.add_argument(flag, type=int, default=f.default, help=text)
+        else:  # numbers, and the optional ones (value_lr, max_grad_norm)
+            p.add_argument(flag, type=_float, default=f.default, help=text)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _config(args, **override) -> TrainConfig:
-    fields = dict(
-        env=args.env,
-        algo=args.algo,
-        order=args.order,
-        granularity=args.granularity,
-        normalize_returns=args.normalize_returns,
-        discount_policy_gradient=args.discount_policy_gradient,
-        hidden=parse_hidden(args.hidden),
-        activation=args.activation,
-        optimizer=args.optimizer,
-        lr=args.lr,
-        value_lr=args.value_lr,
-        gamma=args.gamma,
-        episodes=args.episodes,
-        seeds=_train_seeds(args),
-        episodes_per_call=args.episodes_per_call,
-        seed_batch=args.seed_batch,
-    )
-    fields.update({name: getattr(args, name) for name in ADDED_FIELDS})
+    fields = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(TrainConfig)
+        if f.name not in _OWN_FORM
+    }
+    fields.update(order=args.order, hidden=parse_hidden(args.hidden), seeds=_train_seeds(args))
     fields.update(override)
-    return TrainConfig(**fields)
+    cfg = TrainConfig(**fields)
+    for name in cfg.ignored_options():
+        flag = "--" + name.replace("_", "-")
+        _notice(
+            f"{flag} applies to {', '.join(TrainConfig.applies(name))}, not to algo "
+            f"{cfg.algo}; ignored"
+        )
+    return cfg
 
 
 def _train_seeds(args) -> tuple[int, ...]:
@@ -622,12 +589,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     p = sub.add_parser("train", help="train one config over a batch of seeds")
-    _add_train_options(p, defaults)
-    p.add_argument(
-        "--order",
-        default=defaults.order,
-        help="forward | backward | random | backward-then-forward:K | anneal:K",
-    )
+    _add_train_options(p)
     p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
     p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
     p.add_argument(
@@ -698,7 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plot)
 
     p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
-    _add_train_options(p, defaults)
+    _add_train_options(p, with_order=False)
     p.add_argument(
         "--orders", default="forward,backward", help="the orders to compare, comma-separated"
     )

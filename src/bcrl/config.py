@@ -23,8 +23,15 @@ BASELINES = ("live", "frozen")
 GRADIENT_AT = ("current", "episode-start")
 
 
-def _option(default, help: str):
-    return dataclasses.field(default=default, metadata={"help": help})
+REINFORCE = ("reinforce", "reinforce-baseline")
+WITH_VALUE_NET = ("reinforce-baseline", "a2c", "ppo")
+DQNS = VALUE_BASED
+
+
+def _option(default, help: str, applies: tuple[str, ...] = ALGOS):
+    """A field with its help text and the algorithms it applies to: the CLI option, its
+    --help and the notice for an option an algorithm ignores all come from here."""
+    return dataclasses.field(default=default, metadata={"help": help, "applies": applies})
 
 
 @dataclass(frozen=True)
@@ -35,67 +42,86 @@ class TrainConfig:
     calibration where it does not (lr 1e-4 for per-step updates, ReLU, gamma 0.99).
     """
 
-    env: str = "CartPole-v1"
-    algo: str = "reinforce-baseline"
-    order: str = "backward"
-    granularity: str = "step"
-    normalize_returns: bool = False
-    gamma: float = 0.99
-    # Multiply the step-t policy gradient by gamma^t (the textbook algorithm). Off by default, as
-    # in most code and (by our reading) the paper.
-    discount_policy_gradient: bool = False
-    optimizer: str = "adam"  # the paper's choice is not stated; Adam is the common one
-    lr: float = 1e-4
-    value_lr: float | None = None  # None: same as lr
-    hidden: tuple[int, ...] = (128, 128)
-    activation: str = "relu"
-    episodes: int = 500
-    seeds: tuple[int, ...] = (0,)
-    # gymnax only: episodes per compiled call (fewer host round-trips; progress updates between)
-    episodes_per_call: int = 50
-    # Seeds per vmapped batch (None: all). Batched seeds step in lockstep, so a batch waits for
-    # its longest episode; on a 2-core CPU batches of 2 train fastest. Results do not change.
-    seed_batch: int | None = None
-
-    # --- A2C, PPO and DQN (issue #5); REINFORCE ignores them. Each is a CLI option too. ---
-    n_steps: int = _option(5, "a2c: bootstrap from V after n steps (0: the whole episode)")
-    entropy_coef: float = _option(0.0, "a2c, ppo: weight of the policy's entropy bonus")
-    gae_lambda: float = _option(0.95, "ppo: lambda of the advantage estimates")
-    clip_eps: float = _option(0.2, "ppo: half-width of the clipped probability ratio")
-    epochs: int = _option(4, "ppo: passes over each episode, each in curriculum order")
-    max_grad_norm: float | None = _option(None, "a2c, ppo, dqn: clip each network's gradient")
-    buffer_episodes: int = _option(100, "dqn: replay memory size, in whole episodes")
-    warmup_episodes: int = _option(10, "dqn: episodes collected before the first update")
-    replay_ratio: int = _option(
-        8, "dqn-ebu: stored episodes swept per episode played (dqn: as many transitions)"
+    env: str = _option(
+        "CartPole-v1", "Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME"
     )
-    target_every: int = _option(200, "dqn: optimizer steps between target-network copies")
-    epsilon_start: float = _option(1.0, "dqn: exploration rate at the first episode")
-    epsilon_end: float = _option(0.05, "dqn: exploration rate after epsilon-episodes")
-    epsilon_episodes: int = _option(100, "dqn: episodes of linear decay of epsilon")
-    ebu_beta: float = _option(0.5, "dqn-ebu: diffusion factor of the backward update")
+    algo: str = _option(
+        "reinforce-baseline", "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu"
+    )
+    order: str = _option(
+        "backward", "forward | backward | random | backward-then-forward:K | anneal:K"
+    )
+    granularity: str = _option(
+        "step", "step (one optimizer step per timestep) | chunk:K | episode (one summed step)"
+    )
+    normalize_returns: bool = _option(
+        False, "Equation 1: standardize the episode's returns before the updates", REINFORCE
+    )
+    gamma: float = _option(0.99, "discount factor")
+    # Off by default, as in most code and (by our reading) the paper.
+    discount_policy_gradient: bool = _option(
+        False, "multiply the step-t policy gradient by gamma^t (the textbook algorithm)", REINFORCE
+    )
+    # the paper's choice is not stated; Adam is the common one
+    optimizer: str = _option("adam", "adam | sgd")
+    lr: float = _option(1e-4, "learning rate (the policy's; dqn: the Q network's)")
+    value_lr: float | None = _option(
+        None, "value network learning rate (default: --lr)", WITH_VALUE_NET
+    )
+    hidden: tuple[int, ...] = _option((128, 128), "hidden layer sizes, e.g. 128,128 or 256,256,256")
+    activation: str = _option("relu", "relu | tanh")
+    episodes: int = _option(500, "episodes per seed")
+    seeds: tuple[int, ...] = _option((0,), "which seeds: a range, list or one seed (0-9, 0,4,7, 3)")
+    # fewer host round-trips; progress updates between calls
+    episodes_per_call: int = _option(50, "gymnax: episodes per compiled call")
+    # Batched seeds step in lockstep, so a batch waits for its longest episode. Results do not
+    # change with it.
+    seed_batch: int | None = _option(
+        None, "seeds per vmapped batch (default: all; 2 is fastest on 2 cores)"
+    )
 
-    # --- Ablations of the per-step mechanism (#13); no-ops at granularity episode. ---
+    # --- A2C, PPO and DQN ---
+    n_steps: int = _option(5, "bootstrap from V after n steps (0: the whole episode)", ("a2c",))
+    entropy_coef: float = _option(0.0, "weight of the policy's entropy bonus", ("a2c", "ppo"))
+    gae_lambda: float = _option(0.95, "lambda of the advantage estimates", ("ppo",))
+    clip_eps: float = _option(0.2, "half-width of the clipped probability ratio", ("ppo",))
+    epochs: int = _option(4, "passes over each episode, each in curriculum order", ("ppo",))
+    max_grad_norm: float | None = _option(None, "clip each network's gradient to this global norm")
+    buffer_episodes: int = _option(100, "replay memory size, in whole episodes", DQNS)
+    warmup_episodes: int = _option(10, "episodes collected before the first update", DQNS)
+    replay_ratio: int = _option(
+        8, "stored episodes swept per episode played (dqn: as many transitions)", DQNS
+    )
+    target_every: int = _option(200, "optimizer steps between target-network copies", DQNS)
+    epsilon_start: float = _option(1.0, "exploration rate at the first episode", DQNS)
+    epsilon_end: float = _option(0.05, "exploration rate after epsilon-episodes", DQNS)
+    epsilon_episodes: int = _option(100, "episodes of linear decay of epsilon", DQNS)
+    ebu_beta: float = _option(0.5, "diffusion factor of the backward update", ("dqn-ebu",))
+
+    # --- Ablations of the per-step mechanism; no-ops at granularity episode. ---
     baseline: str = _option(
         "live",
-        "reinforce-baseline: delta_t = G_t - V(s_t) with the value net's current parameters "
+        "delta_t = G_t - V(s_t) with the value net's current parameters "
         "(live) or those of the episode's start (frozen; the value net still trains per step)",
+        ("reinforce-baseline",),
     )
     gradient_at: str = _option(
         "current",
-        "reinforce, reinforce-baseline: each step's gradient at the current parameters "
+        "each step's gradient at the current parameters "
         "(current) or at the episode's start (episode-start; the steps are still applied one "
         "after another, so order acts only through the optimizer's state)",
+        REINFORCE,
     )
 
     diagnostics: bool = _option(
         False,
-        "reinforce, reinforce-baseline: log per episode how far credit travelled: |G_0 - "
+        "log per episode how far credit travelled: |G_0 - "
         "V(s_0)| before and after the episode's updates, the policy's KL before/after on the "
         "episode's states, policy loss and gradient norm per third of the episode",
+        REINFORCE,
     )
 
-    # --- Evaluation during training (#11); never changes what is trained. ---
+    # --- Evaluation during training; never changes what is trained. ---
     eval_every: int = _option(
         0,
         "every N training episodes, evaluate each seed's policy (0: never); rows in eval.parquet",
@@ -103,6 +129,22 @@ class TrainConfig:
     eval_episodes: int = _option(
         10, "episodes per evaluation, with the sampled and the deterministic policy each"
     )
+
+    @classmethod
+    def help(cls, name: str) -> str:
+        return cls.__dataclass_fields__[name].metadata["help"]
+
+    @classmethod
+    def applies(cls, name: str) -> tuple[str, ...]:
+        return cls.__dataclass_fields__[name].metadata["applies"]
+
+    def ignored_options(self) -> list[str]:
+        """The fields set away from their defaults that this config's algo ignores."""
+        return [
+            f.name
+            for f in dataclasses.fields(self)
+            if self.algo not in f.metadata["applies"] and getattr(self, f.name) != f.default
+        ]
 
     def __post_init__(self):
         self.validate()
@@ -279,18 +321,28 @@ class TrainConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ConfigError(
-                f"unknown config field {unknown[0]!r}; allowed: {', '.join(sorted(known))}"
-            )
+    def from_mapping(cls, d, where: str | None = None) -> TrainConfig:
+        """The one reader of a config written as a mapping (a spec's table, a sweep's point,
+        config.json, an agent's metadata, the API): unknown fields, lists for tuples and seeds
+        as text or a list; an error names `where` first."""
+        prefix = f"{where}: " if where else ""
+        if not isinstance(d, dict):
+            raise ConfigError(f"{prefix}a config must be a table of fields, got {d!r}")
+        check_fields(where or "config", d, set(cls.__dataclass_fields__))
         d = dict(d)
-        for key in ("hidden", "seeds"):
-            if key in d and isinstance(d[key], list):
-                d[key] = tuple(d[key])
-        return cls(**d)
+        try:
+            if isinstance(d.get("hidden"), list):
+                d["hidden"] = tuple(d["hidden"])
+            if "seeds" in d and not isinstance(d["seeds"], tuple):
+                d["seeds"] = parse_seeds(d["seeds"])
+            return cls(**d)
+        except ConfigError as e:
+            raise ConfigError(f"{prefix}{e}") from None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        """`from_mapping` without a location (config.json, agents)."""
+        return cls.from_mapping(d)
 
     def key_fields(self) -> dict:
         """The fields that name a run in a store: result_fields, without the options added
@@ -337,10 +389,37 @@ ADDED_FIELDS = (
 )
 
 
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """'0-9' -> 0..9; '3' -> (3,); '0,4,7' -> (0, 4, 7); parts combine: '0-2,7'."""
+def check_fields(where: str, d, allowed) -> None:
+    """The one unknown-field check: names the first unknown field and what is allowed."""
+    unknown = sorted(set(d) - set(allowed))
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def parse_seeds(value) -> tuple[int, ...]:
+    """The one seed parser: text '0-9' -> 0..9, '3' -> (3,), '0,4,7', parts combined
+    ('0-2,7'); or a list of distinct seeds. (A bare count is each command's own notation.)"""
+    if isinstance(value, list | tuple):
+        if (
+            not value
+            or len(value) > MAX_SEEDS
+            or len(set(value)) != len(value)
+            or not all(
+                isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_SEED for s in value
+            )
+        ):
+            raise ConfigError(
+                f"seeds must be a list of distinct integers in [0, {MAX_SEED}] (at most "
+                f"{MAX_SEEDS:,}), got {list(value)!r}"
+            )
+        return tuple(value)
+    if not isinstance(value, str):
+        raise ConfigError(f"bad seeds {value!r}; write e.g. 0-9, 3 or 0,4,7, or a list")
+    text = value
     seeds: list[int] = []
-    for part in str(text).split(","):
+    for part in text.split(","):
         part = part.strip()
         m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
         if not m:

@@ -18,7 +18,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from bcrl.config import TrainConfig
+from bcrl.config import TrainConfig, check_fields
 from bcrl.errors import ConfigError
 from bcrl.experiments.tuning import Tune, with_lr
 
@@ -88,28 +88,12 @@ class Experiment:
         return list(seen)
 
 
-def _check_fields(where: str, d: dict, allowed: set[str]) -> None:
-    unknown = sorted(set(d) - allowed)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}"
-        )
-
-
 def _config(where: str, fields: dict) -> TrainConfig:
-    fields = dict(fields)
-    if "hidden" in fields:
-        fields["hidden"] = tuple(fields["hidden"])
-    try:
-        return TrainConfig(**fields)
-    except TypeError as e:
-        raise ConfigError(f"{where}: {e}") from None
-    except ConfigError as e:
-        raise ConfigError(f"{where}: {e}") from None
+    return TrainConfig.from_mapping(fields, where=where)
 
 
 def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
-    _check_fields(
+    check_fields(
         source,
         doc,
         {"name", "title", "env", "defaults", "presets", "panels", "tune", "tunes", "switches_from"},
@@ -127,21 +111,21 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         if key not in doc:
             raise ConfigError(f"{source}: missing field {key!r}")
     defaults = dict(doc.get("defaults", {}))
-    _check_fields(f"{source} [defaults]", defaults, _RUN_FIELDS - {"label"})
+    check_fields(f"{source} [defaults]", defaults, _RUN_FIELDS - {"label"})
     presets = dict(doc.get("presets", {}))
     for name, fields in presets.items():
-        _check_fields(f"{source} [presets.{name}]", fields, _RUN_FIELDS - {"label"})
+        check_fields(f"{source} [presets.{name}]", fields, _RUN_FIELDS - {"label"})
     panels = []
     for i, p in enumerate(doc["panels"]):
         where = f"{source} panel {p.get('id', i)}"
-        _check_fields(where, p, {"id", "title", "env", "episodes", "runs", "reference"})
+        check_fields(where, p, {"id", "title", "env", "episodes", "runs", "reference"})
         if not p.get("runs"):
             raise ConfigError(f"{where}: no runs")
         episodes = p.get("episodes", 1000)
         base = {"env": p.get("env", doc["env"]), **defaults}
         runs: list[Run] = []
         for r in p["runs"]:
-            _check_fields(where, r, _RUN_FIELDS | {"preset"})
+            check_fields(where, r, _RUN_FIELDS | {"preset"})
             if r.get("preset", "") not in presets and "preset" in r:
                 raise ConfigError(
                     f"{where}: unknown preset {r['preset']!r}; defined: {', '.join(presets)}"
@@ -153,7 +137,7 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
             runs.append(Run(r.get("label", f"run {len(runs)}"), _config(where, fields)))
         reference = []
         if "reference" in p:
-            _check_fields(f"{where} reference", p["reference"], _REF_FIELDS)
+            check_fields(f"{where} reference", p["reference"], _REF_FIELDS)
             lrs = QUICK["reference_lrs"] if quick else REFERENCE_LRS
             for lr in tune.lrs[:1] if tune else lrs:  # a tuned reference is one arm
                 fields = {

@@ -22,7 +22,7 @@ import tomllib
 from pathlib import Path
 
 from bcrl import envs, store
-from bcrl.config import TrainConfig
+from bcrl.config import TrainConfig, check_fields
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Panel, Run
 
@@ -33,34 +33,8 @@ _NOT_RESULTS = {"episodes_per_call", "seed_batch"}
 MANIFEST = "sweep.json"
 
 
-def _value_check(where: str, fields: dict) -> TrainConfig:
-    fields = dict(fields)
-    if isinstance(fields.get("hidden"), list):
-        fields["hidden"] = tuple(fields["hidden"])
-    for name in ("lr", "value_lr", "gamma"):
-        v = fields.get(name)
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
-            raise ConfigError(f"{where}: {name} must be a number, got {v!r}")
-    for name in ("episodes", "episodes_per_call", "seed_batch"):
-        v = fields.get(name)
-        if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
-            raise ConfigError(f"{where}: {name} must be an integer, got {v!r}")
-    for name in ("env", "algo", "order", "granularity", "activation", "optimizer"):
-        v = fields.get(name)
-        if v is not None and not isinstance(v, str):
-            raise ConfigError(f"{where}: {name} must be a string, got {v!r}")
-    try:
-        return TrainConfig(**fields)
-    except ConfigError as e:
-        raise ConfigError(f"{where}: {e}") from None
-
-
 def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
-    unknown = sorted(set(doc) - _TOP)
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_TOP))}"
-        )
+    check_fields(source, doc, _TOP)
     for section in ("base", "grid"):
         if not isinstance(doc.get(section, {}), dict):
             raise ConfigError(
@@ -69,12 +43,7 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
             )
     base, grid = dict(doc.get("base", {})), dict(doc.get("grid", {}))
     for section, d in (("base", base), ("grid", grid)):
-        bad = sorted(set(d) - _FIELDS)
-        if bad:
-            raise ConfigError(
-                f"{source} [{section}]: unknown field {bad[0]!r}; allowed: "
-                f"{', '.join(sorted(_FIELDS))}"
-            )
+        check_fields(f"{source} [{section}]", d, _FIELDS)
     if not grid:
         raise ConfigError(f"{source}: [grid] is empty; give at least one field a list of values")
     for k, values in grid.items():
@@ -114,7 +83,7 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
     for combo in itertools.product(*grid.values()):
         point = dict(zip(grid, combo, strict=True))
         label = ", ".join(f"{k}={v}" for k, v in point.items())
-        cfg = _value_check(f"{source} ({label})", {**base, **point})
+        cfg = TrainConfig.from_mapping({**base, **point}, where=f"{source} ({label})")
         envs.resolve(cfg.env)  # an unknown env id fails before anything runs
         runs.append(Run(label, cfg))
     if isinstance(doc.get("seeds"), int) and count_notice:  # only once the spec is valid

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from bcrl import store
-from bcrl.config import TrainConfig
+from bcrl.config import TrainConfig, check_fields, parse_seeds
 from bcrl.errors import ConfigError
 
 DEFAULT_SEEDS = (100, 101, 102, 103, 104)
@@ -46,13 +46,7 @@ class Tune:
 
     @classmethod
     def parse(cls, where: str, d: dict) -> Tune:
-        allowed = {"lrs", "seeds", "score", "extend", "episodes"}
-        unknown = sorted(set(d) - allowed)
-        if unknown:
-            raise ConfigError(
-                f"{where} [tune]: unknown field {unknown[0]!r}; "
-                f"allowed: {', '.join(sorted(allowed))}"
-            )
+        check_fields(f"{where} [tune]", d, {"lrs", "seeds", "score", "extend", "episodes"})
         lrs = d.get("lrs")
         if not isinstance(lrs, list) or not lrs:
             raise ConfigError(f"{where} [tune]: lrs must be a non-empty list of rates, got {lrs!r}")
@@ -63,17 +57,10 @@ class Tune:
                 raise ConfigError(f"{where} [tune]: rates must be finite, got {lr!r}")
         if len(set(lrs)) != len(lrs):
             raise ConfigError(f"{where} [tune]: lrs repeat a rate: {lrs!r}")
-        seeds = d.get("seeds", list(DEFAULT_SEEDS))
-        if (
-            not isinstance(seeds, list)
-            or not seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
-            or len(set(seeds)) != len(seeds)
-        ):
-            raise ConfigError(
-                f"{where} [tune]: seeds must be a list of distinct non-negative integers, "
-                f"got {seeds!r}"
-            )
+        try:
+            seeds = parse_seeds(d.get("seeds", list(DEFAULT_SEEDS)))
+        except ConfigError as e:
+            raise ConfigError(f"{where} [tune]: {e}") from None
         score = d.get("score", "mean_return")
         if score not in SCORES:
             raise ConfigError(
