@@ -29,12 +29,12 @@ def test_save_then_load_gives_identical_actions(trained):
     result = bcrl.train(cfg)  # the same run again: deterministic, so the same final params
     obs = np.random.default_rng(0).normal(size=(20, 4)).astype(np.float32)
     algo = make_algorithm(cfg, result.spec)
-    logits = jax.vmap(algo.logits, in_axes=(None, 0))
+    logits = jax.vmap(algo.acting_output, in_axes=(None, 0))
     for i, seed in enumerate((0, 1)):
         policy = bcrl.load(trained / "agent", seed=seed)
         params = jax.tree.map(lambda x, i=i: x[i], result.state.params["policy"])
         want = np.asarray(logits(params, obs))
-        got = np.stack([policy.logits(o) for o in obs])
+        got = np.stack([policy.output(o) for o in obs])
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         assert [policy.act(o, deterministic=True) for o in obs] == list(want.argmax(1))
 
@@ -74,8 +74,8 @@ def test_save_every_writes_loadable_intermediate_agents(trained):
         assert (trained / "agent" / f"episode_{n}" / "agent.json").is_file()
     last = bcrl.load(trained / "agent" / "episode_150", seed=1)
     early = bcrl.load(trained / "agent" / "episode_50", seed=1)
-    np.testing.assert_array_equal([last.logits(o) for o in obs], [final.logits(o) for o in obs])
-    assert not np.allclose([early.logits(o) for o in obs], [final.logits(o) for o in obs])
+    np.testing.assert_array_equal([last.output(o) for o in obs], [final.output(o) for o in obs])
+    assert not np.allclose([early.output(o) for o in obs], [final.output(o) for o in obs])
     assert main(["train", "--save-every", "5", "--out", "x", "--no-progress"]) == 2
 
 

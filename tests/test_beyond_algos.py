@@ -61,7 +61,7 @@ def test_ppo_clipped_loss_on_a_hand_made_batch():
     params = ppo.init(KEY).params
     obs = jnp.asarray(np.random.default_rng(0).normal(size=(3, 2)), jnp.float32)
     actions = jnp.array([0, 1, 0])
-    logp = jax.nn.log_softmax(ppo.logits(params["policy"], obs))
+    logp = jax.nn.log_softmax(ppo.acting_output(params["policy"], obs))
     logp_a = logp[jnp.arange(3), actions]
     ratio = jnp.array([0.5, 1.0, 1.5])
     adv = jnp.array([1.0, -1.0, 2.0])

@@ -127,3 +127,24 @@ def test_added_fields_stay_frozen():
     }  # fmt: skip
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     assert names - first_fields == set(ADDED_FIELDS)
+
+
+def test_names_say_what_they_hold_and_old_names_warn():
+    import jax
+
+    from bcrl import envs
+    from bcrl.algos import acting_network, make_algorithm
+    from bcrl.order import Granularity
+
+    spec = envs.resolve("gymnax:CartPole-v1")
+    dqn = make_algorithm(TrainConfig(algo="dqn", order="forward", granularity="chunk:4"), spec)
+    state = dqn.init(jax.random.PRNGKey(0))
+    assert set(state.params) == {"q"} and dqn.acting == acting_network(dqn.cfg) == "q"
+    assert dqn.minibatch_size == 4
+    assert Granularity.parse("chunk:4").steps_per_update == 4
+    with pytest.warns(DeprecationWarning, match="steps_per_update"):
+        assert Granularity.parse("chunk:4").chunk_size == 4
+    obs = jax.numpy.zeros((1, 4))
+    with pytest.warns(DeprecationWarning, match="acting_output"):
+        old = dqn.logits(state.params["q"], obs)
+    assert (old == dqn.acting_output(state.params["q"], obs)).all()

@@ -152,7 +152,7 @@ def test_gymnax_pendulum_stores_unclipped_samples_and_trains():
     params = algo.init(KEY).params["policy"]
     params["params"]["log_std"] = jnp.array([1.5])  # std 4.5 against bounds of +-2
     traj = gymnax_rollout(
-        env, env_params, algo.logits, algo.dist, params, KEY, spec.max_steps, spec.obs_dim
+        env, env_params, algo.acting_output, algo.dist, params, KEY, spec.max_steps, spec.obs_dim
     )
     a = np.asarray(traj.actions)
     assert a.shape == (200, 1) and a.dtype == np.float32 and int(traj.length) == 200

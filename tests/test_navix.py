@@ -28,7 +28,9 @@ def test_the_compiled_rollout_replays_in_navix_itself():
     env, params = envs.make_gymnax(spec)
     state = algo.init(jax.random.PRNGKey(1))
     key = jax.random.PRNGKey(7)
-    traj = gymnax_rollout(env, params, algo.logits, algo.dist, state.params["policy"], key, 100, 75)
+    traj = gymnax_rollout(
+        env, params, algo.acting_output, algo.dist, state.params["policy"], key, 100, 75
+    )
     n = int(traj.length)
     # replay the actions in navix, from the reset the rollout made with the same key
     raw = nx.make("Navix-Empty-5x5-v0")

@@ -19,7 +19,7 @@ def rollout(env_id, seed=0):
     return gymnax_rollout(
         env,
         params,
-        algo.logits,
+        algo.acting_output,
         algo.dist,
         state.params["policy"],
         key,

@@ -59,10 +59,19 @@ class Policy:
     seed: int
     params: dict
 
-    def logits(self, obs) -> np.ndarray:
+    def output(self, obs) -> np.ndarray:
+        """What the network gives for one observation: the action distribution's parameters
+        (logits, Gaussian means and log standard deviations) or a Q network's action values."""
         x = np.asarray(obs, np.float32).reshape(1, -1)
         batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
         return numpy_forward(batched, x, self.config.activation)[0]
+
+    def logits(self, obs) -> np.ndarray:
+        """The old name of `output` (which is not always logits)."""
+        import warnings
+
+        warnings.warn("Policy.logits is now Policy.output", DeprecationWarning, 2)
+        return self.output(obs)
 
     @cached_property
     def dist(self):
@@ -71,7 +80,7 @@ class Policy:
     def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None):
         """An action the env takes: an int for discrete actions, a clipped float32 array for
         continuous ones."""
-        z = self.logits(obs)[None]
+        z = self.output(obs)[None]
         if deterministic or self.config.algo in VALUE_BASED:  # a Q network acts greedily
             a = self.dist.np_mode(z)[0]
         else:

@@ -239,7 +239,7 @@ def cmd_train(args) -> int:
     if args.save:
         from bcrl import agent
 
-        agent.save(args.save, cfg, result.spec, result.state.params["policy"])
+        agent.save(args.save, cfg, result.spec, result.acting_params)
         every = f", and every {args.save_every} episodes in episode_N/" if args.save_every else ""
         print(f"saved the policy of each seed in {args.save}{every}")
     if args.tensorboard:
@@ -293,13 +293,14 @@ def _finished_run(out: Path, cfg: TrainConfig) -> bool:
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
     from bcrl import agent, envs
+    from bcrl.algos import acting_network
     from bcrl.training import Snapshots
 
     spec = envs.resolve(cfg.env)
 
     def save(seeds, episodes_done, state):
         out = Path(folder) / f"episode_{episodes_done}"
-        agent.save(out, cfg, spec, state.params["policy"], seeds)
+        agent.save(out, cfg, spec, state.params[acting_network(cfg)], seeds)
 
     return Snapshots(every, save)
 

@@ -73,7 +73,17 @@ class Granularity:
     the summed loss of the whole episode (the control where order cannot matter).
     """
 
-    chunk_size: int | None  # None: the whole episode
+    steps_per_update: int | None  # None: the whole episode
+
+    @property
+    def chunk_size(self) -> int | None:
+        """The old name of `steps_per_update`."""
+        import warnings
+
+        warnings.warn(
+            "Granularity.chunk_size is now Granularity.steps_per_update", DeprecationWarning, 2
+        )
+        return self.steps_per_update
 
     @classmethod
     def parse(cls, text: str) -> Granularity:
@@ -90,9 +100,10 @@ class Granularity:
         )
 
     def __str__(self) -> str:
-        if self.chunk_size is None:
+        if self.steps_per_update is None:
             return "episode"
-        return "step" if self.chunk_size == 1 else f"chunk:{self.chunk_size}"
+        k = self.steps_per_update
+        return "step" if k == 1 else f"chunk:{k}"
 
 
 class Schedule(NamedTuple):
@@ -101,8 +112,8 @@ class Schedule(NamedTuple):
     Only the first `n_chunks` rows are real; the rest are padding and must not be applied.
     """
 
-    indices: jax.Array  # (max_chunks, chunk_size) int32 time indices
-    valid: jax.Array  # (max_chunks, chunk_size) bool
+    indices: jax.Array  # (max_chunks, steps_per_update) int32 time indices
+    valid: jax.Array  # (max_chunks, steps_per_update) bool
     n_chunks: jax.Array  # () int32
 
 
@@ -144,12 +155,12 @@ def schedule(
     import jax.numpy as jnp
 
     length = jnp.asarray(length, jnp.int32)
-    if granularity.chunk_size is None or granularity.chunk_size >= max_len:
+    if granularity.steps_per_update is None or granularity.steps_per_update >= max_len:
         # One update on the whole episode. The order is not consulted: the summed loss is then
         # bitwise the same for every order (no permuted summation, no rounding drift).
         pos = jnp.arange(max_len, dtype=jnp.int32)
         return Schedule(pos[None], (pos < length)[None], jnp.minimum(length, 1))
-    k = granularity.chunk_size
+    k = granularity.steps_per_update
     max_chunks = -(-max_len // k)
     idx = ordered_steps(order, length, max_len, episode, key)
     pad = max_chunks * k - max_len

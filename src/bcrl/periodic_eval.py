@@ -60,7 +60,7 @@ def _gymnax_eval(algo, env_bundle, n_episodes: int, deterministic: bool, policy_
         traj = gymnax_rollout(
             env_bundle.env,
             env_bundle.params,
-            algo.logits,
+            algo.acting_output,
             algo.dist,
             params,
             key,

@@ -89,12 +89,19 @@ class TrainResult:
             store.write_parquet(out / store.EVAL, self.evaluations)
         store.write_json(out / "config.json", self.summary())
 
+    @property
+    def acting_params(self) -> dict:
+        """The per-seed parameters of the network that acts (policy, or DQN's Q network)."""
+        from bcrl.algos import acting_network
+
+        return self.state.params[acting_network(self.config)]
+
     def save_agent(self, out: str | Path) -> None:
         """Each seed's final policy, as `bcrl train --save` writes it (`bcrl.load`,
         `bcrl evaluate` and `bcrl render` read it)."""
         from bcrl import agent
 
-        agent.save(out, self.config, self.spec, self.state.params["policy"])
+        agent.save(out, self.config, self.spec, self.acting_params)
 
 
 def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:
@@ -147,7 +154,9 @@ def train(
 
         bar = group_progress if progress else None
         evaluator = _evaluator(cfg, spec, algo)
-        hooks = _Hooks(tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator)
+        hooks = _Hooks(
+            tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting
+        )
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
     if checkpoint:  # kept until every batch is done: a resumed call retrains none twice
@@ -279,8 +288,9 @@ class _Hooks:
     """What a batch does besides training: checkpoints, metric logging, snapshots,
     evaluation."""
 
-    def __init__(self, seeds, columns, checkpoint, log, snapshots, evaluator=None):
+    def __init__(self, seeds, columns, checkpoint, log, snapshots, evaluator=None, acting="policy"):
         self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
+        self.acting = acting  # the network the evaluator plays
         self.columns = columns  # names of the metric arrays of `after`
         self.evaluator = evaluator
         self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
@@ -298,7 +308,7 @@ class _Hooks:
         if self.log:
             self.log(self.seeds, first, {c: x[:n] for c, x in zip(self.columns, out, strict=True)})
         if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
-            new = self.evaluator(self.seeds, done, state.params["policy"])
+            new = self.evaluator(self.seeds, done, state.params[self.acting])
             if hasattr(self.log, "evaluation"):
                 self.log.evaluation(new)
         if self.checkpoint and self.checkpoint.due(done):
@@ -329,9 +339,9 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             traj = gymnax_rollout(
                 env,
                 env_params,
-                algo.logits,
+                algo.acting_output,
                 algo.dist,
-                state.params["policy"],
+                algo.acting_params(state),
                 k_roll,
                 spec.max_steps,
                 spec.obs_dim,
@@ -403,7 +413,7 @@ def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t
         rollout.set_rng_state(start.extra)
     try:
         for episode in range(start.episodes_done, cfg.episodes):
-            policy = jax.tree.map(np.asarray, state.params["policy"])
+            policy = jax.tree.map(np.asarray, algo.acting_params(state))
             eps = algo.epsilon(episode)
             traj = rollout.collect(policy, None if eps is None else float(eps))
             state, info = update(state, traj, jnp.int32(episode), _order_keys(run_keys, episode))

@@ -23,4 +23,12 @@ def make_algorithm(cfg, spec) -> Algorithm:
     return by_name[cfg.algo](cfg, spec)
 
 
-__all__ = ["Algorithm", "TrainState", "UpdateInfo", "make_algorithm"]
+def acting_network(cfg) -> str:
+    """Which entry of a state's params acts (and is saved as the agent): the Q network of the
+    value-based algorithms, the policy network of the others."""
+    from bcrl.config import VALUE_BASED
+
+    return "q" if cfg.algo in VALUE_BASED else "policy"
+
+
+__all__ = ["Algorithm", "TrainState", "UpdateInfo", "acting_network", "make_algorithm"]

@@ -26,7 +26,7 @@ class A2C(ActorCritic):
         v = self.v(params["value"], obs)
         y = r_sum + coef * jax.lax.stop_gradient(self.v(params["value"], boot_obs))
         adv = jax.lax.stop_gradient(y - v)
-        out = self.logits(params["policy"], obs)
+        out = self.acting_output(params["policy"], obs)
         logp_a, entropy = self.dist.log_prob(out, actions), self.dist.entropy(out)
         policy_loss = -jnp.sum(jnp.where(valid, adv * logp_a + self.cfg.entropy_coef * entropy, 0))
         value_loss = 0.5 * jnp.sum(jnp.where(valid, (y - v) ** 2, 0.0))

@@ -17,7 +17,7 @@ from bcrl.networks import MLP, init_mlp, policy_network
 
 
 class TrainState(NamedTuple):
-    params: dict  # {"policy": ..., "value": ...}; the rollout acts with params["policy"]
+    params: dict  # network name -> parameters; the rollout acts with params[algo.acting]
     opt_state: dict
     diverged: jax.Array  # () bool: a non-finite loss or parameter was seen; updates stop
 
@@ -68,13 +68,16 @@ def make_optimizer(cfg: TrainConfig, lr: float) -> optax.GradientTransformation:
     return tx
 
 
-def apply_gradients(optimizers: dict, params: dict, opt_state: dict, grads: dict):
-    """One optimizer step per network; returns (params, opt_state, gradient norms)."""
+def apply_gradients(
+    optimizers: dict, params: dict, opt_state: dict, grads: dict, names=("policy", "value")
+):
+    """One optimizer step per network; returns (params, opt_state, the gradient norms of the
+    networks `names`, 0 for one without a gradient)."""
     params, opt_state = dict(params), dict(opt_state)
     for name, tx in optimizers.items():
         upd, opt_state[name] = tx.update(grads[name], opt_state[name], params[name])
         params[name] = optax.apply_updates(params[name], upd)
-    norms = [optax.tree.norm(grads.get(name, {})) for name in ("policy", "value")]
+    norms = [optax.tree.norm(grads.get(name, {})) for name in names]
     return params, opt_state, norms
 
 
@@ -103,11 +106,13 @@ class Algorithm:
     program depends on (not the seeds, not the episode budget), so jit caches are shared
     across `train` calls.
 
-    Subclasses provide init(key) -> state and update(state, traj, episode, key) ->
-    (state, UpdateInfo); the rollout acts with `logits(state.params["policy"], obs)` (the
-    parameters of `self.dist`, the action distribution), by sampling from `self.dist`, or
-    epsilon-greedy where `epsilon(episode)` is not None.
+    Subclasses provide init(key) -> state, update(state, traj, episode, key) ->
+    (state, UpdateInfo) and `acting_output(params[self.acting], obs)`, what the rollout acts
+    on: the parameters of `self.dist` (logits, Gaussian means and log standard deviations)
+    it samples from, or action values where `epsilon(episode)` is not None (epsilon-greedy).
     """
+
+    acting = "policy"  # the network that acts (and that `--save` keeps)
 
     def __init__(self, cfg: TrainConfig, spec):
         self.cfg = cfg
@@ -132,7 +137,20 @@ class Algorithm:
         return isinstance(other, Algorithm) and self._key() == other._key()
 
     def epsilon(self, episode):
-        return None  # sample from softmax(logits)
+        return None  # sample from self.dist
+
+    def acting_output(self, acting_params, obs: jax.Array) -> jax.Array:
+        raise NotImplementedError
+
+    def logits(self, acting_params, obs: jax.Array) -> jax.Array:
+        """The old name of `acting_output` (which is not always logits)."""
+        import warnings
+
+        warnings.warn("Algorithm.logits is now Algorithm.acting_output", DeprecationWarning, 2)
+        return self.acting_output(acting_params, obs)
+
+    def acting_params(self, state) -> dict:
+        return state.params[self.acting]
 
     def train_on_episode(
         self, state: TrainState, traj, episode, key, gather: Callable, gradient_at=None, third=None
@@ -206,7 +224,7 @@ class ActorCritic(Algorithm):
         opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
         return TrainState(params, opt_state, jnp.bool_(False))
 
-    def logits(self, policy_params, obs: jax.Array) -> jax.Array:
+    def acting_output(self, policy_params, obs: jax.Array) -> jax.Array:
         """The parameters of the action distribution `self.dist` (logits, or Gaussian means
         and log standard deviations)."""
         return self.policy.apply(policy_params, obs)  # type: ignore[return-value]

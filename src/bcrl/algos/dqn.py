@@ -18,8 +18,8 @@ After each episode it is stored in a replay memory of whole episodes; then, once
 
 Loss: Huber(y - Q(s, a)). Q~ is copied from Q every `target_every` optimizer steps. Acting is
 epsilon-greedy on Q, epsilon linear from epsilon_start to epsilon_end over epsilon_episodes.
-The Q network is params["policy"] (it is what acts and what `--save` keeps); its TD loss is
-reported as policy_loss.
+The Q network is params["q"] (`acting`: it is what acts and what `--save` keeps); its TD loss
+is reported as policy_loss, its gradient norm as policy_grad_norm.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from bcrl.trajectory import Trajectory
 
 
 class DQNState(NamedTuple):
-    params: dict  # {"policy": Q network}
+    params: dict  # {"q": Q network}
     opt_state: dict
     diverged: jax.Array
     target: dict  # target network parameters
@@ -84,6 +84,8 @@ def ebu_targets(q_next: jax.Array, traj: Trajectory, gamma: float, beta: float) 
 
 
 class DQN(Algorithm):
+    acting = "q"
+
     def __init__(self, cfg, spec):
         super().__init__(cfg, spec)
         if not self.dist.discrete:
@@ -93,11 +95,11 @@ class DQN(Algorithm):
             )
         self.ebu = cfg.algo == "dqn-ebu"
         self.q = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
-        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
-        self.batch = self.granularity.chunk_size or spec.max_steps
+        self.optimizers = {"q": make_optimizer(cfg, cfg.lr)}
+        self.minibatch_size = self.granularity.steps_per_update or spec.max_steps
 
     def init(self, key: jax.Array) -> DQNState:
-        params = {"policy": init_mlp(key, self.q, self.obs_dim)}
+        params = {"q": init_mlp(key, self.q, self.obs_dim)}
         n, T = self.cfg.buffer_episodes, self.max_len
         memory = Trajectory(
             obs=jnp.zeros((n, T, self.obs_dim), jnp.float32),
@@ -107,19 +109,19 @@ class DQN(Algorithm):
             terminated=jnp.zeros(n, bool),
             last_obs=jnp.zeros((n, self.obs_dim), jnp.float32),
         )
-        opt_state = {"policy": self.optimizers["policy"].init(params["policy"])}
+        opt_state = {"q": self.optimizers["q"].init(params["q"])}
         return DQNState(
             params,
             opt_state,
             jnp.bool_(False),
-            jax.tree.map(jnp.copy, params["policy"]),  # its own buffers (donation)
+            jax.tree.map(jnp.copy, params["q"]),  # its own buffers (donation)
             memory,
             jnp.int32(0),
             jnp.int32(0),
         )
 
-    def logits(self, policy_params, obs):
-        return self.q.apply(policy_params, obs)  # action values; acting is epsilon-greedy
+    def acting_output(self, q_params, obs):
+        return self.q.apply(q_params, obs)  # action values; acting is epsilon-greedy
 
     def epsilon(self, episode):
         c = self.cfg
@@ -134,14 +136,14 @@ class DQN(Algorithm):
         """One optimizer step on a minibatch; the target network follows every target_every."""
         state, stats = carry
         loss, grads = jax.value_and_grad(self.td_loss)(
-            state.params["policy"], obs, actions, targets, valid
+            state.params["q"], obs, actions, targets, valid
         )
         params, opt_state, norms = apply_gradients(
-            self.optimizers, state.params, state.opt_state, {"policy": grads}
+            self.optimizers, state.params, state.opt_state, {"q": grads}, names=("q",)
         )
         steps = state.steps + 1
         copy = steps % self.cfg.target_every == 0
-        target = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params["policy"], state.target)
+        target = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params["q"], state.target)
         state = state._replace(params=params, opt_state=opt_state, target=target, steps=steps)
         return state, stats.add(StepStats(loss, 0.0, norms[0], 0.0))
 
@@ -171,8 +173,10 @@ class DQN(Algorithm):
 
         def step(u, carry):
             k_ep, k_t = jax.random.split(jax.random.fold_in(key, u))
-            e = jax.random.categorical(k_ep, weights, shape=(self.batch,))
-            t = jnp.floor(jax.random.uniform(k_t, (self.batch,)) * mem.length[e]).astype(int)
+            e = jax.random.categorical(k_ep, weights, shape=(self.minibatch_size,))
+            t = jnp.floor(jax.random.uniform(k_t, (self.minibatch_size,)) * mem.length[e]).astype(
+                int
+            )
             t = jnp.minimum(t, mem.length[e] - 1)
             obs, actions, rewards = mem.obs[e, t], mem.actions[e, t], mem.rewards[e, t]
             last = t == mem.length[e] - 1
@@ -182,7 +186,7 @@ class DQN(Algorithm):
             q_next = self.q.apply(carry[0].target, nxt).max(axis=-1)
             alive = ~(last & mem.terminated[e])
             y = rewards + self.cfg.gamma * jnp.where(alive, q_next, 0.0)
-            return self._step(carry, obs, actions, y, jnp.ones(self.batch, bool))
+            return self._step(carry, obs, actions, y, jnp.ones(self.minibatch_size, bool))
 
         carry = jax.lax.fori_loop(0, n_updates, step, (state, StepStats.zero()))
         return carry, n_updates
@@ -205,7 +209,9 @@ class DQN(Algorithm):
             zero = (before, StepStats.zero(), jnp.int32(0))
             (new, stats, n), _ = jax.lax.scan(sweep, zero, keys)
         else:
-            n_updates = jnp.where(ready, -(-self.cfg.replay_ratio * traj.length // self.batch), 0)
+            n_updates = jnp.where(
+                ready, -(-self.cfg.replay_ratio * traj.length // self.minibatch_size), 0
+            )
             (new, stats), n = self._uniform_replay(before, key, n_updates)
         new = guard_divergence(before, new, stats)
         return new, episode_info(stats, n, new.diverged)

@@ -37,7 +37,7 @@ class PPO(ActorCritic):
     """Clipped-ratio policy steps and value steps on minibatches, several epochs per episode."""
 
     def chunk_loss(self, params, obs, actions, logp_old, adv, returns, valid):
-        out = self.logits(params["policy"], obs)
+        out = self.acting_output(params["policy"], obs)
         logp_a, entropy = self.dist.log_prob(out, actions), self.dist.entropy(out)
         ratio = jnp.exp(logp_a - logp_old)
         eps = self.cfg.clip_eps
@@ -50,7 +50,7 @@ class PPO(ActorCritic):
     def advantages(self, params, traj: Trajectory):
         """(log pi_old(a_t|s_t), normalized GAE advantages, returns) under `params`."""
         valid = traj.valid()
-        logp_old = self.dist.log_prob(self.logits(params["policy"], traj.obs), traj.actions)
+        logp_old = self.dist.log_prob(self.acting_output(params["policy"], traj.obs), traj.actions)
         values = self.v(params["value"], traj.obs)
         last = jnp.where(traj.terminated, 0.0, self.v(params["value"], traj.last_obs))
         adv = gae(traj.rewards, values, last, valid, self.cfg.gamma, self.cfg.gae_lambda)

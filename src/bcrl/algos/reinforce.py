@@ -40,7 +40,7 @@ class Reinforce(ActorCritic):
     def chunk_loss(self, params, obs, actions, returns, weights, valid, frozen_v=None):
         """Losses of one optimizer step on a chunk of steps (masked by `valid`); `frozen_v`:
         the episode-start baseline V_{phi_0}(s_t) of the chunk's steps (baseline = frozen)."""
-        logp_a = self.dist.log_prob(self.logits(params["policy"], obs), actions)
+        logp_a = self.dist.log_prob(self.acting_output(params["policy"], obs), actions)
         if self.baseline:
             v = self.v(params["value"], obs)
             delta = returns - v
@@ -96,7 +96,8 @@ class Reinforce(ActorCritic):
             err = [jnp.float32(jnp.nan)] * 2
         valid = traj.valid()
         kl = self.dist.kl(
-            self.logits(before["policy"], traj.obs), self.logits(after["policy"], traj.obs)
+            self.acting_output(before["policy"], traj.obs),
+            self.acting_output(after["policy"], traj.obs),
         )
         mean_kl = jnp.sum(jnp.where(valid, kl, 0.0)) / jnp.maximum(valid.sum(), 1)
         return (*err, mean_kl)
