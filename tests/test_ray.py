@@ -6,7 +6,7 @@ import pytest
 pytest.importorskip("ray")
 
 from bcrl import store  # noqa: E402
-from bcrl.experiments import runner, sweep  # noqa: E402
+from bcrl.experiments import executors, runner, sweep  # noqa: E402
 
 SPEC = """
 name = "ray-small"
@@ -27,7 +27,7 @@ def test_ray_backend_gives_the_local_metrics_and_survives_a_dying_worker(tmp_pat
     exp, seeds = sweep.load(spec)
     runner.reproduce([exp], tmp_path / "local", seeds, log=lambda s: None)
     marker = tmp_path / "crashed-once"
-    monkeypatch.setenv(runner.CRASH_ONCE_ENV, str(marker))
+    monkeypatch.setenv(executors.CRASH_ONCE_ENV, str(marker))
     summary = runner.reproduce(
         [exp], tmp_path / "ray", seeds, log=lambda s: None, backend="ray", workers=2
     )

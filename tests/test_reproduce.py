@@ -110,9 +110,7 @@ def test_figure_timings_sum_each_seed_batch_once_from_the_run_records(tmp_path):
     assert len(batches) == 2 * len(exp[0].configs())  # seeds (0, 1) and (2,) per config
     total = runner.figure_timings(root, exp)[exp[0].name]
     assert total == pytest.approx(sum(batches.values())) and total > 0
-    # independent of the runner's own log (which misses configs interrupted and resumed)
-    (root / runner.TIMINGS).unlink()
-    assert runner.figure_timings(root, exp)[exp[0].name] == pytest.approx(total)
+    assert not (root / "timings.json").exists()  # the runs' records are the one source
 
 
 def test_a_seed_in_the_store_equals_the_seed_trained_alone(tmp_path):

@@ -161,3 +161,30 @@ def test_a_sweep_from_python(tmp_path):
     assert bcrl.sweep(write(tmp_path), tmp_path / "store")["runs"] == 0  # resumable
     with pytest.raises(bcrl.ConfigError, match="4 configs, more than --max-configs 3"):
         bcrl.sweep(write(tmp_path), tmp_path / "other", max_configs=3)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_with_workers_and_keeps_its_checkpoints(tmp_path):
+    """Ctrl-C reaches the whole process group: before, each worker took its KeyboardInterrupt
+    as its task's error and started the next task, and the pool's shutdown waited for all."""
+    spec = write(tmp_path, SPEC.replace("episodes = 15", "episodes = 100000"))
+    out = tmp_path / "out"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "bcrl", "sweep", str(spec), "--out", str(out), "--no-progress",
+         "--workers", "2", "--seed-batch", "1"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.time() + 240
+    while time.time() < deadline and not list(out.glob("checkpoints/*/*/meta.json")):
+        time.sleep(0.2)
+    assert list(out.glob("checkpoints/*/*/meta.json")), "no checkpoint was written in time"
+    os.killpg(p.pid, signal.SIGINT)
+    try:
+        p.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        raise AssertionError("still training 30 s after Ctrl-C") from None
+    err = p.stderr.read().decode() if p.stderr else ""
+    assert p.returncode == 130, err
+    assert "interrupted" in err and list(out.glob("checkpoints/*/*/meta.json"))

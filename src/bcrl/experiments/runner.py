@@ -6,7 +6,6 @@ ends, run.json last, so a killed run leaves nothing that looks finished.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -16,6 +15,7 @@ from typing import Any
 from bcrl import store
 from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
+from bcrl.experiments import executors
 from bcrl.experiments.spec import Experiment
 from bcrl.provenance import machine, versions
 from bcrl.training import train
@@ -78,17 +78,7 @@ def run_config(
     return status
 
 
-TIMINGS = "timings.json"
 MANIFEST = "reproduce.json"
-
-
-def record_timing(root: Path, cfg: TrainConfig, seconds: float) -> None:
-    """Accumulate the runner's wall seconds per config across invocations (a log: a config
-    interrupted before its end adds nothing; `figure_timings` reads the runs instead)."""
-    path = root / TIMINGS
-    t = store.read_json(path) if path.is_file() else {}
-    t[store.config_key(cfg)] = t.get(store.config_key(cfg), 0.0) + seconds
-    store.write_json(path, t)
 
 
 def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float]:
@@ -134,31 +124,6 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
 
 
-def _die_with_parent(parent: int) -> None:
-    """A worker whose parent is killed (even kill -9) is killed too, not left training
-    (Linux's PR_SET_PDEATHSIG; elsewhere a no-op)."""
-    import ctypes
-    import signal
-
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-
-def _init_worker(parent: int) -> None:
-    _die_with_parent(parent)
-    # One XLA thread per worker: the workers already use every core.
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
-    ).strip()
-
-
-CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a marker file path
-
-
 def _seed_batches(todo, seed_batch: int | None) -> list[tuple[TrainConfig, list[int]]]:
     """(config, missing seeds) -> (config, one batch of them): the batches `run_config` would
     train one after the other, so a resumed batch finds its checkpoint."""
@@ -167,54 +132,6 @@ def _seed_batches(todo, seed_batch: int | None) -> list[tuple[TrainConfig, list[
         k = seed_batch or len(missing)
         tasks += [(cfg, missing[j : j + k]) for j in range(0, len(missing), k)]
     return tasks
-
-
-def _run_in_worker(root: Path, cfg: TrainConfig, seeds: list[int], seed_batch) -> float:
-    marker = os.environ.get(CRASH_ONCE_ENV)
-    if marker and not os.path.exists(marker):
-        Path(marker).touch()
-        os._exit(1)  # the worker process dies mid-task, as on a lost machine
-    t = time.perf_counter()
-    run_config(root, cfg, seeds, seed_batch=seed_batch)
-    return time.perf_counter() - t
-
-
-def _run_on_ray(todo, root, seed_batch, workers, address, finished, failed) -> None:
-    """One Ray task per seed batch of a config. A task whose worker dies is retried by Ray; it
-    resumes from its checkpoints, and finished seeds are never redone. On a cluster, DIR must
-    be a filesystem every node sees."""
-    import ray
-
-    env = {"XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false"}
-    if os.environ.get(CRASH_ONCE_ENV):
-        env[CRASH_ONCE_ENV] = os.environ[CRASH_ONCE_ENV]
-    started = not ray.is_initialized()
-    if started:
-        ray.init(
-            address=address,
-            num_cpus=None if address else workers,
-            include_dashboard=False,
-            log_to_driver=False,
-            runtime_env={"env_vars": env},
-        )
-    try:
-        task = ray.remote(num_cpus=1, max_retries=3)(_run_in_worker)
-        refs = {
-            task.remote(Path(root).resolve(), cfg, missing, seed_batch): (i, cfg, missing)
-            for i, (cfg, missing) in enumerate(todo, 1)
-        }
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                i, cfg, missing = refs[ref]
-                try:
-                    finished(i, cfg, missing, ray.get(ref))
-                except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
-                    failed(i, cfg, e)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def reproduce(
@@ -273,14 +190,11 @@ def reproduce(
         address=address,
     )
     t0 = time.perf_counter()
-    total: dict[str, Any] = {"configs_run": 0, "runs": 0, "config_wall_time_s": {}, "failures": {}}
+    total: dict[str, Any] = {"runs": 0, "failures": {}}
 
     def add(summary):
-        total["configs_run"] += summary["configs_run"]
         total["runs"] += summary["runs"]
         total["failures"].update(summary["failures"])
-        for k, v in summary["config_wall_time_s"].items():
-            total["config_wall_time_s"][k] = total["config_wall_time_s"].get(k, 0.0) + v
 
     for exp in tuned:  # panel by panel, so a cheap panel is evaluated before the next tunes
         for panel in exp.panels:
@@ -320,17 +234,15 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"
         + (f" with {workers} workers" if workers > 1 else "")
     )
-    t0, done = time.perf_counter(), 0
-    times: dict[str, float] = {}
+    done = 0
     failures: dict[str, str] = {}
-    # parallel backends take one task per seed batch, the serial loop one per config
-    tasks = todo if workers == 1 and backend != "ray" else _seed_batches(todo, seed_batch)
+    executor = executors.make(backend, workers, address, make_progress)
+    # parallel executors take one task per seed batch, the serial one a config at a time
+    tasks = todo if isinstance(executor, executors.Serial) else _seed_batches(todo, seed_batch)
 
     def finished(i, cfg, missing, seconds):
         nonlocal done
         key = store.config_key(cfg)
-        times[key] = times.get(key, 0.0) + seconds
-        record_timing(root, cfg, seconds)
         if key not in failures:  # another batch of the config may have failed
             (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
         done += len(missing)
@@ -346,44 +258,5 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         )
         log(f"[{i}/{len(tasks)}] {key}: FAILED ({failures[key]})")
 
-    if backend == "ray":
-        _run_on_ray(tasks, root, seed_batch, workers, address, finished, failed)
-    elif workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        ctx = multiprocessing.get_context("spawn")  # JAX does not survive fork
-        with ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
-        ) as pool:
-            futures = {
-                pool.submit(_run_in_worker, root, cfg, missing, seed_batch): (i, cfg, missing)
-                for i, (cfg, missing) in enumerate(tasks, 1)
-            }
-            for f in as_completed(futures):
-                i, cfg, missing = futures[f]
-                try:
-                    finished(i, cfg, missing, f.result())
-                except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
-                    failed(i, cfg, e)
-    else:
-        for i, (cfg, missing) in enumerate(todo, 1):
-            label = f"[{i}/{len(todo)}] {store.config_key(cfg)} x{len(missing)}"
-            t = time.perf_counter()
-            progress, close = make_progress(label, cfg.episodes) if make_progress else (None, None)
-            try:
-                run_config(root, cfg, missing, progress, seed_batch)
-            except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
-                failed(i, cfg, e)
-                continue
-            finally:
-                if close:
-                    close()
-            finished(i, cfg, missing, time.perf_counter() - t)
-    return {
-        "configs_run": len(todo),
-        "runs": done,
-        "wall_time_s": time.perf_counter() - t0,
-        "config_wall_time_s": times,
-        "failures": failures,
-    }
+    executor.run(tasks, executors.TrainTask(root, seed_batch), finished, failed)
+    return {"runs": done, "failures": failures}

@@ -1,0 +1,181 @@
+"""Where training tasks run: one interface, three executors (this process, a pool of local
+processes, a Ray cluster).
+
+A task is (config, seeds); `work(cfg, seeds, progress)` trains it and returns its seconds.
+`run(tasks, work, done, failed)` calls done(i, cfg, seeds, seconds) or failed(i, cfg, error)
+once per task (i counts from 1); one failed task never stops the others.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Protocol
+
+from bcrl import store
+from bcrl.config import TrainConfig
+
+Task = tuple[TrainConfig, list[int]]
+Done = Callable[[int, TrainConfig, list[int], float], None]
+Failed = Callable[[int, TrainConfig, BaseException], None]
+
+CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a marker file path
+# One XLA thread per worker: the workers already use every core.
+ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
+
+
+class Executor(Protocol):
+    def run(self, tasks: Sequence[Task], work: Callable, done: Done, failed: Failed) -> None: ...
+
+
+class TrainTask:
+    """The work of a task, picklable for other processes: train `seeds` of `cfg` into the
+    store at `root` (`runner.run_config`), returning the seconds it took."""
+
+    def __init__(self, root: Path, seed_batch: int | None):
+        self.root, self.seed_batch = Path(root).resolve(), seed_batch
+
+    def __call__(self, cfg: TrainConfig, seeds: list[int], progress=None) -> float:
+        from bcrl.experiments.runner import run_config
+
+        marker = os.environ.get(CRASH_ONCE_ENV)
+        if marker and not os.path.exists(marker):
+            Path(marker).touch()
+            os._exit(1)  # the worker process dies mid-task, as on a lost machine
+        t = time.perf_counter()
+        run_config(self.root, cfg, seeds, progress, self.seed_batch)
+        return time.perf_counter() - t
+
+
+class Serial:
+    """One task after another in this process, each with its own progress bar."""
+
+    def __init__(self, make_progress=None):
+        self.make_progress = make_progress
+
+    def run(self, tasks, work, done, failed) -> None:
+        for i, (cfg, seeds) in enumerate(tasks, 1):
+            label = f"[{i}/{len(tasks)}] {store.config_key(cfg)} x{len(seeds)}"
+            bar = self.make_progress(label, cfg.episodes) if self.make_progress else None
+            progress, close = bar if bar else (None, None)
+            try:
+                seconds = work(cfg, seeds, progress)
+            except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                failed(i, cfg, e)
+                continue
+            finally:
+                if close:
+                    close()
+            done(i, cfg, seeds, seconds)
+
+
+def _die_with_parent(parent: int) -> None:
+    """A worker whose parent is killed (even kill -9) is killed too, not left training
+    (Linux's PR_SET_PDEATHSIG; elsewhere a no-op)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _init_worker(parent: int) -> None:
+    _die_with_parent(parent)
+    # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
+    # workers), so a worker does not take it as its task's error and start the next task.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + ONE_THREAD).strip()
+
+
+class Processes:
+    """`workers` spawned local processes, one task each at a time (JAX does not survive
+    fork)."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+
+    def run(self, tasks, work, done, failed) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(
+            self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+        )
+        try:
+            futures = {
+                pool.submit(work, cfg, seeds): (i, cfg, seeds)
+                for i, (cfg, seeds) in enumerate(tasks, 1)
+            }
+            for f in as_completed(futures):
+                i, cfg, seeds = futures[f]
+                try:
+                    done(i, cfg, seeds, f.result())
+                except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                    failed(i, cfg, e)
+        except KeyboardInterrupt:
+            for p in list(getattr(pool, "_processes", {}).values()):
+                p.terminate()  # finished runs are stored; the batches in flight resume later
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
+
+
+class Ray:
+    """One Ray task per task, retried by Ray if its worker dies (it resumes from its
+    checkpoints; finished seeds are never redone). On a cluster, the store must be on a
+    filesystem every node sees."""
+
+    def __init__(self, workers: int, address: str | None = None):
+        self.workers, self.address = workers, address
+
+    def run(self, tasks, work, done, failed) -> None:
+        import ray
+
+        env = {"XLA_FLAGS": ONE_THREAD}
+        if os.environ.get(CRASH_ONCE_ENV):
+            env[CRASH_ONCE_ENV] = os.environ[CRASH_ONCE_ENV]
+        started = not ray.is_initialized()
+        if started:
+            ray.init(
+                address=self.address,
+                num_cpus=None if self.address else self.workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env={"env_vars": env},
+            )
+        try:
+            remote = ray.remote(num_cpus=1, max_retries=3)(_call)
+            refs = {
+                remote.remote(work, cfg, seeds): (i, cfg, seeds)
+                for i, (cfg, seeds) in enumerate(tasks, 1)
+            }
+            pending = list(refs)
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    i, cfg, seeds = refs[ref]
+                    try:
+                        done(i, cfg, seeds, ray.get(ref))
+                    except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
+                        failed(i, cfg, e)
+        finally:
+            if started:
+                ray.shutdown()
+
+
+def _call(work, cfg, seeds):
+    return work(cfg, seeds)
+
+
+def make(backend: str, workers: int, address: str | None = None, make_progress=None) -> Executor:
+    """The executor for a backend ('local' or 'ray') and a worker count."""
+    if backend == "ray":
+        return Ray(workers, address)
+    return Processes(workers) if workers > 1 else Serial(make_progress)
