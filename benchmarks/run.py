@@ -24,11 +24,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import bcrl
-from bcrl import envs, provenance
+from bcrl import envs
 from bcrl.algos import make_algorithm
-from bcrl.provenance import versions
-from bcrl.returns import discounted_returns
-from bcrl.trajectory import Trajectory
+from bcrl.core.returns import discounted_returns
+from bcrl.core.trajectory import Trajectory
+from bcrl.io import provenance
+from bcrl.io.provenance import versions
 
 SIZES = {
     # episode length of the update benchmark, e2e episodes (CartPole, LunarLander), seeds

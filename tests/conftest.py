@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from bcrl.core.trajectory import Trajectory
 from bcrl.envs import EnvSpec
-from bcrl.trajectory import Trajectory
 
 
 def tiny_spec(max_steps: int = 8, obs_dim: int = 2, n_actions: int = 2) -> EnvSpec:

@@ -49,7 +49,7 @@ def test_load_errors(trained, tmp_path):
 def test_evaluate_matches_the_end_of_training_in_distribution(trained, capsys):
     import pandas as pd
 
-    from bcrl.evaluate import evaluate
+    from bcrl.tools.evaluate import evaluate
 
     m = pd.read_parquet(trained / "run" / "metrics.parquet")
     last = m[m.seed == 0]["return"].to_numpy()[-40:]

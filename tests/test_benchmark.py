@@ -37,8 +37,8 @@ def test_floor_sums_steps_and_size_weighted_updates_of_a_store(tmp_path):
     from benchmarks import floor
 
     import bcrl
-    from bcrl import store
     from bcrl.experiments import runner
+    from bcrl.io import store
 
     small = bcrl.TrainConfig(env="gymnax:CartPole-v1", episodes=4, hidden=(128, 128))
     wide = small.replace(hidden=(256, 256, 256), granularity="chunk:4")

@@ -5,12 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bcrl import order as curriculum
 from bcrl.algos import make_algorithm
 from bcrl.algos.dqn import ebu_targets, next_states
 from bcrl.config import TrainConfig
+from bcrl.core import order as curriculum
+from bcrl.core.returns import gae, n_step_targets
 from bcrl.errors import ConfigError
-from bcrl.returns import gae, n_step_targets
 from conftest import make_traj, random_episode, tiny_spec, tree_equal, tree_max_diff
 
 KEY = jax.random.PRNGKey(0)
@@ -169,7 +169,7 @@ def test_bad_options_fail_with_a_clear_message(kw, match):
 
 
 def test_options_added_later_do_not_rename_stored_runs():
-    from bcrl import store
+    from bcrl.io import store
 
     cfg = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce", episodes=3000, lr=1e-4)
     # the key the first reproduction runs were stored under

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import bcrl
-from bcrl import store
+from bcrl.io import store
 
 
 def kill_after_checkpoint(args, out, episodes_done):

@@ -134,7 +134,7 @@ def test_names_say_what_they_hold_and_old_names_warn():
 
     from bcrl import envs
     from bcrl.algos import acting_network, make_algorithm
-    from bcrl.order import Granularity
+    from bcrl.core.order import Granularity
 
     spec = envs.resolve("gymnax:CartPole-v1")
     dqn = make_algorithm(TrainConfig(algo="dqn", order="forward", granularity="chunk:4"), spec)

@@ -10,13 +10,14 @@ import pytest
 from scipy import stats as sps
 
 import bcrl
-from bcrl import envs, policies
-from bcrl.agent import load
+from bcrl import envs
 from bcrl.algos import make_algorithm
 from bcrl.cli import main
+from bcrl.core import policies
+from bcrl.core.networks import init_mlp, numpy_forward, policy_network
+from bcrl.core.trajectory import Trajectory
 from bcrl.envs import EnvSpec
-from bcrl.networks import init_mlp, numpy_forward, policy_network
-from bcrl.trajectory import Trajectory
+from bcrl.io.agent import load
 from conftest import tree_equal, tree_max_diff
 
 KEY = jax.random.PRNGKey(0)
@@ -144,7 +145,7 @@ def test_unsupported_action_spaces_are_named():
 
 
 def test_gymnax_pendulum_stores_unclipped_samples_and_trains():
-    from bcrl.rollout import gymnax_rollout
+    from bcrl.envs.rollout import gymnax_rollout
 
     spec = envs.resolve("gymnax:Pendulum-v1")
     env, env_params = envs.make_gymnax(spec)

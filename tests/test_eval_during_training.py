@@ -5,9 +5,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bcrl import TrainConfig, store
+from bcrl import TrainConfig
 from bcrl.cli import main
-from bcrl.networks import numpy_forward
+from bcrl.core.networks import numpy_forward
+from bcrl.io import store
 from bcrl.periodic_eval import EVAL_ENV_SEED, EVAL_STREAM
 from bcrl.training import train
 
@@ -41,7 +42,7 @@ def _seed_params(state, j):
 def test_gymnasium_evaluation_matches_a_hand_run_of_the_final_policy():
     import gymnasium as gym
 
-    from bcrl.policies import Categorical
+    from bcrl.core.policies import Categorical
 
     m = 3
     r = train(_cfg("CartPole-v1", eval_every=12, eval_episodes=m))

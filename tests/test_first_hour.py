@@ -127,7 +127,7 @@ def test_ctrl_c_during_train_is_one_line_and_exit_130(tmp_path):
     assert p.returncode == 130
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and "interrupted at episode" in lines[0] and "--resume" in lines[0], err
-    from bcrl import store
+    from bcrl.io import store
 
     (meta,) = out.glob("checkpoints/*/meta.json")
     assert store.read_json(meta)["episodes_done"] % 10 == 0  # a usable checkpoint is left
@@ -278,7 +278,7 @@ def test_wandb_offline_logs_the_tensorboard_keys_per_seed(tmp_path, monkeypatch)
     )
     runs = sorted((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 2  # one per seed
-    from bcrl.tensorboard import TAGS
+    from bcrl.io.tensorboard import TAGS
 
     for run in runs:
         # wandb 0.31 writes offline runs in its binary log, with no reader in Python: the keys

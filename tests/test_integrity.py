@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 
 import bcrl
-from bcrl import store
-from bcrl.checkpoint import Checkpointer
 from bcrl.cli import main
 from bcrl.errors import ConfigError
+from bcrl.io import store
+from bcrl.io.checkpoint import Checkpointer
 from bcrl.training import Snapshots, train
 from conftest import sweep_process
 

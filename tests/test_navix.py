@@ -20,7 +20,7 @@ def test_spec_of_a_navix_id():
 
 def test_the_compiled_rollout_replays_in_navix_itself():
     from bcrl.algos import make_algorithm
-    from bcrl.rollout import gymnax_rollout
+    from bcrl.envs.rollout import gymnax_rollout
 
     spec = envs.resolve(ID)
     cfg = TrainConfig(env=ID, hidden=(8,))

@@ -3,8 +3,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from bcrl.core.order import Granularity, Order, apply_sequentially, ordered_steps, schedule
 from bcrl.errors import ConfigError
-from bcrl.order import Granularity, Order, apply_sequentially, ordered_steps, schedule
 
 KEY = jax.random.PRNGKey(0)
 

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from bcrl import TrainConfig
-from bcrl.store import config_key
+from bcrl.io.store import config_key
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 RUN_DIRS = sorted(p for p in DOCS.glob("*/runs/*") if any(p.glob("seed_*/run.json")))

@@ -5,8 +5,8 @@ import pytest
 
 pytest.importorskip("ray")
 
-from bcrl import store  # noqa: E402
 from bcrl.experiments import executors, runner, sweep  # noqa: E402
+from bcrl.io import store  # noqa: E402
 
 SPEC = """
 name = "ray-small"

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from bcrl import store
 from bcrl.analysis import stats
 from bcrl.cli import main
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
+from bcrl.io import store
 
 
 @pytest.fixture(autouse=True)

@@ -2,7 +2,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bcrl.returns import discount_weights, discounted_returns, normalize_returns
+from bcrl.core.returns import discount_weights, discounted_returns, normalize_returns
 
 
 def test_discounted_returns_by_hand():

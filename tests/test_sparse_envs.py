@@ -7,7 +7,7 @@ import numpy as np
 import bcrl
 from bcrl import envs
 from bcrl.algos import make_algorithm
-from bcrl.rollout import gymnax_rollout
+from bcrl.envs.rollout import gymnax_rollout
 
 
 def rollout(env_id, seed=0):

@@ -3,7 +3,8 @@
 import subprocess
 import sys
 
-from bcrl import config, networks
+from bcrl import config
+from bcrl.core import networks
 
 
 def test_import_bcrl_and_the_cli_load_no_jax():
@@ -13,11 +14,11 @@ def test_import_bcrl_and_the_cli_load_no_jax():
 
 
 def test_lazy_names_are_the_functions_even_after_submodule_imports():
-    import bcrl.agent
+    import bcrl.io.agent
     import bcrl.training
 
     assert bcrl.train is bcrl.training.train and callable(bcrl.train)
-    assert bcrl.load is bcrl.agent.load and bcrl.TrainResult is bcrl.training.TrainResult
+    assert bcrl.load is bcrl.io.agent.load and bcrl.TrainResult is bcrl.training.TrainResult
 
 
 def test_the_activation_names_are_the_networks_activations():

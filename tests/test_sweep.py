@@ -10,9 +10,9 @@ import time
 import pandas as pd
 import pytest
 
-from bcrl import store
 from bcrl.cli import main
 from bcrl.experiments import runner, sweep
+from bcrl.io import store
 from conftest import sweep_process
 
 SPEC = """

@@ -6,11 +6,11 @@ import pandas as pd
 import pytest
 from scipy.stats import trim_mean
 
-from bcrl import store
 from bcrl.cli import main
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
+from bcrl.io import store
 from test_reproduce import SMALL
 
 TUNED = (
@@ -216,7 +216,7 @@ def test_tuned_claims_read_the_tuned_figure():
 def test_plot_and_report_compute_the_same_iqm():
     from bcrl.analysis import stats
     from bcrl.analysis.figures import _iqm_band
-    from bcrl.plots import iqm_by_column
+    from bcrl.tools.plots import iqm_by_column
 
     x = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55], float)[:, None]
     assert iqm_by_column(x)[0] == pytest.approx(stats.iqm(x[:, 0])) == pytest.approx(8.6667, 1e-4)
@@ -225,7 +225,7 @@ def test_plot_and_report_compute_the_same_iqm():
 
 @pytest.mark.parametrize("n_seeds, episodes", [(1, 300), (2, 300), (3, 300), (2, 50)])
 def test_plots_always_draw_a_line(tmp_path, n_seeds, episodes):
-    from bcrl.plots import plot_learning_curves
+    from bcrl.tools.plots import plot_learning_curves
 
     rng = np.random.default_rng(0)
     m = pd.DataFrame(

@@ -5,14 +5,20 @@
 >>> result = bcrl.train(cfg)          # doctest: +SKIP
 """
 
+import importlib
+import importlib.abc
+import importlib.machinery
+import sys
+import warnings
+
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 
 __version__ = "0.1.0"
 # JAX-backed names load on first use, so `import bcrl` (and `bcrl --help`) stays fast.
 _LAZY = {
-    "Policy": "bcrl.agent",
-    "load": "bcrl.agent",
+    "Policy": "bcrl.io.agent",
+    "load": "bcrl.io.agent",
     "TrainResult": "bcrl.training",
     "train": "bcrl.training",
     "register_env": "bcrl.envs",
@@ -22,10 +28,43 @@ _LAZY = {
 }
 
 
+# Modules that moved into the layers (core, io, envs, tools): the old path still imports, as
+# the same module object, with a DeprecationWarning.
+MOVED = {
+    **{
+        f"bcrl.{m}": f"bcrl.core.{m}"
+        for m in ("order", "returns", "trajectory", "policies", "networks")
+    },
+    **{
+        f"bcrl.{m}": f"bcrl.io.{m}"
+        for m in ("store", "checkpoint", "agent", "provenance", "tensorboard")
+    },
+    "bcrl.rollout": "bcrl.envs.rollout",
+    **{f"bcrl.{m}": f"bcrl.tools.{m}" for m in ("evaluate", "render", "plots")},
+}
+
+
+class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname in MOVED:
+            return importlib.machinery.ModuleSpec(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        new = MOVED[spec.name]
+        warnings.warn(f"{spec.name} is now {new}", DeprecationWarning, stacklevel=2)
+        return importlib.import_module(new)
+
+    def exec_module(self, module):
+        pass  # the module at its new path is already executed
+
+
+if not any(isinstance(f, _MovedModules) for f in sys.meta_path):
+    sys.meta_path.append(_MovedModules())
+
+
 def __getattr__(name: str):
     if name in _LAZY:
-        import importlib
-
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'bcrl' has no attribute {name!r}")
 

@@ -52,7 +52,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from bcrl.provenance import versions
+    from bcrl.io.provenance import versions
 
     v = versions()
     libs = ", ".join(f"{k} {v[k]}" for k in ("jax", "gymnax", "gymnasium", "flax", "optax"))
@@ -180,7 +180,7 @@ def _solved_text(ep, threshold) -> str:
 
 
 def cmd_train(args) -> int:
-    from bcrl.checkpoint import Checkpointer
+    from bcrl.io.checkpoint import Checkpointer
 
     cfg = _config(args)
     _positive("--checkpoint-every", args.checkpoint_every)
@@ -212,7 +212,7 @@ def cmd_train(args) -> int:
     if args.tensorboard and args.wandb:
         raise ConfigError("give --tensorboard or --wandb, not both")
     if args.tensorboard:
-        from bcrl.tensorboard import TensorBoardSink
+        from bcrl.io.tensorboard import TensorBoardSink
 
         log = TensorBoardSink(args.tensorboard)
     if args.wandb:
@@ -220,7 +220,7 @@ def cmd_train(args) -> int:
             import wandb  # noqa: F401
         except ImportError:
             raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'") from None
-        from bcrl.tensorboard import WandbSink
+        from bcrl.io.tensorboard import WandbSink
 
         log = WandbSink(args.wandb, cfg)  # type: ignore[assignment]  # both are EpisodeSinks
     try:
@@ -237,7 +237,7 @@ def cmd_train(args) -> int:
             log.close()
     result.save(args.out)
     if args.save:
-        from bcrl import agent
+        from bcrl.io import agent
 
         agent.save(args.save, cfg, result.spec, result.acting_params)
         every = f", and every {args.save_every} episodes in episode_N/" if args.save_every else ""
@@ -267,7 +267,7 @@ def cmd_train(args) -> int:
 
 def _finished_run(out: Path, cfg: TrainConfig) -> bool:
     """Whether OUT holds the finished run of this config (a different one: ConfigError)."""
-    from bcrl.checkpoint import differing_fields
+    from bcrl.io.checkpoint import differing_fields
 
     path = out / "config.json"
     if (
@@ -276,7 +276,7 @@ def _finished_run(out: Path, cfg: TrainConfig) -> bool:
         and any((out / "checkpoints").iterdir())
     ):
         return False
-    from bcrl import store
+    from bcrl.io import store
 
     try:
         old = TrainConfig.from_dict(store.read_json(path)["config"])
@@ -292,8 +292,9 @@ def _finished_run(out: Path, cfg: TrainConfig) -> bool:
 
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
-    from bcrl import agent, envs
+    from bcrl import envs
     from bcrl.algos import acting_network
+    from bcrl.io import agent
     from bcrl.training import Snapshots
 
     spec = envs.resolve(cfg.env)
@@ -307,7 +308,7 @@ def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
 
 def cmd_compare(args) -> int:
     """Train the same config once per order and print episodes-to-solve side by side."""
-    from bcrl.plots import plot_learning_curves
+    from bcrl.tools.plots import plot_learning_curves
 
     orders = [o.strip() for o in args.orders.split(",") if o.strip()]
     if not orders:
@@ -427,8 +428,8 @@ def cmd_report(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from bcrl.agent import load
-    from bcrl.evaluate import evaluate
+    from bcrl.io.agent import load
+    from bcrl.tools.evaluate import evaluate
 
     _positive("--episodes", args.episodes)
     agent_seed, rng_seed = _agent_seeds(args)
@@ -450,8 +451,8 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from bcrl.agent import load
-    from bcrl.render import render
+    from bcrl.io.agent import load
+    from bcrl.tools.render import render
 
     _positive("--episodes", args.episodes)
     _positive("--fps", args.fps)
@@ -475,14 +476,14 @@ def cmd_plot(args) -> int:
     import pandas as pd
 
     from bcrl.config import EVAL_MODES
-    from bcrl.plots import plot_eval_curves, plot_learning_curves
+    from bcrl.tools.plots import plot_eval_curves, plot_learning_curves
 
     if Path(args.out).suffix.lower() not in PLOT_FORMATS:
         raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
     if args.eval not in (None, *EVAL_MODES):
         raise ConfigError(f"--eval {args.eval!r}: allowed: {', '.join(EVAL_MODES)}")
-    from bcrl import store
     from bcrl.analysis import store_runs
+    from bcrl.io import store
 
     where = store_runs.parse_where(args.where)
     name = store.EVAL if args.eval else "metrics.parquet"
@@ -538,8 +539,8 @@ def _unique(taken: dict, name: str, path: Path | None = None) -> str:
 
 
 def cmd_export(args) -> int:
-    from bcrl import store
     from bcrl.analysis.store_runs import long_table
+    from bcrl.io import store
 
     out = Path(args.out)
     if out.suffix not in (".csv", ".parquet"):

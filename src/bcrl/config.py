@@ -1,4 +1,9 @@
-"""Typed training configuration: the single source of the CLI's options and their checks."""
+"""Typed training configuration: the single source of the CLI's options and their checks.
+
+One job: what a training run is. It is one module (~450 lines) because each field's default,
+help, the algorithms it applies to and its validation belong together (the CLI, specs,
+sweeps, stored runs and agents all read them from here), and the store key's frozen field
+list must sit beside the fields it freezes."""
 
 from __future__ import annotations
 
@@ -7,8 +12,8 @@ import math
 import re
 from dataclasses import dataclass
 
+from bcrl.core.order import Granularity, Order
 from bcrl.errors import ConfigError
-from bcrl.order import Granularity, Order
 
 MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
 MAX_SEEDS = 100_000  # in one command
@@ -18,7 +23,7 @@ ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
 VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
 EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
 OPTIMIZERS = ("adam", "sgd")
-ACTIVATIONS = ("relu", "tanh")  # bcrl.networks implements each
+ACTIVATIONS = ("relu", "tanh")  # bcrl.core.networks implements each
 BASELINES = ("live", "frozen")
 GRADIENT_AT = ("current", "episode-start")
 

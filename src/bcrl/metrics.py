@@ -35,7 +35,7 @@ def window_for(episodes: int) -> int:
     return WINDOW if episodes >= 2 * WINDOW else max(1, episodes // 4)
 
 
-# Order diagnostics (#13, cfg.diagnostics; REINFORCE and REINFORCE with baseline): how far
+# Order diagnostics (cfg.diagnostics; REINFORCE and REINFORCE with baseline): how far
 # credit travelled in one sweep. "third_k": the optimizer steps on the k-th third of the
 # episode in time (a chunk counts where its first step lies), whatever the order.
 DIAGNOSTIC_COLUMNS = (

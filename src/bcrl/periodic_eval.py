@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl.config import EVAL_MODES, VALUE_BASED
-from bcrl.rollout import GymnasiumRollout, gymnax_rollout
+from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 
 EVAL_STREAM = 0x5EED_E7A1
 EVAL_ENV_SEED = 2**31 - 1

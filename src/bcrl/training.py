@@ -4,11 +4,12 @@ Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of epis
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
 one compiled call updates all seeds.
 
-One job: the training loop of `bcrl.train`. It is one module (~450 lines) because the two
-episode loops (compiled gymnax blocks, host-stepped Gymnasium episodes), the hooks they share
-(checkpoints, metric sinks, snapshots, evaluation) and the batch bookkeeping that makes results
-independent of batching and resumable bit for bit all read the same private state (`_Start`,
-`_Hooks`, the row layout); split apart, each piece would export that state. The pre-flight
+One job: the training loop of `bcrl.train`. It is one module (~490 lines) because the one
+episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
+Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
+and the batch bookkeeping that makes results independent of batching and resumable bit for
+bit all read the same private state (`_Start`, `_Hooks`, the row layout); split apart, each
+piece would export that state. The pre-flight
 checks (memory, compilation cache) are the only separable part, and are short.
 """
 
@@ -27,14 +28,15 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from bcrl import envs, store
+from bcrl import envs
 from bcrl.algos import TrainState, make_algorithm
-from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
+from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
+from bcrl.io import store
+from bcrl.io.checkpoint import Checkpointer
+from bcrl.io.provenance import versions
 from bcrl.metrics import metric_columns, solved_episode
-from bcrl.provenance import versions
-from bcrl.rollout import GymnasiumRollout, gymnax_rollout
 
 # progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
 Progress = Callable[[int, int, float], None]
@@ -99,7 +101,7 @@ class TrainResult:
     def save_agent(self, out: str | Path) -> None:
         """Each seed's final policy, as `bcrl train --save` writes it (`bcrl.load`,
         `bcrl evaluate` and `bcrl render` read it)."""
-        from bcrl import agent
+        from bcrl.io import agent
 
         agent.save(out, self.config, self.spec, self.acting_params)
 
@@ -263,8 +265,12 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     if start.finished:
         state, rows = start.state, start.rows
     else:
-        loop = _gymnax_loop if spec.backend == "gymnax" else _gymnasium_loop
-        state, rows = loop(cfg, spec, algo, start, run_keys, batch, len(seeds), progress, t0, hooks)
+        episodes = (
+            _GymnaxEpisodes(cfg, spec, algo, run_keys)
+            if spec.backend == "gymnax"
+            else _GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra)
+        )
+        state, rows = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
         if hooks.checkpoint:
             done = sum(len(w) for _, _, w in rows)
             wall = float(rows[-1][2][-1]) if rows else 0.0
@@ -366,25 +372,49 @@ class _EnvBundle:
 _BUNDLES: dict[str, _EnvBundle] = {}
 
 
-def _gymnax_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, hooks):
-    bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
+def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
+    """The one loop over a batch's episodes, for either backend: `episodes.run` trains the
+    next n episodes (a compiled block for gymnax, one host-rolled episode for Gymnasium) and
+    returns their metric arrays, each (batch seeds, n), in `hooks.columns` order."""
     done, state, rows = start.episodes_done, start.state, list(start.rows)
     t0 -= start.wall_s
     returns_so_far = [out[0] for _, out, _ in rows]
-    while done < cfg.episodes:
-        n = hooks.next_stop(done, min(cfg.episodes_per_call, cfg.episodes - done))
-        state, out = _gymnax_block(algo, bundle, n, state, run_keys, jnp.int32(done))
-        out = [np.asarray(x) for x in out]  # each (seeds, n)
-        wall = time.perf_counter() - t0
-        rows.append((done, out, np.full(n, wall)))
-        done += n
-        hooks.after(done - n, done, out, state, rows, wall)
-        returns_so_far.append(out[0])
-        if progress:
-            progress(done, cfg.episodes, _mean_moving_average(np.concatenate(returns_so_far, 1)))
-        if np.all(out[-1][:n_real, -1]):
-            break  # every seed diverged
+    try:
+        while done < cfg.episodes:
+            n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
+            state, out = episodes.run(state, done, n)
+            wall = time.perf_counter() - t0
+            rows.append((done, out, np.full(n, wall)))
+            done += n
+            hooks.after(done - n, done, out, state, rows, wall, episodes.extra)
+            returns_so_far.append(out[0])
+            if progress:
+                ma = _mean_moving_average(np.concatenate(returns_so_far, 1))
+                progress(done, cfg.episodes, ma)
+            if np.all(out[-1][:n_real, -1]):
+                break  # every seed diverged
+    finally:
+        episodes.close()
     return state, rows
+
+
+class _GymnaxEpisodes:
+    """Blocks of up to episodes_per_call episodes, rollouts and updates in one compiled call."""
+
+    extra = None  # the env's randomness is in the run keys: nothing else to checkpoint
+
+    def __init__(self, cfg, spec, algo, run_keys):
+        self.bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
+        self.algo, self.run_keys, self.max_block = algo, run_keys, cfg.episodes_per_call
+
+    def run(self, state, first: int, n: int):
+        state, out = _gymnax_block(
+            self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first)
+        )
+        return state, [np.asarray(x) for x in out]
+
+    def close(self) -> None:
+        pass
 
 
 # Per seed, the order key of an episode; compiled once per process, not per train() call.
@@ -396,44 +426,37 @@ def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
-def _gymnasium_loop(cfg, spec, algo, start, run_keys, seeds, n_real, progress, t0, hooks):
-    update = _batched_update(algo)
-    rollout = GymnasiumRollout(
-        partial(envs.make_gymnasium, spec),
-        seeds,
-        spec.max_steps,
-        spec.obs_dim,
-        cfg.activation,
-        algo.dist,
-    )
-    state, rows = start.state, list(start.rows)
-    t0 -= start.wall_s
-    returns_so_far = [out[0] for _, out, _ in rows]
-    if start.extra:
-        rollout.set_rng_state(start.extra)
-    try:
-        for episode in range(start.episodes_done, cfg.episodes):
-            policy = jax.tree.map(np.asarray, algo.acting_params(state))
-            eps = algo.epsilon(episode)
-            traj = rollout.collect(policy, None if eps is None else float(eps))
-            state, info = update(state, traj, jnp.int32(episode), _order_keys(run_keys, episode))
-            out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info.columns())]
-            out = [x[:, None] for x in out]
-            wall = time.perf_counter() - t0
-            rows.append((episode, out, np.array([wall])))
-            hooks.after(episode, episode + 1, out, state, rows, wall, rollout.rng_state)
-            returns_so_far.append(out[0])
-            if progress:
-                progress(
-                    episode + 1,
-                    cfg.episodes,
-                    _mean_moving_average(np.concatenate(returns_so_far, 1)),
-                )
-            if np.all(out[-1][:n_real]):
-                break
-    finally:
-        rollout.close()
-    return state, rows
+class _GymnasiumEpisodes:
+    """One episode at a time: the seeds' envs step on the host, then one batched update."""
+
+    max_block = 1
+
+    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state):
+        self.algo, self.run_keys = algo, run_keys
+        self.update = _batched_update(algo)
+        self.rollout = GymnasiumRollout(
+            partial(envs.make_gymnasium, spec),
+            seeds,
+            spec.max_steps,
+            spec.obs_dim,
+            cfg.activation,
+            algo.dist,
+        )
+        if rng_state:
+            self.rollout.set_rng_state(rng_state)
+        self.extra = self.rollout.rng_state  # called at each checkpoint
+
+    def run(self, state, episode: int, n: int):
+        policy = jax.tree.map(np.asarray, self.algo.acting_params(state))
+        eps = self.algo.epsilon(episode)
+        traj = self.rollout.collect(policy, None if eps is None else float(eps))
+        keys = _order_keys(self.run_keys, episode)
+        state, info = self.update(state, traj, jnp.int32(episode), keys)
+        out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info.columns())]
+        return state, [x[:, None] for x in out]
+
+    def close(self) -> None:
+        self.rollout.close()
 
 
 def _mean_moving_average(returns: np.ndarray) -> float:

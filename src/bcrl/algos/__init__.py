@@ -1,5 +1,5 @@
 """Algorithms: pure update functions of (state, trajectory, episode, key) that train on the
-episode's steps in the order and granularity given by `bcrl.order`."""
+episode's steps in the order and granularity given by `bcrl.core.order`."""
 
 from __future__ import annotations
 

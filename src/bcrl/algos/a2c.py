@@ -17,8 +17,8 @@ import jax
 import jax.numpy as jnp
 
 from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
-from bcrl.returns import n_step_targets
-from bcrl.trajectory import Trajectory
+from bcrl.core.returns import n_step_targets
+from bcrl.core.trajectory import Trajectory
 
 
 class A2C(ActorCritic):

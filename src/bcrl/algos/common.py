@@ -10,10 +10,10 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from bcrl import order as curriculum
-from bcrl import policies
 from bcrl.config import TrainConfig
-from bcrl.networks import MLP, init_mlp, policy_network
+from bcrl.core import order as curriculum
+from bcrl.core import policies
+from bcrl.core.networks import MLP, init_mlp, policy_network
 
 
 class TrainState(NamedTuple):

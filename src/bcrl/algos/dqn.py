@@ -30,7 +30,6 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from bcrl import order as curriculum
 from bcrl.algos.common import (
     Algorithm,
     StepStats,
@@ -40,9 +39,10 @@ from bcrl.algos.common import (
     guard_divergence,
     make_optimizer,
 )
+from bcrl.core import order as curriculum
+from bcrl.core.networks import MLP, init_mlp
+from bcrl.core.trajectory import Trajectory
 from bcrl.errors import ConfigError
-from bcrl.networks import MLP, init_mlp
-from bcrl.trajectory import Trajectory
 
 
 class DQNState(NamedTuple):

@@ -20,7 +20,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl import order as curriculum
 from bcrl.algos.common import (
     ActorCritic,
     StepStats,
@@ -29,8 +28,9 @@ from bcrl.algos.common import (
     episode_info,
     guard_divergence,
 )
-from bcrl.returns import gae, normalize_returns
-from bcrl.trajectory import Trajectory
+from bcrl.core import order as curriculum
+from bcrl.core.returns import gae, normalize_returns
+from bcrl.core.trajectory import Trajectory
 
 
 class PPO(ActorCritic):

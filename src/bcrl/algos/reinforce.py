@@ -8,7 +8,7 @@
 Both networks are re-evaluated with their current parameters at every chunk: this is what
 makes the order matter.
 
-Ablations (#13), each a no-op when the episode is one chunk:
+Ablations, each a no-op when the episode is one chunk:
     baseline = frozen:          delta_t = G_t - V_{phi_0}(s_t), phi_0 the episode's start
                                 (phi still takes its per-step steps on (G_t - V_phi(s_t))^2 / 2)
     gradient_at = episode-start: every step's gradient is taken at (theta_0, phi_0); the
@@ -22,8 +22,8 @@ import jax
 import jax.numpy as jnp
 
 from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
-from bcrl.returns import discount_weights, discounted_returns, normalize_returns
-from bcrl.trajectory import Trajectory
+from bcrl.core.returns import discount_weights, discounted_returns, normalize_returns
+from bcrl.core.trajectory import Trajectory
 
 
 class Reinforce(ActorCritic):

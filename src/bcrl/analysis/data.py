@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl import store
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Run
+from bcrl.io import store
 from bcrl.metrics import WINDOW, solved_episode
 
 

@@ -1,17 +1,18 @@
 """`bcrl report DIR`: a table per panel, backward against the other orders, the claims table
 and the provenance of the numbers, from the run store alone; the figures are `figures.py`'s,
 the data access `data.py`'s, the tuning section `tuning_report.py`'s, sweep reports
-`store_runs.py`'s."""
+`store_runs.py`'s. (~345 lines: the tables, the pairing rule and the claims' sections read one
+`StoreData` and one comparison rule; apart they would pass both around.)"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bcrl import store
 from bcrl.analysis import claims, stats
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import plot_experiment
 from bcrl.experiments.spec import Experiment
+from bcrl.io import store
 
 __all__ = ["PanelRun", "StoreData", "seeds_in_store", "write_report"]
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl import store
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
+from bcrl.io import store
 
 
 def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFrame]]]:
@@ -117,7 +117,7 @@ def sweep_report(root: Path, title: str) -> Path:
     from bcrl.analysis import stats
     from bcrl.analysis.data import PanelRun
     from bcrl.analysis.report import _fmt
-    from bcrl.plots import plot_learning_curves
+    from bcrl.tools.plots import plot_learning_curves
 
     runs = configs_in(root)
     fields = varying_fields(runs)

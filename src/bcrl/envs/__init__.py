@@ -1,8 +1,12 @@
 """Environment registry: an id names a backend and an environment.
 
+(One module of ~370 lines: the three backends' resolution, their one error contract and the
+user registrations share the `EnvSpec` cache; the backends' own code lives in `sparse.py`,
+`navix.py` and `rollout.py`.)
+
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
 a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
-Box (a diagonal Gaussian policy, `bcrl.policies`); observations are flat vectors (gymnax grid
+Box (a diagonal Gaussian policy, `bcrl.core.policies`); observations are flat vectors (gymnax grid
 observations, as DeepSea's, are flattened). gymnax constructor options follow a '?':
 `gymnax:DeepSea-bsuite?size=10`. `navix:<id>` is a navix gridworld (`bcrl.envs.navix`), run
 through the gymnax interface (backend "gymnax": the whole rollout compiles).

@@ -53,9 +53,9 @@ def reproduce(
     """Train a paper figure, a group (all, tuned, beyond) or a spec file into the resumable
     store `out`, then write its report. Returns the runner's summary with `timings`
     (training seconds per experiment) and `report` (the report's path)."""
-    from bcrl import store
     from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
+    from bcrl.io import store
 
     out = Path(out)
     exps = spec.select(figure, quick=quick)
@@ -88,10 +88,10 @@ def reproduce(
 
 def report(directory: str | Path) -> Path:
     """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's."""
-    from bcrl import store
     from bcrl.analysis.data import seeds_in_store
     from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
+    from bcrl.io import store
 
     root = Path(directory)
     manifest = root / runner.MANIFEST
@@ -124,8 +124,8 @@ def report(directory: str | Path) -> Path:
     for n in names:
         if not spec.packaged(n) and not (root / SPECS / f"{n}.toml").is_file():
             raise ConfigError(
-                f"{root}: experiment {n!r} came from a spec file the store does not keep (stores "
-                f"filled before 2026-12-15 did not); rerun `bcrl reproduce SPEC --out {root}` "
+                f"{root}: experiment {n!r} came from a spec file the store does not keep "
+                f"(older stores did not keep specs); rerun `bcrl reproduce SPEC --out {root}` "
                 "(it trains nothing already stored) to keep it"
             )
         source = n if spec.packaged(n) else str(root / SPECS / f"{n}.toml")
@@ -147,9 +147,9 @@ def sweep(
 ) -> dict:
     """Train every config x seed of a sweep spec into the resumable store `out` (locally or
     on Ray). Returns the runner's summary with `planned` (configs x seeds of the sweep)."""
-    from bcrl import store
     from bcrl.experiments import runner
     from bcrl.experiments import sweep as sweeps
+    from bcrl.io import store
 
     if backend not in ("local", "ray"):
         raise ConfigError(f"unknown backend {backend!r}; allowed: local, ray")

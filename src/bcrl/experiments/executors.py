@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
-from bcrl import store
 from bcrl.config import TrainConfig
+from bcrl.io import store
 
 Task = tuple[TrainConfig, list[int]]
 Done = Callable[[int, TrainConfig, list[int], float], None]

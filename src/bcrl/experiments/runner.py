@@ -12,12 +12,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from bcrl import store
-from bcrl.checkpoint import Checkpointer
 from bcrl.config import TrainConfig
 from bcrl.experiments import executors
 from bcrl.experiments.spec import Experiment
-from bcrl.provenance import machine, versions
+from bcrl.io import store
+from bcrl.io.checkpoint import Checkpointer
+from bcrl.io.provenance import machine, versions
 from bcrl.training import train
 
 CHECKPOINTS = "checkpoints"

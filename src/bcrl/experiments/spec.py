@@ -23,11 +23,11 @@ from bcrl.errors import ConfigError
 from bcrl.experiments.tuning import Tune, with_lr
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5")
-# #8: the paper's comparisons with every arm at its own tuned rate.
+# The paper's comparisons with every arm at its own tuned rate.
 TUNED = ("fig2-tuned", "fig3-tuned", "fig5-tuned")
-# #9: the per-step mechanism, one switch per panel.
+# The per-step mechanism, one switch per panel.
 MECHANISM = ("mechanism",)
-# Issue #5's experiments beyond the paper; `bcrl reproduce beyond` runs them all.
+# Experiments beyond the paper; `bcrl reproduce beyond` runs them all.
 BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)

@@ -21,10 +21,11 @@ import sys
 import tomllib
 from pathlib import Path
 
-from bcrl import envs, store
+from bcrl import envs
 from bcrl.config import TrainConfig, check_fields
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Panel, Run
+from bcrl.io import store
 
 _FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
 _TOP = {"name", "seeds", "base", "grid"}

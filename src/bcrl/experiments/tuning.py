@@ -24,9 +24,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from bcrl import store
 from bcrl.config import TrainConfig, check_fields, parse_seeds
 from bcrl.errors import ConfigError
+from bcrl.io import store
 
 DEFAULT_SEEDS = (100, 101, 102, 103, 104)
 SCORES = {

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from bcrl import envs
-from bcrl.agent import Policy
 from bcrl.errors import ConfigError
-from bcrl.evaluate import check_compatible, playing_spec
+from bcrl.io.agent import Policy
+from bcrl.tools.evaluate import check_compatible, playing_spec
 
 FORMATS = (".gif", ".mp4")
 

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from bcrl import envs
-from bcrl.agent import Policy
 from bcrl.errors import ConfigError
+from bcrl.io.agent import Policy
 
 
 @dataclass

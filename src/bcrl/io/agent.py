@@ -20,10 +20,12 @@ import jax
 import numpy as np
 from flax import serialization
 
-from bcrl import envs, policies, store
+from bcrl import envs
 from bcrl.config import VALUE_BASED, TrainConfig
+from bcrl.core import policies
+from bcrl.core.networks import init_mlp, numpy_forward, policy_network
 from bcrl.errors import ConfigError
-from bcrl.networks import init_mlp, numpy_forward, policy_network
+from bcrl.io import store
 
 FORMAT = "bcrl-agent/1"
 

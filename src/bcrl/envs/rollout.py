@@ -5,7 +5,7 @@ end (no wasted steps after `done`; gymnax's auto-reset is bypassed by calling `s
 Gymnasium: a host loop over one env per seed; the policy runs in NumPy for all seeds at once, so
 an env step costs no dispatch into XLA.
 
-Actions: sampled from the policy's action distribution (`bcrl.policies`: categorical for
+Actions: sampled from the policy's action distribution (`bcrl.core.policies`: categorical for
 discrete actions, Gaussian for continuous ones, whose samples are clipped to the bounds only at
 the env) or, given an `epsilon`, epsilon-greedy on the network's outputs read as action values
 (DQN).
@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bcrl.networks import numpy_forward
-from bcrl.policies import Categorical, DiagGaussian
-from bcrl.trajectory import Trajectory
+from bcrl.core.networks import numpy_forward
+from bcrl.core.policies import Categorical, DiagGaussian
+from bcrl.core.trajectory import Trajectory
 
 
 def epsilon_greedy_logits(q: jax.Array, epsilon) -> jax.Array:

@@ -107,7 +107,7 @@ class WandbSink(EpisodeSink):
         if seed not in self.runs:
             import wandb
 
-            from bcrl import store
+            from bcrl.io import store
 
             self.runs[seed] = wandb.init(
                 project=self.project,

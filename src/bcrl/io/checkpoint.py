@@ -15,8 +15,8 @@ import jax
 import numpy as np
 from flax import serialization
 
-from bcrl import store
 from bcrl.errors import ConfigError
+from bcrl.io import store
 
 
 def differing_fields(a: dict, b: dict) -> list[str]:

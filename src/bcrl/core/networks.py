@@ -1,4 +1,4 @@
-"""MLPs for the policy (the parameters of its action distribution, `bcrl.policies`) and the
+"""MLPs for the policy (the parameters of its action distribution, `bcrl.core.policies`) and the
 value function; the paper's default is 2x128."""
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ class MLP(nn.Module):
 
 
 def policy_network(cfg, dist) -> MLP:
-    """The policy MLP of a config for an action distribution (`bcrl.policies`)."""
+    """The policy MLP of a config for an action distribution (`bcrl.core.policies`)."""
     log_std_dims = 0 if dist.discrete else dist.dim
     return MLP(tuple(cfg.hidden), dist.out_dim, cfg.activation, log_std_dims)
 

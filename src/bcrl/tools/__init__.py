@@ -1,0 +1,1 @@
+"""What users do with trained policies and finished runs: evaluate, render, plot."""

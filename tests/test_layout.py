@@ -1,0 +1,86 @@
+"""The layout shows the layers: each module imports only from its own layer or those below,
+and the modules that moved keep their old import paths (same module objects, with a
+DeprecationWarning)."""
+
+import ast
+import importlib
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+import bcrl
+
+SRC = Path(bcrl.__file__).parent
+
+# lower number = lower layer; the most specific prefix wins
+RANK = {
+    "bcrl.errors": 0,
+    "bcrl.core": 1,
+    "bcrl.analysis.stats": 1,  # pure statistics: used by tuning and plots as well as reports
+    "bcrl": 2,  # the package's __init__: the config and the lazy API names
+    "bcrl.config": 2,
+    "bcrl.envs": 3,
+    "bcrl.algos": 4,
+    "bcrl.metrics": 4,
+    "bcrl.io": 5,
+    "bcrl.periodic_eval": 6,
+    "bcrl.training": 6,
+    "bcrl.tools": 7,
+    "bcrl.experiments": 7,
+    "bcrl.analysis": 8,
+    "bcrl.experiments.api": 9,  # the Python API of reproduce/report/sweep: above the reports
+    "bcrl.cli": 10,
+    "bcrl.__main__": 11,
+}
+
+
+def rank(module: str) -> int:
+    best = max((p for p in RANK if module == p or module.startswith(p + ".")), key=len)
+    return RANK[best]
+
+
+def _modules():
+    for path in sorted(SRC.rglob("*.py")):
+        parts = path.relative_to(SRC).with_suffix("").parts
+        name = ".".join(("bcrl", *parts)).removesuffix(".__init__")
+        yield name, ast.parse(path.read_text())
+
+
+def _imports(tree):
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bcrl"):
+            if node.module == "bcrl":
+                yield from (f"bcrl.{a.name}" for a in node.names)
+            else:
+                yield node.module
+        elif isinstance(node, ast.Import):
+            yield from (a.name for a in node.names if a.name.startswith("bcrl."))
+
+
+def test_each_module_imports_only_from_its_layer_or_below():
+    upward = [
+        f"{name} ({rank(name)}) imports {target} ({rank(target)})"
+        for name, tree in _modules()
+        for target in _imports(tree)
+        if target.removeprefix("bcrl.")[:1].islower() and rank(target) > rank(name)
+    ]
+    assert not upward, "\n".join(upward)
+
+
+@pytest.mark.parametrize("old,new", sorted(bcrl.MOVED.items()))
+def test_old_module_paths_still_import_as_the_same_module(old, new):
+    module = importlib.import_module(new)
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=f"{old} is now {new}"):
+        assert importlib.import_module(old) is module
+
+
+def test_new_paths_import_without_a_warning():
+    for name, _ in _modules():
+        if name.endswith("__main__"):
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)
+            importlib.import_module(name)
