@@ -52,6 +52,32 @@ DIAGNOSTIC_COLUMNS = (
 BASE_COLUMNS = ("policy_loss", "value_loss", "updates", "policy_grad_norm", "value_grad_norm")
 
 
+class Block:
+    """The metrics of a block of episodes by column name: each a (batch seeds, episodes)
+    array, in `metric_columns` order. The training loop, its checkpoints, the metric sinks and
+    the metrics table read columns by name, never by position."""
+
+    def __init__(self, columns, arrays):
+        arrays = list(arrays)
+        if len(columns) != len(arrays):
+            raise ValueError(f"{len(arrays)} metric arrays for {len(columns)} columns")
+        self.columns = tuple(columns)
+        self._by_name = dict(zip(self.columns, arrays, strict=True))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._by_name[name]
+
+    def items(self):
+        return self._by_name.items()
+
+    @classmethod
+    def concat(cls, blocks) -> Block:
+        """The blocks side by side along the episode axis."""
+        blocks = list(blocks)
+        cols = blocks[0].columns
+        return cls(cols, [np.concatenate([b[c] for b in blocks], axis=1) for c in cols])
+
+
 def metric_columns(cfg) -> tuple[str, ...]:
     """Per seed and episode, in the order the training loops produce them; "diverged" last."""
     extra = DIAGNOSTIC_COLUMNS if cfg.diagnostics else ()

@@ -36,7 +36,7 @@ from bcrl.errors import ConfigError
 from bcrl.io import store
 from bcrl.io.checkpoint import Checkpointer
 from bcrl.io.provenance import versions
-from bcrl.metrics import metric_columns, solved_episode
+from bcrl.metrics import Block, metric_columns, solved_episode
 
 # progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
 Progress = Callable[[int, int, float], None]
@@ -312,7 +312,7 @@ class _Hooks:
         """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
         n = len(self.seeds)
         if self.log:
-            self.log(self.seeds, first, {c: x[:n] for c, x in zip(self.columns, out, strict=True)})
+            self.log(self.seeds, first, {c: x[:n] for c, x in out.items()})
         if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
             new = self.evaluator(self.seeds, done, state.params[self.acting])
             if hasattr(self.log, "evaluation"):
@@ -375,10 +375,10 @@ _BUNDLES: dict[str, _EnvBundle] = {}
 def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     """The one loop over a batch's episodes, for either backend: `episodes.run` trains the
     next n episodes (a compiled block for gymnax, one host-rolled episode for Gymnasium) and
-    returns their metric arrays, each (batch seeds, n), in `hooks.columns` order."""
+    returns their `metrics.Block`."""
     done, state, rows = start.episodes_done, start.state, list(start.rows)
     t0 -= start.wall_s
-    returns_so_far = [out[0] for _, out, _ in rows]
+    returns_so_far = [out["return"] for _, out, _ in rows]
     try:
         while done < cfg.episodes:
             n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
@@ -387,11 +387,11 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
             rows.append((done, out, np.full(n, wall)))
             done += n
             hooks.after(done - n, done, out, state, rows, wall, episodes.extra)
-            returns_so_far.append(out[0])
+            returns_so_far.append(out["return"])
             if progress:
                 ma = _mean_moving_average(np.concatenate(returns_so_far, 1))
                 progress(done, cfg.episodes, ma)
-            if np.all(out[-1][:n_real, -1]):
+            if np.all(out["diverged"][:n_real, -1]):
                 break  # every seed diverged
     finally:
         episodes.close()
@@ -406,12 +406,13 @@ class _GymnaxEpisodes:
     def __init__(self, cfg, spec, algo, run_keys):
         self.bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
         self.algo, self.run_keys, self.max_block = algo, run_keys, cfg.episodes_per_call
+        self.columns = metric_columns(cfg)
 
     def run(self, state, first: int, n: int):
         state, out = _gymnax_block(
             self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first)
         )
-        return state, [np.asarray(x) for x in out]
+        return state, Block(self.columns, [np.asarray(x) for x in out])
 
     def close(self) -> None:
         pass
@@ -433,6 +434,7 @@ class _GymnasiumEpisodes:
 
     def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state):
         self.algo, self.run_keys = algo, run_keys
+        self.columns = metric_columns(cfg)
         self.update = _batched_update(algo)
         self.rollout = GymnasiumRollout(
             partial(envs.make_gymnasium, spec),
@@ -453,7 +455,7 @@ class _GymnasiumEpisodes:
         keys = _order_keys(self.run_keys, episode)
         state, info = self.update(state, traj, jnp.int32(episode), keys)
         out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info.columns())]
-        return state, [x[:, None] for x in out]
+        return state, Block(self.columns, [x[:, None] for x in out])
 
     def close(self) -> None:
         self.rollout.close()
@@ -468,23 +470,23 @@ def _mean_moving_average(returns: np.ndarray) -> float:
 def _to_frame(seeds, rows, columns) -> tuple[pd.DataFrame, dict[int, str]]:
     first = np.concatenate([np.arange(start, start + len(wall)) for start, _, wall in rows])
     wall = np.concatenate([w for _, _, w in rows])
-    cols = [np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(columns))]
+    cols = Block.concat(out for _, out, _ in rows)
     frames, status = [], {}
     for j, seed in enumerate(seeds):
-        diverged = cols[-1][j].astype(bool)
+        diverged = cols["diverged"][j].astype(bool)
         end = int(np.argmax(diverged)) + 1 if diverged.any() else len(first)
         status[seed] = "diverged" if diverged.any() else "done"
-        length = cols[1][j][:end].astype(np.int64)
+        length = cols["length"][j][:end].astype(np.int64)
         frames.append(
             pd.DataFrame(
                 {
                     "seed": seed,
                     "episode": first[:end],
-                    "return": cols[0][j][:end].astype(np.float64),
+                    "return": cols["return"][j][:end].astype(np.float64),
                     "length": length,
                     "env_steps": np.cumsum(length),
                     "wall_time_s": wall[:end],
-                    **{c: cols[i][j][:end] for i, c in enumerate(columns[2:-1], 2)},
+                    **{c: cols[c][j][:end] for c in columns[2:-1]},
                 }
             ).astype({"updates": np.int64})
         )

@@ -17,6 +17,7 @@ from flax import serialization
 
 from bcrl.errors import ConfigError
 from bcrl.io import store
+from bcrl.metrics import Block
 
 
 def differing_fields(a: dict, b: dict) -> list[str]:
@@ -58,7 +59,7 @@ class Checkpointer:
         finished: bool = False,
         evals: list | None = None,
     ) -> None:
-        """rows: the training loop's [(first episode, [column arrays], wall)] so far; `columns`
+        """rows: the training loop's [(first episode, metrics.Block, wall)] so far; `columns`
         names the arrays, so a later version with more metrics can still resume. `finished`:
         the batch is complete (kept until the whole train() call is). `evals`: the
         evaluation rows so far (dicts of plain numbers and strings)."""
@@ -73,9 +74,7 @@ class Checkpointer:
 
         def write_rows(tmp):
             with open(tmp, "wb") as f:
-                np.savez(
-                    f, wall=wall, **{f"col_{c}": x for c, x in zip(columns, cols, strict=True)}
-                )
+                np.savez(f, wall=wall, **{f"col_{c}": cols[c] for c in columns})
 
         store._atomic(rows_path, write_rows)
         store.write_json(
@@ -140,7 +139,7 @@ class Checkpointer:
                 return self._discard(seeds, f"rows_{n}.npz holds {wall.shape[0]} episodes, not {n}")
         except Exception as e:  # noqa: BLE001 - any damage: start over rather than fail forever
             return self._discard(seeds, f"unreadable ({type(e).__name__}: {e})")
-        cols = [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns]
+        cols = Block(columns, [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns])
         state = jax.tree.map(jax.numpy.asarray, state)
         finished = bool(meta.get("finished", False))
         evals = meta.get("evals", [])
@@ -169,7 +168,7 @@ class Checkpointer:
 
 
 def _flatten_rows(rows):
-    cols = [np.concatenate([out[i] for _, out, _ in rows], axis=1) for i in range(len(rows[0][1]))]
+    cols = Block.concat(out for _, out, _ in rows)
     wall = np.concatenate([w for _, _, w in rows])
     return cols, wall
 
