@@ -84,3 +84,19 @@ def test_new_paths_import_without_a_warning():
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)
             importlib.import_module(name)
+
+
+def test_the_metric_columns_have_one_definition():
+    """The metrics table, the TensorBoard tags and the README's list of columns all follow
+    bcrl.metrics."""
+    from bcrl import TrainConfig
+    from bcrl.io.tensorboard import TAGS
+    from bcrl.metrics import metric_columns
+
+    columns = metric_columns(TrainConfig())
+    assert set(TAGS) == set(columns) - {"diverged"}
+    readme = (SRC.parent.parent / "README.md").read_text()
+    listed = readme.split("writes `DIR/metrics.parquet` (one row per seed and episode:")[1]
+    listed = listed.split(")")[0]
+    for c in (*columns[:-1], "seed", "episode", "env_steps", "wall_time_s"):
+        assert f"`{c}`" in listed, c

@@ -98,17 +98,28 @@ def evaluate(
         returns = _gymnax_returns(policy, spec, episodes, deterministic, seed)
         return Evaluation(np.array(returns), spec.solve_threshold, spec.id)
     env = envs.make_gymnasium(spec)
-    rng = np.random.default_rng(seed)
-    returns = []
     try:
-        for ep in range(episodes):
-            obs, _ = env.reset(seed=seed if ep == 0 else None)
-            total, done = 0.0, False
-            while not done:
-                obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
-                total += float(r)
-                done = term or trunc
-            returns.append(total)
+        returns, _ = play(policy, env, episodes, deterministic, seed)
     finally:
         env.close()
     return Evaluation(np.array(returns), spec.solve_threshold, spec.id)
+
+
+def play(policy: Policy, env, episodes: int, deterministic: bool, seed: int, before_step=None):
+    """The one way a saved agent plays a Gymnasium env (evaluate, render): `episodes`
+    episodes, the first reset with `seed`, actions drawn from an RNG seeded with it.
+    before_step(ep, step, return so far) runs before each step (render draws a frame).
+    Returns (the episodes' returns, their lengths)."""
+    rng = np.random.default_rng(seed)
+    returns, steps = [], []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed if ep == 0 else None)
+        total, n, done = 0.0, 0, False
+        while not done:
+            if before_step:
+                before_step(ep, n, total)
+            obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
+            total, n, done = total + float(r), n + 1, term or trunc
+        returns.append(total)
+        steps.append(n)
+    return returns, steps

@@ -18,7 +18,7 @@ import numpy as np
 from bcrl import envs
 from bcrl.errors import ConfigError
 from bcrl.io.agent import Policy
-from bcrl.tools.evaluate import check_compatible, playing_spec
+from bcrl.tools.evaluate import check_compatible, play, playing_spec
 
 FORMATS = (".gif", ".mp4")
 
@@ -57,18 +57,13 @@ def render(
     os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     env = envs.make_gymnasium(spec, render_mode="rgb_array")
-    rng = np.random.default_rng(seed)
-    frames, returns, steps = [], [], []
+    frames: list[np.ndarray] = []
+
+    def frame(ep, n, total):
+        frames.append(_caption(env.render(), f"episode {ep}  step {n}  return {total:.0f}"))
+
     try:
-        for ep in range(episodes):
-            obs, _ = env.reset(seed=seed if ep == 0 else None)
-            total, n, done = 0.0, 0, False
-            while not done:
-                frames.append(_caption(env.render(), f"episode {ep}  step {n}  return {total:.0f}"))
-                obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
-                total, n, done = total + float(r), n + 1, term or trunc
-            returns.append(total)
-            steps.append(n)
+        returns, steps = play(policy, env, episodes, deterministic, seed, frame)
     finally:
         env.close()
     out.parent.mkdir(parents=True, exist_ok=True)
