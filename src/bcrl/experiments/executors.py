@@ -22,7 +22,6 @@ Task = tuple[TrainConfig, list[int]]
 Done = Callable[[int, TrainConfig, list[int], float], None]
 Failed = Callable[[int, TrainConfig, BaseException], None]
 
-CRASH_ONCE_ENV = "BCRL_CRASH_ONCE"  # fault injection for the retry tests: a marker file path
 # One XLA thread per worker: the workers already use every core.
 ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
@@ -41,10 +40,6 @@ class TrainTask:
     def __call__(self, cfg: TrainConfig, seeds: list[int], progress=None) -> float:
         from bcrl.experiments.runner import run_config
 
-        marker = os.environ.get(CRASH_ONCE_ENV)
-        if marker and not os.path.exists(marker):
-            Path(marker).touch()
-            os._exit(1)  # the worker process dies mid-task, as on a lost machine
         t = time.perf_counter()
         run_config(self.root, cfg, seeds, progress, self.seed_batch)
         return time.perf_counter() - t
@@ -139,8 +134,6 @@ class Ray:
         import ray
 
         env = {"XLA_FLAGS": ONE_THREAD}
-        if os.environ.get(CRASH_ONCE_ENV):
-            env[CRASH_ONCE_ENV] = os.environ[CRASH_ONCE_ENV]
         started = not ray.is_initialized()
         if started:
             ray.init(
