@@ -337,3 +337,29 @@ def test_bcrl_report_rereads_a_store_filled_from_a_spec_file(tmp_path):
     path.unlink()  # the store keeps its own copy
     assert main(["report", str(out)]) == 0
     assert (out / "specs" / "small.toml").read_text() == SMALL
+
+
+def test_comparisons_pair_runs_by_config_not_by_label():
+    """The old rule paired '<name> backward' with '<name> <other>' by label: it missed
+    DQN-EBU against uniform DQN, and would pair runs of different networks that share a
+    label prefix."""
+    from bcrl import TrainConfig
+    from bcrl.analysis.report import order_pair
+
+    bwd = TrainConfig(order="backward", lr=1e-4)
+    assert order_pair(bwd, bwd.replace(order="forward"))
+    assert order_pair(bwd, bwd.replace(order="random", lr=3e-5))  # tuned rates differ
+    assert not order_pair(bwd, bwd.replace(order="forward", hidden=(256, 256, 256)))
+    assert not order_pair(bwd, bwd.replace(order="forward", episodes=1000))
+    assert not order_pair(bwd, bwd)
+    ebu = TrainConfig(algo="dqn-ebu", order="backward", granularity="chunk:32", lr=1e-3)
+    assert order_pair(ebu, ebu.replace(algo="dqn", order="forward"))
+    assert not order_pair(ebu, TrainConfig(algo="a2c", order="forward", lr=1e-3))
+
+
+def test_a_spec_says_which_report_it_belongs_to(tmp_path):
+    assert spec.load("fig2").section == "paper" and spec.load("beyond-sparse").section == "beyond"
+    path = tmp_path / "s.toml"
+    path.write_text(SMALL.replace('name = "small"', 'name = "small"\nsection = "elsewhere"'))
+    with pytest.raises(ConfigError, match="section = 'elsewhere'; allowed: paper, beyond"):
+        spec.load(str(path))

@@ -11,6 +11,7 @@ from pathlib import Path
 from bcrl.analysis import claims, stats
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import plot_experiment
+from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment
 from bcrl.io import store
 
@@ -52,8 +53,9 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
 
 
 COMPARISON_RULE = (
-    "each run labelled '<name> backward' against every other run '<name> <other>' of its "
-    "panel, on the mean return over all episodes (the area under the learning curve, which "
+    "each backward run against every other run of its panel whose config differs only in "
+    "the order (and, at tuned rates, the learning rates; DQN-EBU's control is uniform-replay "
+    "DQN), on the mean return over all episodes (the area under the learning curve, which "
     "also ranks runs that never reach the threshold): **backward better** when the 95% "
     "bootstrap CI of IQM(backward) - IQM(other) lies above 0, **backward worse** when below 0, "
     "else **no clear difference**. P(backward > other) is rliable's probability of "
@@ -68,16 +70,30 @@ def backward_verdict(d) -> str:
     )
 
 
+# What may differ between a backward run and the run it is compared with: the order, and
+# the rates each arm was tuned to; DQN-EBU's order-free control is uniform-replay DQN.
+_PAIRED = {"order", "lr", "value_lr"}
+
+
+def order_pair(backward: TrainConfig, other: TrainConfig) -> bool:
+    """Whether `other` is a control of `backward`: the same config but for the order (and
+    tuned rates), or uniform-replay DQN beside DQN-EBU."""
+    a, b = backward.result_fields().to_dict(), other.result_fields().to_dict()
+    differ = {k for k in a if a[k] != b[k]}
+    allowed = _PAIRED | ({"algo"} if {a["algo"], b["algo"]} == {"dqn-ebu", "dqn"} else set())
+    return bool(differ) and differ <= allowed
+
+
 def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
     """One table row per (backward, other) pair of the panel, by the rule above."""
     runs = dict(data.panel_runs(exp.name, panel.id))
     rows = []
     for label, bwd in runs.items():
-        if not (label == "backward" or label.endswith(" backward")):
+        if bwd.config.order != "backward":
             continue
-        prefix = label[: -len("backward")]
+        prefix = label[: -len("backward")] if label.endswith("backward") else ""
         for other_label, other in runs.items():
-            if other_label == label or not other_label.startswith(prefix):
+            if other_label == label or not order_pair(bwd.config, other.config):
                 continue
             d = stats.difference_ci(bwd.mean_return, other.mean_return)
             solve = stats.difference_ci(bwd.solve, other.solve)
@@ -85,7 +101,7 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
             verdict = backward_verdict(d)
             digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
             rows.append(
-                f"| {exp.name} {panel.title} | {label} vs {other_label[len(prefix) :]} | "
+                f"| {exp.name} {panel.title} | {label} vs {other_label.removeprefix(prefix)} | "
                 f"{_fmt(*d, digits)} | "
                 f"{_fmt(*poi, 2)} | {_fmt(*solve)} | **{verdict}** |"
             )
@@ -97,7 +113,6 @@ def write_report(
 ) -> Path:
     from bcrl.analysis import mechanism_report, tuning_report
     from bcrl.experiments import tuning
-    from bcrl.experiments.spec import BEYOND, FIGURES, TUNED
 
     root = Path(root)
     tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
@@ -111,10 +126,10 @@ def write_report(
     experiments = [e for e in order if e.resolved]
     data = StoreData(root, experiments, seeds)
     everything = experiments + pending
-    paper = any(e.name in FIGURES + TUNED for e in everything)
+    paper = any(e.section == "paper" for e in everything)
     if paper:
         title = "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
-    elif all(e.name in BEYOND for e in everything):
+    elif all(e.section == "beyond" for e in everything):
         title = (
             "# Beyond the paper: backward ordering for A2C, PPO and DQN, order schedules, "
             "sparse rewards"

@@ -29,6 +29,7 @@ TUNED = ("fig2-tuned", "fig3-tuned", "fig5-tuned")
 MECHANISM = ("mechanism",)
 # Experiments beyond the paper; `bcrl reproduce beyond` runs them all.
 BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules")
+SECTIONS = ("paper", "beyond")  # the reports a packaged spec belongs to
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
 DEFAULT_SEEDS = 10
@@ -69,6 +70,9 @@ class Experiment:
     resolved: bool = True  # False: a tuned spec before its rates are chosen
     # the panel the other panels each switch one mechanism off from (the mechanism report)
     switches_from: str | None = None
+    # which report it belongs to: "paper" (the reproduction), "beyond", or None (a report
+    # titled by its specs)
+    section: str | None = None
 
     def arms(self) -> list[TrainConfig]:
         """Each distinct run config once (a tuned spec: at its grid's first rate)."""
@@ -96,7 +100,18 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
     check_fields(
         source,
         doc,
-        {"name", "title", "env", "defaults", "presets", "panels", "tune", "tunes", "switches_from"},
+        {
+            "name",
+            "title",
+            "env",
+            "defaults",
+            "presets",
+            "panels",
+            "tune",
+            "tunes",
+            "switches_from",
+            "section",
+        },  # fmt: skip
     )
     tune = None
     if "tune" in doc:
@@ -155,6 +170,22 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         if tune:  # each arm starts at the grid's first rate; tuning.resolve picks its own
             runs = [Run(r.label, with_lr(r.config, tune.lrs[0])) for r in runs]
         panels.append(Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference)))
+    tunes, switches_from, section = _roles(doc, source, tune, panels)
+    return Experiment(
+        doc["name"],
+        doc.get("title", doc["name"]),
+        doc["env"],
+        tuple(panels),
+        tune=tune,
+        tunes=tunes,
+        resolved=tune is None,
+        switches_from=switches_from,
+        section=section,
+    )
+
+
+def _roles(doc: dict, source: str, tune, panels) -> tuple:
+    """The spec's tunes, switches_from and section fields, checked."""
     tunes = doc.get("tunes")
     if tunes is not None and (tune is None or tunes not in FIGURES):
         raise ConfigError(
@@ -166,16 +197,12 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
             f"{source}: switches_from = {switches_from!r} is not a panel id; panels: "
             f"{', '.join(p.id for p in panels)}"
         )
-    return Experiment(
-        doc["name"],
-        doc.get("title", doc["name"]),
-        doc["env"],
-        tuple(panels),
-        tune=tune,
-        tunes=tunes,
-        resolved=tune is None,
-        switches_from=switches_from,
-    )
+    section = doc.get("section")
+    if section not in (None, *SECTIONS):
+        raise ConfigError(
+            f"{source}: section = {section!r}; allowed: {', '.join(SECTIONS)} (or none)"
+        )
+    return tunes, switches_from, section
 
 
 def load(name_or_path: str, quick: bool = False) -> Experiment:
