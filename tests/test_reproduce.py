@@ -251,7 +251,7 @@ def test_two_workers_give_the_same_store_as_one(tmp_path):
             assert store.run_status(tmp_path / "two", cfg, seed)["batch_seeds"] == [seed]
 
 
-def test_backward_comparisons_follow_the_stated_rule_and_pair_by_label_prefix():
+def test_backward_comparisons_follow_the_stated_rule_and_pair_by_config():
     import types
 
     import pandas as pd
@@ -259,17 +259,18 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_label_prefix():
     from bcrl.analysis.report import PanelRun, comparison_rows
     from bcrl.config import TrainConfig
 
-    def run(mean, seeds=10):
+    def run(mean, order, hidden, seeds=10):
         rng = np.random.default_rng(int(mean))
         ms = [pd.DataFrame({"return": rng.normal(mean, 1.0, 50)}) for _ in range(seeds)]
-        return PanelRun("x", TrainConfig(episodes=50), ms, 100.0)
+        return PanelRun("x", TrainConfig(episodes=50, order=order, hidden=hidden), ms, 100.0)
 
+    a, b = (128, 128), (256, 256, 256)  # two networks: their runs never pair across
     runs = {
-        "A backward": run(20),
-        "A forward": run(10),
-        "A random": run(20),
-        "B backward": run(5),
-        "B forward": run(15),
+        "A backward": run(20, "backward", a),
+        "A forward": run(10, "forward", a),
+        "A random": run(20, "random", a),
+        "B backward": run(5, "backward", b),
+        "B forward": run(15, "forward", b),
     }
     data = types.SimpleNamespace(panel_runs=lambda fig, panel: runs)
     exp = types.SimpleNamespace(name="figX")
