@@ -364,3 +364,11 @@ def test_a_spec_says_which_report_it_belongs_to(tmp_path):
     path.write_text(SMALL.replace('name = "small"', 'name = "small"\nsection = "elsewhere"'))
     with pytest.raises(ConfigError, match="section = 'elsewhere'; allowed: paper, beyond"):
         spec.load(str(path))
+
+
+def test_runs_that_differ_only_in_their_rate_are_not_an_order_comparison():
+    from bcrl import TrainConfig
+    from bcrl.analysis.report import order_pair
+
+    bwd = TrainConfig(order="backward", lr=1e-4)
+    assert not order_pair(bwd, bwd.replace(lr=1e-5))  # Figure 4's panels: one order, four rates

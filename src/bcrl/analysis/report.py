@@ -81,7 +81,7 @@ def order_pair(backward: TrainConfig, other: TrainConfig) -> bool:
     a, b = backward.result_fields().to_dict(), other.result_fields().to_dict()
     differ = {k for k in a if a[k] != b[k]}
     allowed = _PAIRED | ({"algo"} if {a["algo"], b["algo"]} == {"dqn-ebu", "dqn"} else set())
-    return bool(differ) and differ <= allowed
+    return "order" in differ and differ <= allowed
 
 
 def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
