@@ -132,6 +132,7 @@ def test_reproduce_quick_then_report_end_to_end(tmp_path, monkeypatch):
     assert main(["reproduce", "all", "--quick", "--out", str(out), "--no-progress"]) == 0
     for name in spec.FIGURES:
         assert (out / f"{name}.png").stat().st_size > 10_000
+        assert (out / f"{name}-profiles.png").stat().st_size > 10_000
     (out / "report.md").unlink()
     assert main(["report", str(out)]) == 0
     text = (out / "report.md").read_text()
@@ -372,3 +373,10 @@ def test_runs_that_differ_only_in_their_rate_are_not_an_order_comparison():
 
     bwd = TrainConfig(order="backward", lr=1e-4)
     assert not order_pair(bwd, bwd.replace(lr=1e-5))  # Figure 4's panels: one order, four rates
+
+
+def test_a_performance_profile_is_the_fraction_of_runs_above_each_threshold():
+    scores = np.array([1.0, 2.0, 3.0, 4.0])
+    frac, lo, hi = stats.performance_profile(scores, np.array([0.0, 1.5, 3.5, 5.0]), reps=200)
+    np.testing.assert_allclose(frac, [1.0, 0.75, 0.25, 0.0])
+    assert np.all(lo <= frac) and np.all(frac <= hi) and hi[0] == lo[0] == 1.0

@@ -96,4 +96,53 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
     plt.close(fig)
 
 
+PROFILE_CAPTION = (
+    "Performance profiles (rliable): per panel, the fraction of seeds whose mean return over "
+    "all episodes exceeds each threshold, with 95% bootstrap bands; a curve above another is "
+    "better at every threshold."
+)
+
+
+def plot_profiles(data: StoreData, exp: Experiment, path: Path) -> None:
+    """One subplot per panel: each arm's performance profile on the mean return over all
+    episodes (the score of the comparisons), the reference dotted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from bcrl.analysis import stats
+
+    import textwrap
+
+    n = len(exp.panels)
+    cols = min(n, 3)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.2 * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for j, panel in enumerate(exp.panels):
+        ax = axes.flat[j]
+        runs = dict(data.panel_runs(exp.name, panel.id))
+        ref = data.reference(exp.name, panel.id)
+        arms = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
+        everything = np.concatenate([r.mean_return for _, r in arms])
+        lo, hi = float(everything.min()), float(everything.max())
+        taus = np.linspace(lo, hi if hi > lo else lo + 1.0, 101)
+        for label, run in arms:
+            frac, band_lo, band_hi = stats.performance_profile(run.mean_return, taus)
+            style = "k:" if label.startswith("reference") else "-"
+            ax.plot(taus, frac, style, label=label)
+            ax.fill_between(taus, band_lo, band_hi, alpha=0.15)
+        ax.set_xlabel("mean return over all episodes (threshold)")
+        ax.set_ylabel("fraction of seeds above")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title("\n".join(textwrap.wrap(panel.title, 48)), fontsize=9)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{exp.title}: performance profiles ({len(data.seeds)} seeds)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 # ---- tables and the report ---------------------------------------------------------------------

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bcrl.analysis import claims, stats
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
-from bcrl.analysis.figures import plot_experiment
+from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
 from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment
 from bcrl.io import store
@@ -194,6 +194,9 @@ def write_report(
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
             compared += comparison_rows(data, exp, panel)
+        profiles = root / f"{exp.name}-profiles.png"
+        plot_profiles(data, exp, profiles)
+        out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]
         out += mechanism_report.diagnostics_lines(data, exp, root)
         if exp.name in tunings:
             png = root / f"{exp.name}-tuning.png"

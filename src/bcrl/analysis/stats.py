@@ -153,3 +153,19 @@ def verdict_no_difference(x: np.ndarray, y: np.ndarray) -> tuple[str, tuple[floa
     IQM(X) - IQM(Y) lies below 0 (X clearly better), otherwise supported."""
     d = difference_ci(x, y)
     return (CONTRADICTED if d[2] < 0 else SUPPORTED), d
+
+
+def performance_profile(
+    scores: np.ndarray, taus: np.ndarray, reps: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """rliable's performance profile of one config's per-seed scores: at each threshold tau,
+    the fraction of runs scoring above it, with its 95% bootstrap band (over runs).
+    Returns (fraction, lo, hi), each of len(taus)."""
+    from rliable import library as rly
+
+    x = np.asarray(scores, float).reshape(-1, 1)
+    with _seeded():
+        profile, ci = rly.create_performance_profile(
+            {"x": x}, np.asarray(taus, float), reps=reps or BOOTSTRAP_REPS
+        )
+    return np.asarray(profile["x"]), np.asarray(ci["x"][0]), np.asarray(ci["x"][1])
