@@ -109,11 +109,11 @@ def plot_profiles(data: StoreData, exp: Experiment, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
+    import textwrap
+
     import matplotlib.pyplot as plt
 
     from bcrl.analysis import stats
-
-    import textwrap
 
     n = len(exp.panels)
     cols = min(n, 3)
