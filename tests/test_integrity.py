@@ -95,13 +95,13 @@ def test_finished_batches_of_a_multi_batch_train_are_not_retrained(tmp_path, mon
         train(
             cfg, checkpoint=Checkpointer(tmp_path, 4), snapshots=Snapshots(4, stop_in_second_batch)
         )
-    loop = train_module._gymnax_loop
+    loop = train_module._episode_loop
 
-    def counting(cfg, spec, algo, start, *rest):
+    def counting(cfg, episodes, start, *rest):
         calls.append(start.episodes_done)
-        return loop(cfg, spec, algo, start, *rest)
+        return loop(cfg, episodes, start, *rest)
 
-    monkeypatch.setattr(train_module, "_gymnax_loop", counting)
+    monkeypatch.setattr(train_module, "_episode_loop", counting)
     resumed = train(cfg, checkpoint=Checkpointer(tmp_path, 4), resume=True)
     assert calls == [4]  # only the second batch trains, from its checkpoint at episode 4
     pd.testing.assert_frame_equal(resumed.metrics.drop(columns="wall_time_s"), whole)
