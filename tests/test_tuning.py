@@ -324,3 +324,21 @@ def test_an_iqm_mixing_solved_and_unsolved_seeds_is_not_printed_as_a_count():
     assert _episodes(mixed, 3000) == "> 3000"
     assert _episodes(iqm(np.array([NEVER] * 10)), 3000) == "never"
     assert _episodes(1234.4, 3000) == "1234"
+
+
+def test_a_spec_tuned_but_not_evaluated_shows_its_tuning_tables(tiny, tmp_path):
+    """Before, such a spec's section was one progress line ('33 of 33 tuning runs finished')
+    and its chosen rates were nowhere in the report."""
+    from bcrl.analysis.report import write_report
+
+    root = tmp_path / "store"
+    runner.reproduce([tiny], root, [0, 1], log=lambda s: None)
+    for panel in tuning.resolve(tiny, tuning.tune_experiment(root, tiny)).panels:
+        for r in panel.runs + panel.reference:  # as if killed before any evaluation run
+            for s in (0, 1):
+                for f in store.seed_dir(root, r.config, s).iterdir():
+                    f.unlink()
+    text = write_report(root, [tiny], [0, 1]).read_text()
+    assert "the evaluation at the chosen rates is not run yet" in text
+    assert "### Tuning (tiny-tuned)" in text and "| chosen |" in text
+    assert (root / "tiny-tuned-tuning.png").stat().st_size > 5_000

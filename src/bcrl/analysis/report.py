@@ -162,8 +162,11 @@ def write_report(
         ]
     out += provenance_lines(root, experiments, seeds, timings)
     present, compared = [], []
-    for exp in pending:
+    for exp in pending:  # no panel evaluated yet: its tuning so far
         out += [f"## {exp.title}", "", tuning_report.progress_line(exp, tunings[exp.name]), ""]
+        png = root / f"{exp.name}-tuning.png"
+        tuning_report.plot_tuning(exp, tunings[exp.name], png)
+        out += tuning_report.tuning_lines(exp, tunings[exp.name], png, root)
     for name, r in resolved.items():
         if r is not None and len(r.panels) < len(originals[name].panels):
             out += [

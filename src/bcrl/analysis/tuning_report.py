@@ -219,6 +219,11 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
 def progress_line(exp, tunings: dict) -> str:
     need = sum(len(a.rates) * len(exp.tune.seeds) for a in tunings.values())
     missing = sum(len(s) for a in tunings.values() for _, s in a.missing)
+    if not missing:
+        return (
+            f"Tuned ({need} tuning runs); the evaluation at the chosen rates is not run yet: "
+            "run `bcrl reproduce` on this folder again to go on."
+        )
     return (
         f"Tuning in progress: {need - missing} of {need} tuning runs finished so far (grid "
         "extensions may add more); run `bcrl reproduce` on this folder again to go on."
