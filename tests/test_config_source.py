@@ -21,7 +21,7 @@ def test_every_field_has_help_and_says_where_it_applies():
         assert TrainConfig.help(f.name), f.name
         applies = TrainConfig.applies(f.name)
         assert applies and set(applies) <= set(
-            ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
+            ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu", "sac")
         ), f.name
 
 

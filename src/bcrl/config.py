@@ -19,7 +19,7 @@ MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
 MAX_SEEDS = 100_000  # in one command
 MAX_EPISODES = 10**8
 MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
-ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu")
+ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu", "sac")
 VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
 EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
 OPTIMIZERS = ("adam", "sgd")
@@ -30,7 +30,9 @@ GRADIENT_AT = ("current", "episode-start")
 
 REINFORCE = ("reinforce", "reinforce-baseline")
 WITH_VALUE_NET = ("reinforce-baseline", "a2c", "ppo")
+WITH_CRITIC = (*WITH_VALUE_NET, "sac")
 DQNS = VALUE_BASED
+REPLAY = (*DQNS, "sac")  # they learn from a replay memory of whole episodes
 
 
 def _option(default, help: str, applies: tuple[str, ...] = ALGOS):
@@ -51,10 +53,13 @@ class TrainConfig:
         "CartPole-v1", "Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME"
     )
     algo: str = _option(
-        "reinforce-baseline", "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu"
+        "reinforce-baseline",
+        "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu | sac (continuous actions)",
     )
     order: str = _option(
-        "backward", "forward | backward | random | backward-then-forward:K | anneal:K"
+        "backward",
+        "forward | backward | random | backward-then-forward:K | anneal:K (dqn-ebu, sac: "
+        "the order of a replayed episode's minibatches; sac random: uniform replay)",
     )
     granularity: str = _option(
         "step", "step (one optimizer step per timestep) | chunk:K | episode (one summed step)"
@@ -71,7 +76,7 @@ class TrainConfig:
     optimizer: str = _option("adam", "adam | sgd")
     lr: float = _option(1e-4, "learning rate (the policy's; dqn: the Q network's)")
     value_lr: float | None = _option(
-        None, "value network learning rate (default: --lr)", WITH_VALUE_NET
+        None, "value network learning rate (sac: the Q networks'; default: --lr)", WITH_CRITIC
     )
     hidden: tuple[int, ...] = _option((128, 128), "hidden layer sizes, e.g. 128,128 or 256,256,256")
     activation: str = _option("relu", "relu | tanh")
@@ -92,16 +97,22 @@ class TrainConfig:
     clip_eps: float = _option(0.2, "half-width of the clipped probability ratio", ("ppo",))
     epochs: int = _option(4, "passes over each episode, each in curriculum order", ("ppo",))
     max_grad_norm: float | None = _option(None, "clip each network's gradient to this global norm")
-    buffer_episodes: int = _option(100, "replay memory size, in whole episodes", DQNS)
-    warmup_episodes: int = _option(10, "episodes collected before the first update", DQNS)
+    buffer_episodes: int = _option(100, "replay memory size, in whole episodes", REPLAY)
+    warmup_episodes: int = _option(10, "episodes collected before the first update", REPLAY)
     replay_ratio: int = _option(
-        8, "stored episodes swept per episode played (dqn: as many transitions)", DQNS
+        8,
+        "stored episodes swept per episode played (dqn, and sac with order random: as many "
+        "transitions drawn uniformly)",
+        REPLAY,
     )
     target_every: int = _option(200, "optimizer steps between target-network copies", DQNS)
     epsilon_start: float = _option(1.0, "exploration rate at the first episode", DQNS)
     epsilon_end: float = _option(0.05, "exploration rate after epsilon-episodes", DQNS)
     epsilon_episodes: int = _option(100, "episodes of linear decay of epsilon", DQNS)
     ebu_beta: float = _option(0.5, "diffusion factor of the backward update", ("dqn-ebu",))
+    tau: float = _option(
+        0.005, "Polyak rate of the target Q networks, per optimizer step", ("sac",)
+    )
 
     # --- Ablations of the per-step mechanism; no-ops at granularity episode. ---
     baseline: str = _option(
@@ -284,6 +295,7 @@ class TrainConfig:
         number("entropy_coef", 0.0, math.inf)
         for name in ("gae_lambda", "epsilon_start", "epsilon_end", "ebu_beta"):
             number(name, 0.0, 1.0)
+        number("tau", 1e-6, 1.0)
         number("clip_eps", 1e-6, 1.0)
         if self.max_grad_norm is not None:
             number("max_grad_norm", 1e-12, math.inf)
@@ -391,6 +403,7 @@ ADDED_FIELDS = (
     "eval_every",
     "eval_episodes",
     "diagnostics",
+    "tau",
 )
 
 

@@ -11,6 +11,7 @@ def make_algorithm(cfg, spec) -> Algorithm:
     from bcrl.algos.dqn import DQN
     from bcrl.algos.ppo import PPO
     from bcrl.algos.reinforce import Reinforce
+    from bcrl.algos.sac import SAC
 
     by_name = {
         "reinforce": Reinforce,
@@ -19,6 +20,7 @@ def make_algorithm(cfg, spec) -> Algorithm:
         "ppo": PPO,
         "dqn": DQN,
         "dqn-ebu": DQN,
+        "sac": SAC,
     }
     return by_name[cfg.algo](cfg, spec)
 

@@ -117,7 +117,7 @@ class Algorithm:
     def __init__(self, cfg: TrainConfig, spec):
         self.cfg = cfg
         self.max_len, self.obs_dim, self.n_actions = spec.max_steps, spec.obs_dim, spec.n_actions
-        self.dist = policies.for_env(spec)
+        self.dist = policies.for_env(spec, cfg.algo)
         self.order = cfg.parsed_order
         self.granularity = cfg.parsed_granularity
 

@@ -30,15 +30,13 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from bcrl.algos import replay
 from bcrl.algos.common import (
-    Algorithm,
     StepStats,
-    UpdateInfo,
     apply_gradients,
-    episode_info,
-    guard_divergence,
     make_optimizer,
 )
+from bcrl.algos.replay import next_states
 from bcrl.core import order as curriculum
 from bcrl.core.networks import MLP, init_mlp
 from bcrl.core.trajectory import Trajectory
@@ -53,13 +51,6 @@ class DQNState(NamedTuple):
     memory: Trajectory  # leaves with a leading axis of buffer_episodes
     stored: jax.Array  # () int32: episodes stored so far (the ring's write position)
     steps: jax.Array  # () int32: optimizer steps so far
-
-
-def next_states(traj: Trajectory) -> jax.Array:
-    """s_{t+1} for every step t: the next row of obs, and last_obs after the last step."""
-    shifted = jnp.concatenate([traj.obs[1:], jnp.zeros_like(traj.obs[:1])])
-    t = jnp.arange(traj.obs.shape[0])
-    return jnp.where((t == traj.length - 1)[:, None], traj.last_obs, shifted)
 
 
 def ebu_targets(q_next: jax.Array, traj: Trajectory, gamma: float, beta: float) -> jax.Array:
@@ -83,7 +74,7 @@ def ebu_targets(q_next: jax.Array, traj: Trajectory, gamma: float, beta: float) 
     return jnp.where(valid, y, 0.0)
 
 
-class DQN(Algorithm):
+class DQN(replay.ReplayAlgorithm):
     acting = "q"
 
     def __init__(self, cfg, spec):
@@ -93,21 +84,15 @@ class DQN(Algorithm):
                 f"--algo {cfg.algo} needs discrete actions; {spec.id} has {spec.action_dim} "
                 "continuous ones (use reinforce, reinforce-baseline, a2c or ppo)"
             )
-        self.ebu = cfg.algo == "dqn-ebu"
+        self.uniform = cfg.algo == "dqn"  # dqn-ebu sweeps stored episodes
         self.q = MLP(tuple(cfg.hidden), spec.n_actions, cfg.activation)
         self.optimizers = {"q": make_optimizer(cfg, cfg.lr)}
         self.minibatch_size = self.granularity.steps_per_update or spec.max_steps
 
     def init(self, key: jax.Array) -> DQNState:
         params = {"q": init_mlp(key, self.q, self.obs_dim)}
-        n, T = self.cfg.buffer_episodes, self.max_len
-        memory = Trajectory(
-            obs=jnp.zeros((n, T, self.obs_dim), jnp.float32),
-            actions=jnp.zeros((n, T), jnp.int32),
-            rewards=jnp.zeros((n, T), jnp.float32),
-            length=jnp.zeros(n, jnp.int32),
-            terminated=jnp.zeros(n, bool),
-            last_obs=jnp.zeros((n, self.obs_dim), jnp.float32),
+        memory = replay.empty_memory(
+            self.cfg.buffer_episodes, self.max_len, self.obs_dim, self.dist
         )
         opt_state = {"q": self.optimizers["q"].init(params["q"])}
         return DQNState(
@@ -147,12 +132,10 @@ class DQN(Algorithm):
         state = state._replace(params=params, opt_state=opt_state, target=target, steps=steps)
         return state, stats.add(StepStats(loss, 0.0, norms[0], 0.0))
 
-    def _backward_sweep(self, state, key, episode, ready):
+    def _sweep(self, state, key, episode, ready):
         """dqn-ebu: EBU targets of one sampled episode, then its chunks in curriculum order."""
         k_pick, k_order = jax.random.split(key)
-        n_stored = jnp.minimum(state.stored, self.cfg.buffer_episodes)
-        pick = jax.random.randint(k_pick, (), 0, n_stored)
-        ep = jax.tree.map(lambda x: x[pick], state.memory)
+        ep = replay.pick(state.memory, state.stored, k_pick)
         q_next = self.q.apply(state.target, next_states(ep))
         y = ebu_targets(q_next, ep, self.cfg.gamma, self.cfg.ebu_beta)
         sched = curriculum.schedule(
@@ -168,50 +151,12 @@ class DQN(Algorithm):
 
     def _uniform_replay(self, state, key, n_updates):
         """dqn: n_updates steps on minibatches drawn uniformly over the stored transitions."""
-        mem = state.memory
-        weights = jnp.log(mem.length.astype(jnp.float32))  # -inf for empty slots
 
         def step(u, carry):
-            k_ep, k_t = jax.random.split(jax.random.fold_in(key, u))
-            e = jax.random.categorical(k_ep, weights, shape=(self.minibatch_size,))
-            t = jnp.floor(jax.random.uniform(k_t, (self.minibatch_size,)) * mem.length[e]).astype(
-                int
-            )
-            t = jnp.minimum(t, mem.length[e] - 1)
-            obs, actions, rewards = mem.obs[e, t], mem.actions[e, t], mem.rewards[e, t]
-            last = t == mem.length[e] - 1
-            nxt = jnp.where(
-                last[:, None], mem.last_obs[e], mem.obs[e, jnp.minimum(t + 1, self.max_len - 1)]
-            )
-            q_next = self.q.apply(carry[0].target, nxt).max(axis=-1)
-            alive = ~(last & mem.terminated[e])
-            y = rewards + self.cfg.gamma * jnp.where(alive, q_next, 0.0)
-            return self._step(carry, obs, actions, y, jnp.ones(self.minibatch_size, bool))
+            b = replay.uniform(carry[0].memory, jax.random.fold_in(key, u), self.minibatch_size)
+            q_next = self.q.apply(carry[0].target, b.next_obs).max(axis=-1)
+            y = b.rewards + self.cfg.gamma * jnp.where(b.alive, q_next, 0.0)
+            return self._step(carry, b.obs, b.actions, y, jnp.ones(self.minibatch_size, bool))
 
         carry = jax.lax.fori_loop(0, n_updates, step, (state, StepStats.zero()))
         return carry, n_updates
-
-    def update(
-        self, state: DQNState, traj: Trajectory, episode: jax.Array, key: jax.Array
-    ) -> tuple[DQNState, UpdateInfo]:
-        slot = state.stored % self.cfg.buffer_episodes
-        memory = jax.tree.map(lambda m, x: m.at[slot].set(x), state.memory, traj)
-        stored = state.stored + 1
-        before = state._replace(memory=memory, stored=stored)
-        ready = stored >= jnp.maximum(self.cfg.warmup_episodes, 1)
-        if self.ebu:
-
-            def sweep(carry, k):
-                (state, stats), n = self._backward_sweep(carry[0], k, episode, ready)
-                return (state, carry[1].add(stats), carry[2] + n), None
-
-            keys = jax.random.split(key, self.cfg.replay_ratio)
-            zero = (before, StepStats.zero(), jnp.int32(0))
-            (new, stats, n), _ = jax.lax.scan(sweep, zero, keys)
-        else:
-            n_updates = jnp.where(
-                ready, -(-self.cfg.replay_ratio * traj.length // self.minibatch_size), 0
-            )
-            (new, stats), n = self._uniform_replay(before, key, n_updates)
-        new = guard_divergence(before, new, stats)
-        return new, episode_info(stats, n, new.diverged)

@@ -39,8 +39,7 @@ class MLP(nn.Module):
 
 def policy_network(cfg, dist) -> MLP:
     """The policy MLP of a config for an action distribution (`bcrl.core.policies`)."""
-    log_std_dims = 0 if dist.discrete else dist.dim
-    return MLP(tuple(cfg.hidden), dist.out_dim, cfg.activation, log_std_dims)
+    return MLP(tuple(cfg.hidden), dist.out_dim, cfg.activation, dist.appended_log_std)
 
 
 def init_mlp(key: jax.Array, module: MLP, in_dim: int):

@@ -10,6 +10,10 @@ continuous actions.
   usual choice for on-policy methods (as in CleanRL's and SB3's continuous PPO). Samples are
   stored unclipped (their log-probability is exact) and clipped to the bounds only when sent
   to the env.
+- `TanhGaussian(low, high)`: SAC's policy. The output is the mean and the log standard
+  deviation of each action dimension (both depend on the state), the sample is squashed by tanh
+  and scaled to the bounds, and that squashed action is what is stored and sent to the env (the
+  Q networks take it), as in CleanRL's and SB3's SAC.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ class Categorical:
     n: int
 
     discrete = True
+    appended_log_std = 0  # log standard deviations the policy network appends as parameters
 
     @property
     def out_dim(self) -> int:
@@ -99,6 +104,10 @@ class DiagGaussian:
         return self.dim  # the means; the network appends its log standard deviations
 
     @property
+    def appended_log_std(self) -> int:
+        return self.dim
+
+    @property
     def action_shape(self) -> tuple[int, ...]:
         return (self.dim,)
 
@@ -143,8 +152,104 @@ class DiagGaussian:
         return np.clip(action, self.low, self.high).astype(np.float32)
 
 
-def for_env(spec) -> Categorical | DiagGaussian:
-    """The action distribution of an env's action space (`EnvSpec`)."""
+# SAC's log standard deviation is squashed into this range (CleanRL's and SB3's bounds)
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+_SQUASH_EPS = 1e-6  # keeps log(1 - tanh(u)^2) finite where tanh saturates
+
+
+@dataclass(frozen=True)
+class TanhGaussian:
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    discrete = False
+    appended_log_std = 0
+
+    @property
+    def dim(self) -> int:
+        return len(self.low)
+
+    @property
+    def out_dim(self) -> int:
+        return 2 * self.dim  # means, then (unsquashed) log standard deviations
+
+    @property
+    def action_shape(self) -> tuple[int, ...]:
+        return (self.dim,)
+
+    action_dtype = jnp.float32
+
+    def _split(self, out, xp=jnp):
+        mean, raw = out[..., : self.dim], out[..., self.dim :]
+        log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (xp.tanh(raw) + 1.0)
+        return mean, log_std
+
+    def _half_and_center(self, xp=jnp):
+        lo, hi = xp.asarray(self.low, xp.float32), xp.asarray(self.high, xp.float32)
+        return 0.5 * (hi - lo), 0.5 * (hi + lo)
+
+    def sample_with_log_prob(self, key: jax.Array, out: jax.Array):
+        """A reparameterized sample a = center + half tanh(mean + std eps) and its
+        log-probability (the Gaussian's, minus log |da/du| per dimension)."""
+        mean, log_std = self._split(out)
+        u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        return self._squash(u), self._log_prob_u(u, mean, log_std)
+
+    def _squash(self, u):
+        half, center = self._half_and_center()
+        return center + half * jnp.tanh(u)
+
+    def _log_prob_u(self, u, mean, log_std):
+        half, _ = self._half_and_center()
+        z = (u - mean) * jnp.exp(-log_std)
+        gauss = -0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)
+        return jnp.sum(gauss - jnp.log(half * (1.0 - jnp.tanh(u) ** 2) + _SQUASH_EPS), axis=-1)
+
+    def log_prob(self, out: jax.Array, actions: jax.Array) -> jax.Array:
+        """Of stored (squashed) actions, through atanh; actions on the bounds are moved
+        inside them by 1e-6 of the half-width."""
+        mean, log_std = self._split(out)
+        half, center = self._half_and_center()
+        y = jnp.clip((actions - center) / half, -1.0 + _SQUASH_EPS, 1.0 - _SQUASH_EPS)
+        return self._log_prob_u(jnp.arctanh(y), mean, log_std)
+
+    def entropy(self, out: jax.Array) -> jax.Array:
+        raise NotImplementedError("a tanh-squashed Gaussian has no closed-form entropy")
+
+    def kl(self, p: jax.Array, q: jax.Array) -> jax.Array:
+        raise NotImplementedError("a tanh-squashed Gaussian has no closed-form KL divergence")
+
+    def sample(self, key: jax.Array, out: jax.Array) -> jax.Array:
+        return self.sample_with_log_prob(key, out)[0]
+
+    def mode(self, out: jax.Array) -> jax.Array:
+        return self._squash(self._split(out)[0])
+
+    def env_action(self, action):
+        return jnp.clip(action, jnp.asarray(self.low), jnp.asarray(self.high))
+
+    def np_sample(self, rngs, out: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        mean, log_std = self._split(out, np)
+        noise = np.stack([rng.standard_normal(self.dim) for rng in rngs])
+        half, center = self._half_and_center(np)
+        return (center + half * np.tanh(mean + np.exp(log_std) * noise)).astype(np.float32)
+
+    def np_mode(self, out: np.ndarray) -> np.ndarray:
+        half, center = self._half_and_center(np)
+        return (center + half * np.tanh(self._split(out, np)[0])).astype(np.float32)
+
+    def np_env_action(self, action):
+        return np.clip(action, self.low, self.high).astype(np.float32)
+
+
+SQUASHED = ("sac",)  # algorithms whose continuous policy is a TanhGaussian
+
+
+def for_env(spec, algo: str | None = None) -> Categorical | DiagGaussian | TanhGaussian:
+    """The action distribution of an env's action space (`EnvSpec`), for `algo` (SAC's
+    continuous policy is squashed; the others' is a plain Gaussian)."""
     if spec.action_dim:
+        if algo in SQUASHED:
+            return TanhGaussian(tuple(spec.action_low), tuple(spec.action_high))
         return DiagGaussian(tuple(spec.action_low), tuple(spec.action_high))
     return Categorical(spec.n_actions)

@@ -77,7 +77,7 @@ class Policy:
 
     @cached_property
     def dist(self):
-        return policies.for_env(self.env)
+        return policies.for_env(self.env, self.config.algo)
 
     def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None):
         """An action the env takes: an int for discrete actions, a clipped float32 array for
@@ -119,7 +119,7 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         raise ConfigError(f"{meta_path}: not a valid agent description ({e})") from None
     envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
     # a Q network has the shape of a categorical policy's (one output per action)
-    net = policy_network(cfg, policies.for_env(spec))
+    net = policy_network(cfg, policies.for_env(spec, cfg.algo))
     template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
     raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
     try:
