@@ -26,6 +26,7 @@ OPTIMIZERS = ("adam", "sgd")
 ACTIVATIONS = ("relu", "tanh")  # bcrl.core.networks implements each
 BASELINES = ("live", "frozen")
 GRADIENT_AT = ("current", "episode-start")
+KERNELS = ("jax", "fused")
 
 
 REINFORCE = ("reinforce", "reinforce-baseline")
@@ -134,6 +135,14 @@ class TrainConfig:
         "log per episode how far credit travelled: |G_0 - "
         "V(s_0)| before and after the episode's updates, the policy's KL before/after on the "
         "episode's states, policy loss and gradient norm per third of the episode",
+        REINFORCE,
+    )
+
+    kernel: str = _option(
+        "jax",
+        "jax (the reference) | fused (each episode's per-step updates in one C++ call: "
+        "2 ReLU hidden layers, Adam, granularity step, discrete actions; compiled on first use "
+        "with g++; agrees with jax to float32 rounding)",
         REINFORCE,
     )
 
@@ -300,13 +309,18 @@ class TrainConfig:
         if self.max_grad_norm is not None:
             number("max_grad_norm", 1e-12, math.inf)
         reinforce = self.algo.startswith("reinforce")
-        if self.baseline not in BASELINES:
+        for name, allowed in (
+            ("baseline", BASELINES),
+            ("gradient_at", GRADIENT_AT),
+            ("kernel", KERNELS),
+        ):
+            v = getattr(self, name)
+            if v not in allowed:
+                option = name.replace("_", "-")
+                raise ConfigError(f"unknown {option} {v!r}; allowed: {', '.join(allowed)}")
+        if self.kernel != "jax" and not reinforce:
             raise ConfigError(
-                f"unknown baseline {self.baseline!r}; allowed: {', '.join(BASELINES)}"
-            )
-        if self.gradient_at not in GRADIENT_AT:
-            raise ConfigError(
-                f"unknown gradient-at {self.gradient_at!r}; allowed: {', '.join(GRADIENT_AT)}"
+                f"kernel {self.kernel!r} applies to reinforce and reinforce-baseline only"
             )
         if self.baseline != "live" and self.algo != "reinforce-baseline":
             raise ConfigError(f"baseline {self.baseline!r} needs algo reinforce-baseline")
@@ -404,6 +418,7 @@ ADDED_FIELDS = (
     "eval_episodes",
     "diagnostics",
     "tau",
+    "kernel",
 )
 
 

@@ -21,13 +21,32 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
+from bcrl.algos.common import (
+    ActorCritic,
+    StepStats,
+    TrainState,
+    UpdateInfo,
+    episode_info,
+    guard_divergence,
+)
+from bcrl.core import order as curriculum
 from bcrl.core.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.core.trajectory import Trajectory
 
 
 class Reinforce(ActorCritic):
     """REINFORCE (algo='reinforce') or REINFORCE with a learned baseline ('reinforce-baseline')."""
+
+    def __init__(self, cfg, spec) -> None:
+        super().__init__(cfg, spec)
+        if cfg.kernel == "fused":
+            from bcrl.algos import fused
+            from bcrl.errors import ConfigError
+
+            reason = fused.unsupported(cfg, self)
+            if reason is not None:
+                raise ConfigError(f"--kernel fused does not support {reason}; use --kernel jax")
+            fused.ensure_built()
 
     @property
     def uses_value(self) -> bool:
@@ -63,6 +82,8 @@ class Reinforce(ActorCritic):
         """Train on one episode: sequential optimizer steps over its chunks, in curriculum order."""
         g = self.returns(traj)
         w_t = discount_weights(self.max_len, self.cfg.gamma, self.cfg.discount_policy_gradient)
+        if self.cfg.kernel == "fused":
+            return self._fused_update(state, traj, episode, key, g, w_t)
         frozen_v = None
         if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
             frozen_v = self.v(state.params["value"], traj.obs)
@@ -83,6 +104,17 @@ class Reinforce(ActorCritic):
         new, info = self.train_on_episode(state, traj, episode, key, gather, at, third)
         credit = self._credit(state.params, new.params, traj, g)
         return new, info._replace(diagnostics=(*credit, *info.diagnostics))
+
+    def _fused_update(self, state, traj, episode, key, g, w_t):
+        """The same sweep (granularity step) as one call into the fused kernel."""
+        from bcrl.algos import fused
+
+        order = curriculum.ordered_steps(self.order, traj.length, self.max_len, episode, key)
+        args = (traj.obs, traj.actions, g, w_t, order, traj.length)
+        params, opt_state, sums = fused.sweep(self, state.params, state.opt_state, *args)
+        stats = StepStats(*sums)
+        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
+        return new, episode_info(stats, traj.length, new.diverged)
 
     def _credit(self, before, after, traj: Trajectory, g: jax.Array) -> tuple:
         """|G_0 - V(s_0)| before and after (NaN without a baseline) and the mean over the

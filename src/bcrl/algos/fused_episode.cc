@@ -1,10 +1,11 @@
-// One episode of per-step REINFORCE with baseline in one XLA FFI call (#16's fused kernel,
-// measured behind its decision gate in benchmarks/fused_step.py): for each step t in the
-// given order, the forward pass of the policy and value MLPs (2 ReLU hidden layers) at the
-// current parameters, the hand-written backward pass, and one Adam step of each network,
-// fused so that no gradient is ever stored. The math is bcrl.algos.reinforce's:
-//   delta_t = G_t - V(s_t);  policy loss -w_t delta_t log pi(a_t|s_t);  value 0.5 delta_t^2
-// and optax.adam's, op for op. Parameters are flat float32 vectors in jax.tree.leaves order of
+// One episode of per-step REINFORCE (with baseline) in one XLA FFI call, `--kernel fused`
+// (bcrl.algos.fused builds and calls it; benchmarks/fused_step.py measures it): for each step
+// t in the given order, the forward pass of the policy and value MLPs (2 ReLU hidden layers)
+// at the current parameters, the hand-written backward pass, and one Adam step of each
+// network, fused so that no gradient is ever stored. The math is bcrl.algos.reinforce's:
+//   delta_t = G_t - V(s_t) (G_t without a value net);  policy loss -w_t delta_t log pi(a_t|s_t);
+//   value loss 0.5 delta_t^2
+// and optax.adam's (the bias corrections applied as multiplications by their inverses). Parameters are flat float32 vectors in jax.tree.leaves order of
 // a Flax MLP: Dense_0 bias, Dense_0 kernel (in x h1, row-major), Dense_1 bias, kernel, Dense_2.
 #include <cmath>
 #include <cstdint>
@@ -152,19 +153,20 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
                        ffi::ResultBuffer<ffi::F32> val_out, ffi::ResultBuffer<ffi::F32> val_m_out,
                        ffi::ResultBuffer<ffi::F32> val_v_out,
                        ffi::ResultBuffer<ffi::S32> counts_out, ffi::ResultBuffer<ffi::F32> stats,
-                       int64_t h1, int64_t h2, int64_t n_actions, float lr_pi, float lr_v,
-                       float b1, float b2, float eps) {
+                       int64_t h1, int64_t h2, int64_t n_actions, int64_t with_value,
+                       float lr_pi, float lr_v, float b1, float b2, float eps) {
   const int64_t in = obs.dimensions()[1];
   const Layout lp(in, h1, h2, n_actions), lv(in, h1, h2, 1);
   if (static_cast<int64_t>(pol.element_count()) != lp.size ||
-      static_cast<int64_t>(val.element_count()) != lv.size)
+      (with_value && static_cast<int64_t>(val.element_count()) != lv.size))
     return ffi::Error::InvalidArgument("parameter vectors do not fit the layout");
   float* p = into(pol_out, pol, lp.size);
   float* pm = into(pol_m_out, pol_m, lp.size);
   float* pv = into(pol_v_out, pol_v, lp.size);
-  float* q = into(val_out, val, lv.size);
-  float* qm = into(val_m_out, val_m, lv.size);
-  float* qv = into(val_v_out, val_v, lv.size);
+  const int64_t nv = with_value ? lv.size : 0;
+  float* q = into(val_out, val, nv);
+  float* qm = into(val_m_out, val_m, nv);
+  float* qv = into(val_v_out, val_v, nv);
   int32_t count_pi = counts.typed_data()[0], count_v = counts.typed_data()[1];
   Pass sp(lp), sv(lv);
   std::vector<float> prob(n_actions);
@@ -174,8 +176,8 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
     const int32_t t = order.typed_data()[k];
     const float* x = obs.typed_data() + t * in;
     forward(lp, p, x, sp);
-    forward(lv, q, x, sv);
-    const float delta = returns.typed_data()[t] - sv.y[0];
+    if (with_value) forward(lv, q, x, sv);
+    const float delta = returns.typed_data()[t] - (with_value ? sv.y[0] : 0.0f);
     float mx = sp.y[0];
     for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
     float z = 0.0f;
@@ -185,14 +187,17 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
     const float coef = weights.typed_data()[t] * delta;  // d(-coef logp)/dlogits = coef (p - 1_a)
     for (int64_t a = 0; a < n_actions; ++a)
       sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
-    sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
-    const float n_pi = backward(lp, p, x, sp), n_v = backward(lv, q, x, sv);
+    const float n_pi = backward(lp, p, x, sp);
     adam_at(lr_pi, b1, b2, eps, ++count_pi).apply(lp, p, pm, pv, x, sp);
-    adam_at(lr_v, b1, b2, eps, ++count_v).apply(lv, q, qm, qv, x, sv);
     sums[0] += -coef * logp;
-    sums[1] += 0.5f * delta * delta;
     sums[2] += std::sqrt(n_pi);
-    sums[3] += std::sqrt(n_v);
+    if (with_value) {
+      sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
+      const float n_v = backward(lv, q, x, sv);
+      adam_at(lr_v, b1, b2, eps, ++count_v).apply(lv, q, qm, qv, x, sv);
+      sums[1] += 0.5f * delta * delta;
+      sums[3] += std::sqrt(n_v);
+    }
   }
   counts_out->typed_data()[0] = count_pi;
   counts_out->typed_data()[1] = count_v;
@@ -228,6 +233,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Attr<int64_t>("h1")
                                   .Attr<int64_t>("h2")
                                   .Attr<int64_t>("n_actions")
+                                  .Attr<int64_t>("with_value")
                                   .Attr<float>("lr_pi")
                                   .Attr<float>("lr_v")
                                   .Attr<float>("b1")

@@ -1,0 +1,158 @@
+"""--kernel fused: the C++ sweep ends where the JAX path does (float32 rounding), for every
+supported combination in every order, padding included; unsupported configs are refused
+before training; whole runs follow the same episodes."""
+
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bcrl import envs
+from bcrl.algos import make_algorithm
+from bcrl.config import TrainConfig
+from bcrl.core.trajectory import Trajectory
+from bcrl.errors import ConfigError
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("g++") is None and shutil.which("c++") is None, reason="no C++ compiler"
+)
+SPEC = envs.resolve("gymnax:CartPole-v1")
+KEY = jax.random.PRNGKey(3)
+
+
+def episode(T, max_len=500):
+    rng = np.random.default_rng(T)
+    obs = np.zeros((max_len, 4), np.float32)
+    obs[:T] = rng.normal(size=(T, 4))
+    obs[T:] = 50.0  # padding that must never reach an update
+    actions = np.zeros(max_len, np.int32)
+    actions[:T] = rng.integers(0, 2, T)
+    return Trajectory(
+        jnp.asarray(obs),
+        jnp.asarray(actions),
+        jnp.asarray(
+            np.where(np.arange(max_len) < T, rng.normal(size=max_len) + 1, 0.0), jnp.float32
+        ),
+        jnp.int32(T),
+        jnp.bool_(True),
+        jnp.zeros(4, jnp.float32),
+    )
+
+
+def both(cfg, traj):
+    out = []
+    for kernel in ("jax", "fused"):
+        algo = make_algorithm(cfg.replace(kernel=kernel), SPEC)
+        state = algo.init(jax.random.PRNGKey(0))
+        out.append(jax.jit(algo.update)(state, traj, jnp.int32(0), KEY))
+    return out
+
+
+def max_diff(a, b):
+    return max(
+        float(np.max(np.abs(np.asarray(x, np.float64) - np.asarray(y, np.float64))))
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
+
+
+@pytest.mark.parametrize(
+    "algo, order, extra",
+    [
+        ("reinforce-baseline", "backward", {}),
+        ("reinforce-baseline", "forward", {}),
+        ("reinforce-baseline", "random", {}),
+        ("reinforce-baseline", "backward", {"normalize_returns": True, "value_lr": 3e-4}),
+        ("reinforce", "backward", {"discount_policy_gradient": True}),
+        ("reinforce", "forward", {}),
+    ],
+)
+@pytest.mark.parametrize("T", [200, 37])
+def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
+    cfg = TrainConfig(env="gymnax:CartPole-v1", algo=algo, order=order, **extra)
+    (ref, ref_info), (got, got_info) = both(cfg, episode(T))
+    init = make_algorithm(cfg, SPEC).init(jax.random.PRNGKey(0)).params
+    assert max_diff(ref.params, init) > 10 * cfg.lr  # it trained
+    # measured at most 7e-7 here (parameters of order 1); see the next test for the rare steps
+    # where rounding decides a ReLU or an Adam sign
+    assert max_diff(ref.params, got.params) < 5e-6
+    # Adam's moments, relative to each leaf's largest entry (second moments reach 1e4 here)
+    for a, b in zip(jax.tree.leaves(ref.opt_state), jax.tree.leaves(got.opt_state), strict=True):
+        a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+        assert np.max(np.abs(a - b)) <= 1e-4 * max(np.max(np.abs(a)), 1e-6)
+    assert int(got_info.updates) == int(ref_info.updates) == T
+    for a, b in zip(ref_info.columns(), got_info.columns(), strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("lr, share", [(1e-4, 0.01), (1e-3, 0.05)])
+def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
+    # Now and then a pre-activation lies within rounding of 0 (a ReLU switches in one path and
+    # not the other) or Adam's m has cancelled to near 0 (its step, about +-lr, flips sign):
+    # then the affected units' weights part by up to a few lr. A wrong gradient would instead
+    # move every parameter by up to lr at every one of the 500 steps.
+    cfg = TrainConfig(env="gymnax:CartPole-v1", order="backward", lr=lr)
+    close = 0
+    for T in (500, 480, 450, 420):
+        (ref, _), (got, _) = both(cfg, episode(T))
+        diffs = np.concatenate(
+            [
+                np.abs(np.asarray(a) - np.asarray(b)).ravel()
+                for a, b in zip(
+                    jax.tree.leaves(ref.params), jax.tree.leaves(got.params), strict=True
+                )
+            ]
+        )
+        assert diffs.max() < 5 * lr and np.mean(diffs > 1e-5) < share, (T, diffs.max())
+        close += diffs.max() < 5e-6
+    assert lr > 1e-4 or close >= 2
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(hidden=(64,)), "hidden \\[64\\] \\(it needs two hidden layers\\)"),
+        (dict(activation="tanh"), "activation 'tanh'"),
+        (dict(optimizer="sgd"), "optimizer 'sgd'"),
+        (dict(granularity="chunk:4"), "granularity 'chunk:4'"),
+        (dict(baseline="frozen"), "baseline 'frozen'"),
+        (dict(diagnostics=True), "diagnostics"),
+    ],
+)
+def test_fused_refuses_what_it_does_not_support(kw, message):
+    cfg = TrainConfig(env="gymnax:CartPole-v1", kernel="fused", **kw)
+    with pytest.raises(ConfigError, match=f"--kernel fused does not support {message}"):
+        make_algorithm(cfg, SPEC)
+
+
+def test_kernel_values_are_checked():
+    with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: jax, fused"):
+        TrainConfig(kernel="cuda")
+    with pytest.raises(ConfigError, match="applies to reinforce and reinforce-baseline only"):
+        TrainConfig(algo="ppo", kernel="fused")
+
+
+def test_whole_fused_runs_follow_the_same_episodes_with_their_own_store_key():
+    import bcrl
+    from bcrl.io import store
+
+    cfg = TrainConfig(env="gymnax:CartPole-v1", episodes=6, seeds=(0, 1), lr=1e-3)
+    ref = bcrl.train(cfg).metrics
+    got = bcrl.train(cfg.replace(kernel="fused")).metrics
+    # the same actions while the parameters agree to rounding: identical episodes at first
+    np.testing.assert_array_equal(got["length"].to_numpy()[:3], ref["length"].to_numpy()[:3])
+    np.testing.assert_allclose(got["value_loss"][:3], ref["value_loss"][:3], rtol=1e-3)
+    one = bcrl.train(cfg.replace(kernel="fused", seeds=(1,))).metrics
+    np.testing.assert_array_equal(one["return"], got[got.seed == 1]["return"])  # batching
+    assert store.config_key(cfg.replace(kernel="fused")) != store.config_key(cfg)
+    assert "kernel" not in store.config_key(cfg)
+
+
+def test_the_cli_trains_with_the_fused_kernel(tmp_path):
+    from bcrl.cli import main
+
+    args = "train --env gymnax:CartPole-v1 --kernel fused --episodes 3 --hidden 16,16"
+    assert main([*args.split(), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert main([*args.split(), "--hidden", "16", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
