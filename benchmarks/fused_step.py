@@ -26,6 +26,7 @@ from bcrl.algos import make_algorithm
 from bcrl.core.trajectory import Trajectory
 
 T = 500
+SEEDS = 10  # updates/s count every seed's updates
 
 
 def episode() -> Trajectory:
@@ -70,15 +71,28 @@ def main(argv=None) -> int:
             "largest_move_in_the_sweep": moved,
         }
         if order == "backward":
-            contenders = {"jax path": (jax_path, state), "fused ffi": (fused, state)}
+            ten = jax.vmap(algo.init)(jax.random.split(jax.random.PRNGKey(0), SEEDS))
+            batched = jax.vmap(algo.update, in_axes=(0, None, None, None))
+            batched_fused = jax.vmap(
+                make_algorithm(cfg.replace(kernel="fused"), spec).update,
+                in_axes=(0, None, None, None),
+            )
+            contenders = {
+                "jax path": (jax_path, state, 1),
+                "fused ffi": (fused, state, 1),
+                "jax path, 10 seeds": (jax.jit(batched), ten, SEEDS),
+                "fused ffi, 10 seeds": (jax.jit(batched_fused), ten, SEEDS),
+            }
     rates: dict[str, list[float]] = {n: [] for n in contenders}
     for _ in range(7):
-        for name, (f, state) in contenders.items():
+        for name, (f, state, seeds) in contenders.items():
+            f(state, traj, jnp.int32(0), key)  # compiled before the clock starts
             t = time.perf_counter()
-            for _ in range(10):
+            for _ in range(10 if seeds == 1 else 2):
                 new, _ = f(state, traj, jnp.int32(0), key)
             jax.block_until_ready(new)
-            rates[name].append(10 * T / (time.perf_counter() - t))
+            sweeps = 10 if seeds == 1 else 2
+            rates[name].append(sweeps * T * seeds / (time.perf_counter() - t))
     out = {
         "load": os.getloadavg()[0],
         "network": "2x128 ReLU, CartPole (4 inputs, 2 actions), REINFORCE with baseline, Adam",
@@ -88,9 +102,9 @@ def main(argv=None) -> int:
         },
         "agreement_after_one_500_step_sweep": agreement,
     }
-    out["ratio_fused_over_jax"] = (
-        out["updates_per_s"]["fused ffi"]["median"] / out["updates_per_s"]["jax path"]["median"]
-    )
+    med = {n: r["median"] for n, r in out["updates_per_s"].items()}
+    out["ratio_fused_over_jax"] = med["fused ffi"] / med["jax path"]
+    out["ratio_fused_over_jax_10_seeds"] = med["fused ffi, 10 seeds"] / med["jax path, 10 seeds"]
     with open(out_path, "w") as f:
         json.dump(out, f, indent=2)
         f.write("\n")

@@ -342,3 +342,26 @@ def test_a_spec_tuned_but_not_evaluated_shows_its_tuning_tables(tiny, tmp_path):
     assert "the evaluation at the chosen rates is not run yet" in text
     assert "### Tuning (tiny-tuned)" in text and "| chosen |" in text
     assert (root / "tiny-tuned-tuning.png").stat().st_size > 5_000
+
+
+def test_a_half_evaluated_panel_says_how_many_evaluation_runs_are_stored(tiny, tmp_path):
+    """With one arm of a panel evaluated and the other not, the report said the evaluation
+    was 'not run yet' (fig5-tuned after its forward arm's 10 runs)."""
+    from bcrl.analysis.report import write_report
+
+    root = tmp_path / "store"
+    runner.reproduce([tiny], root, [0, 1], log=lambda s: None)
+    panels = tuning.resolve(tiny, tuning.tune_experiment(root, tiny)).panels
+    kept = removed = 0
+    for panel in panels:
+        for i, r in enumerate(panel.runs + panel.reference):
+            if i == 0:
+                kept += 2
+                continue
+            for s in (0, 1):
+                for f in store.seed_dir(root, r.config, s).iterdir():
+                    f.unlink()
+                removed += 1
+    text = write_report(root, [tiny], [0, 1]).read_text()
+    assert "not run yet" not in text
+    assert f"{kept} of {kept + removed} evaluation runs stored" in text

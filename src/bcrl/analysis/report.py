@@ -163,7 +163,12 @@ def write_report(
     out += provenance_lines(root, experiments, seeds, timings)
     present, compared = [], []
     for exp in pending:  # no panel evaluated yet: its tuning so far
-        out += [f"## {exp.title}", "", tuning_report.progress_line(exp, tunings[exp.name]), ""]
+        chosen = tuning.resolve(exp, tunings[exp.name])
+        configs = chosen.configs() if chosen is not None else []
+        stored = sum(store.run_status(root, c, s) is not None for c in configs for s in seeds)
+        evaluation = (stored, len(configs) * len(seeds))
+        line = tuning_report.progress_line(exp, tunings[exp.name], evaluation)
+        out += [f"## {exp.title}", "", line, ""]
         png = root / f"{exp.name}-tuning.png"
         tuning_report.plot_tuning(exp, tunings[exp.name], png)
         out += tuning_report.tuning_lines(exp, tunings[exp.name], png, root)

@@ -216,9 +216,18 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def progress_line(exp, tunings: dict) -> str:
+def progress_line(exp, tunings: dict, evaluation: tuple[int, int] = (0, 0)) -> str:
+    """Where a tuned spec stands; `evaluation`: (evaluation runs stored, needed) at the
+    chosen rates."""
     need = sum(len(a.rates) * len(exp.tune.seeds) for a in tunings.values())
     missing = sum(len(s) for a in tunings.values() for _, s in a.missing)
+    if not missing and evaluation[0]:
+        return (
+            f"Tuned ({need} tuning runs); the evaluation at the chosen rates is under way: "
+            f"{evaluation[0]} of {evaluation[1]} evaluation runs stored (a panel's tables "
+            "appear once each of its arms has one): run `bcrl reproduce` on this folder "
+            "again to go on."
+        )
     if not missing:
         return (
             f"Tuned ({need} tuning runs); the evaluation at the chosen rates is not run yet: "
