@@ -55,7 +55,7 @@ class TrainConfig:
     )
     algo: str = _option(
         "reinforce-baseline",
-        "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu | sac (continuous actions)",
+        "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu | sac",
     )
     order: str = _option(
         "backward",

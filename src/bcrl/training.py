@@ -190,13 +190,11 @@ def _evaluator(cfg, spec, algo):
 def compile_cache_dir() -> Path | None:
     """Where compiled programs are kept between processes: $BCRL_CACHE_DIR, else
     $XDG_CACHE_HOME/bcrl, else ~/.cache/bcrl; None when BCRL_COMPILE_CACHE=0. Safe to delete."""
+    from bcrl import cache
+
     if os.environ.get("BCRL_COMPILE_CACHE", "1") == "0":
         return None
-    base = (
-        os.environ.get("BCRL_CACHE_DIR")
-        or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bcrl"
-    )
-    return Path(base) / "jax"
+    return cache.root() / "jax"
 
 
 def _enable_compile_cache() -> None:

@@ -17,7 +17,6 @@ import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
@@ -54,12 +53,10 @@ def unsupported(cfg, algo) -> str | None:
 
 
 def _library_path() -> Path:
-    from bcrl.training import compile_cache_dir
+    from bcrl import cache
 
     digest = hashlib.sha256(SOURCE.read_bytes() + jax.__version__.encode()).hexdigest()[:16]
-    base = compile_cache_dir()
-    folder = base.parent if base is not None else Path(tempfile.gettempdir()) / "bcrl"
-    return folder / "fused" / f"episode-{digest}.so"
+    return cache.root() / "fused" / f"episode-{digest}.so"
 
 
 @lru_cache(maxsize=1)
@@ -71,7 +68,13 @@ def ensure_built() -> Path:
         cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
         if cxx is None:
             raise ConfigError("--kernel fused needs a C++ compiler (g++ or $CXX); none found")
-        lib.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            lib.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(
+                f"--kernel fused cannot write its library to {lib.parent} ({e.strerror}); "
+                "set BCRL_CACHE_DIR to a writable folder"
+            ) from None
         tmp = lib.with_suffix(f".{os.getpid()}.tmp")
         cmd = [cxx, *FLAGS, f"-I{jax.ffi.include_dir()}", str(SOURCE), "-o", str(tmp)]
         done = subprocess.run(cmd, capture_output=True, text=True)
