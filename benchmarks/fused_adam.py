@@ -5,7 +5,6 @@ REINFORCE with baseline on a fixed 500-step episode, 1 seed, side by side in one
     python -m benchmarks.fused_adam [--out benchmarks/fused_adam.json]
 """
 
-import json
 import os
 import statistics
 import sys
@@ -19,6 +18,7 @@ import optax
 from bcrl import TrainConfig, envs
 from bcrl.algos import make_algorithm
 from bcrl.core.trajectory import Trajectory
+from benchmarks import write_result
 
 T = 500
 
@@ -69,10 +69,7 @@ def main(argv=None) -> int:
         out["updates_per_s"]["adam flattened"]["median"]
         / out["updates_per_s"]["adam per leaf"]["median"]
     )
-    with open(out_path, "w") as f:
-        json.dump(out, f, indent=2)
-        f.write("\n")
-    print(json.dumps(out, indent=2))
+    write_result(out, out_path)
     return 0
 
 

@@ -7,13 +7,13 @@ rounding, not bit for bit), so each rate is over its own episodes.
     python -m benchmarks.fused_e2e [--out benchmarks/fused_e2e.json]
 """
 
-import json
 import os
 import sys
 import time
 
 import bcrl
 from bcrl import TrainConfig
+from benchmarks import write_result
 
 
 def main(argv=None) -> int:
@@ -40,10 +40,7 @@ def main(argv=None) -> int:
         "warm_ratio_fused_over_jax": runs["fused"][1]["steps_per_s"]
         / runs["jax"][1]["steps_per_s"],
     }
-    with open(out_path, "w") as f:
-        json.dump(out, f, indent=2)
-        f.write("\n")
-    print(json.dumps(out, indent=2))
+    write_result(out, out_path)
     return 0
 
 

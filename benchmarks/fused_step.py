@@ -11,7 +11,6 @@ JAX path at 1 seed.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import sys
@@ -24,6 +23,7 @@ import numpy as np
 from bcrl import TrainConfig, envs
 from bcrl.algos import make_algorithm
 from bcrl.core.trajectory import Trajectory
+from benchmarks import write_result
 
 T = 500
 SEEDS = 10  # updates/s count every seed's updates
@@ -105,10 +105,7 @@ def main(argv=None) -> int:
     med = {n: r["median"] for n, r in out["updates_per_s"].items()}
     out["ratio_fused_over_jax"] = med["fused ffi"] / med["jax path"]
     out["ratio_fused_over_jax_10_seeds"] = med["fused ffi, 10 seeds"] / med["jax path, 10 seeds"]
-    with open(out_path, "w") as f:
-        json.dump(out, f, indent=2)
-        f.write("\n")
-    print(json.dumps(out, indent=2))
+    write_result(out, out_path)
     return 0
 
 
