@@ -380,3 +380,29 @@ def test_a_performance_profile_is_the_fraction_of_runs_above_each_threshold():
     frac, lo, hi = stats.performance_profile(scores, np.array([0.0, 1.5, 3.5, 5.0]), reps=200)
     np.testing.assert_allclose(frac, [1.0, 0.75, 0.25, 0.0])
     assert np.all(lo <= frac) and np.all(frac <= hi) and hi[0] == lo[0] == 1.0
+
+
+def test_an_env_without_a_threshold_reports_no_solve_times():
+    """Pendulum has no solve threshold: the report printed 'episodes-to-solve 100 [100, 100]',
+    'solved 0%' and 'P(backward solves sooner) = 0.50' as if every seed had failed."""
+    import types
+
+    import pandas as pd
+
+    from bcrl.analysis.report import PanelRun, comparison_rows, panel_table
+    from bcrl.config import TrainConfig
+
+    def run(mean, order):
+        rng = np.random.default_rng(int(-mean))
+        ms = [pd.DataFrame({"return": rng.normal(mean, 1.0, 50)}) for _ in range(10)]
+        return PanelRun(order, TrainConfig(episodes=50, order=order), ms, None)
+
+    runs = {"backward": run(-200, "backward"), "forward": run(-400, "forward")}
+    data = types.SimpleNamespace(panel_runs=lambda fig, panel: runs, reference=lambda *a: None)
+    exp = types.SimpleNamespace(name="figX")
+    panel = types.SimpleNamespace(id="a", title="(a)", runs=[runs["backward"]])
+    table = "\n".join(panel_table(data, exp, panel))
+    assert "| backward | 10 | n/a | n/a |" in table
+    assert "solves sooner" not in table
+    (row,) = comparison_rows(data, exp, panel)
+    assert row.split(" | ")[4] == "n/a" and "**backward better**" in row

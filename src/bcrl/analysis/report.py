@@ -41,12 +41,16 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
         final = stats.iqm_ci(r.final)
         digits = 3 if max(map(abs, final)) < 1 else 1
         ev = f" {_fmt(*stats.iqm_ci(r.final_eval), digits)} |" if evaluated else ""
+        solve = (
+            f"{_fmt(*stats.iqm_ci(r.solve))} | {r.solved_fraction:.0%}"
+            if r.threshold is not None
+            else "n/a | n/a"  # the env has no threshold (Pendulum)
+        )
         lines.append(
-            f"| {label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
-            f"{r.solved_fraction:.0%} | {_fmt(*final, digits)} | "
+            f"| {label} | {len(r.metrics)} | {solve} | {_fmt(*final, digits)} | "
             f"{int(r.diverged.sum())} |{ev}"
         )
-    if "backward" in runs and "forward" in runs:
+    if "backward" in runs and "forward" in runs and runs["backward"].threshold is not None:
         p = stats.probability_of_improvement(-runs["backward"].solve, -runs["forward"].solve)
         lines += ["", f"P(backward solves sooner than forward) = {_fmt(*p, 2)}"]
     return lines + [""]
@@ -96,14 +100,18 @@ def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
             if other_label == label or not order_pair(bwd.config, other.config):
                 continue
             d = stats.difference_ci(bwd.mean_return, other.mean_return)
-            solve = stats.difference_ci(bwd.solve, other.solve)
+            solve = (
+                _fmt(*stats.difference_ci(bwd.solve, other.solve))
+                if bwd.threshold is not None
+                else "n/a"
+            )
             poi = stats.probability_of_improvement(bwd.mean_return, other.mean_return)
             verdict = backward_verdict(d)
             digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
             rows.append(
                 f"| {exp.name} {panel.title} | {label} vs {other_label.removeprefix(prefix)} | "
                 f"{_fmt(*d, digits)} | "
-                f"{_fmt(*poi, 2)} | {_fmt(*solve)} | **{verdict}** |"
+                f"{_fmt(*poi, 2)} | {solve} | **{verdict}** |"
             )
     return rows
 
@@ -131,7 +139,7 @@ def write_report(
         title = "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
     elif all(e.section == "beyond" for e in everything):
         title = (
-            "# Beyond the paper: backward ordering for A2C, PPO and DQN, order schedules, "
+            "# Beyond the paper: backward ordering for A2C, PPO, DQN and SAC, order schedules, "
             "sparse rewards"
         )
     else:  # a store of other specs (the mechanism's, a user's) is titled by them
