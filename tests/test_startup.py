@@ -23,3 +23,20 @@ def test_lazy_names_are_the_functions_even_after_submodule_imports():
 
 def test_the_activation_names_are_the_networks_activations():
     assert set(config.ACTIVATIONS) == set(networks.ACTIVATIONS)
+
+
+def test_resolving_a_gymnax_env_skips_gymnax_render_imports_and_they_still_work():
+    """gymnax's Pong, Catch and MetaMaze import pyplot and seaborn at the top, for rendering
+    only (~3 s of start-up); resolving an env must not load them, yet they work when used."""
+    code = (
+        "import sys\n"
+        "from bcrl.envs import resolve\n"
+        "resolve('gymnax:CartPole-v1')\n"
+        "print('seaborn' in sys.modules, 'matplotlib.pyplot' in sys.modules)\n"
+        "from gymnax.environments.misc import pong\n"
+        "print(callable(pong.plt.figure), len(pong.sns.color_palette()) > 0)\n"
+        "import matplotlib.pyplot, seaborn\n"
+        "print(type(matplotlib.pyplot).__name__, type(seaborn).__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:3] == ["False False", "True True", "module module"]

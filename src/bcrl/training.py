@@ -106,9 +106,22 @@ class TrainResult:
         agent.save(out, self.config, self.spec, self.acting_params)
 
 
+@jax.jit
 def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:
     keys = jax.vmap(lambda s: jax.random.split(jax.random.PRNGKey(s)))(jnp.asarray(seeds))
     return keys[:, 0], keys[:, 1]  # init keys, run keys
+
+
+# One compiled program each, not dozens of eagerly dispatched ops (~50 ms to compile apiece,
+# none worth a cache file): most of a repeated run's start-up.
+@partial(jax.jit, static_argnums=0)
+def _init_states(algo, init_keys) -> TrainState:
+    return jax.vmap(algo.init)(init_keys)
+
+
+@partial(jax.jit, static_argnums=1)
+def _first_seeds(state, n: int):
+    return jax.tree.map(lambda x: x[:n], state)
 
 
 def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
@@ -251,8 +264,8 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
     equal those in any batch."""
     batch = seeds if len(seeds) > 1 else seeds * 2
-    init_keys, run_keys = _seed_keys(batch)
-    state = jax.vmap(algo.init)(init_keys)
+    init_keys, run_keys = _seed_keys(jnp.asarray(batch))
+    state = _init_states(algo, init_keys)
     start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, hooks.columns)
@@ -275,7 +288,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
             hooks.checkpoint.save(
                 seeds, done, state, rows, wall, hooks.columns, None, True, hooks.eval_rows()
             )
-    return jax.tree.map(lambda x: x[: len(seeds)], state), rows
+    return _first_seeds(state, len(seeds)), rows
 
 
 class _Start(NamedTuple):

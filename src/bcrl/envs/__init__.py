@@ -16,7 +16,9 @@ Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a g
 
 from __future__ import annotations
 
+import importlib
 import sys
+import types
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -32,6 +34,33 @@ _SUPPORTED = (
     "observation (e.g. CartPole-v1, LunarLander-v3, Pendulum-v1) or gymnax ids written "
     "gymnax:NAME (e.g. gymnax:CartPole-v1)"
 )
+
+
+# gymnax imports every env module, and its Pong, Catch and MetaMaze import pyplot and seaborn
+# at the top for rendering only: ~3 s of a run's start-up. While gymnax imports, those names
+# are stand-ins that import the real module on first use; afterwards the real ones import
+# as usual. (importlib's LazyLoader does not do: `import x` itself reads x.__spec__ and runs it.)
+_RENDER_ONLY = ("matplotlib.pyplot", "seaborn")
+
+
+class _OnFirstUse(types.ModuleType):
+    def __getattr__(self, attr):
+        return getattr(importlib.import_module(self.__name__), attr)
+
+
+def _gymnax():
+    """gymnax, imported without its render-only plotting imports."""
+    if "gymnax" in sys.modules:
+        return sys.modules["gymnax"]
+    stand_ins = [n for n in _RENDER_ONLY if n not in sys.modules]
+    sys.modules.update({n: _OnFirstUse(n) for n in stand_ins})
+    try:
+        import gymnax
+    finally:
+        for n in stand_ins:
+            if isinstance(sys.modules.get(n), _OnFirstUse):
+                del sys.modules[n]
+    return gymnax
 
 
 @dataclass(frozen=True)
@@ -168,7 +197,7 @@ register_env = register  # as `bcrl.register_env`
 
 
 def _taken_by_gymnax(name: str, old) -> None:
-    import gymnax
+    gymnax = _gymnax()
 
     from bcrl.envs import sparse
 
@@ -318,7 +347,7 @@ def _gymnax_options(env_id: str, text: str) -> dict:
 def make_gymnax(spec: EnvSpec):
     """(env, params) for a gymnax id: registered gymnax envs, with options, or bcrl's sparse
     variants."""
-    import gymnax
+    gymnax = _gymnax()
 
     from bcrl.envs import navix, sparse
 
@@ -335,7 +364,7 @@ def make_gymnax(spec: EnvSpec):
 
 
 def _resolve_gymnax(env_id: str) -> EnvSpec:
-    import gymnax
+    gymnax = _gymnax()
     from gymnax.environments import spaces
 
     from bcrl.envs import sparse
