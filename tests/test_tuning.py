@@ -365,3 +365,21 @@ def test_a_half_evaluated_panel_says_how_many_evaluation_runs_are_stored(tiny, t
     text = write_report(root, [tiny], [0, 1]).read_text()
     assert "not run yet" not in text
     assert f"{kept} of {kept + removed} evaluation runs stored" in text
+
+
+def test_figure_4s_claims_are_not_waiting_for_a_tuned_run():
+    """C7-C9 are about the rates Figure 4 sweeps; no tuned spec re-runs it, so their tuned
+    column said 'not tuned yet' for ever."""
+    import types
+
+    from bcrl.analysis import claims
+    from bcrl.analysis.report import claims_lines
+
+    data = types.SimpleNamespace(experiments={})
+    data.with_rule = lambda rule: data
+    rows = [r for r in claims_lines(data, [], [], list(range(10))) if r.startswith("| C")]
+    cell = {r.split(" | ")[0][2:]: r.split(" | ")[5] for r in rows}
+    fig4 = {c.id for c in claims.CLAIMS if c.checks[0].figure == "fig4"}
+    assert fig4 == {"C7", "C8", "C9"}
+    assert all(cell[c] == "none: the claim names its rates" for c in fig4)
+    assert all(cell[c.id] == "not tuned yet" for c in claims.CLAIMS if c.id not in fig4)

@@ -12,7 +12,7 @@ from bcrl.analysis import claims, stats
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
 from bcrl.config import TrainConfig
-from bcrl.experiments.spec import Experiment
+from bcrl.experiments.spec import TUNED, Experiment
 from bcrl.io import store
 
 __all__ = ["PanelRun", "StoreData", "seeds_in_store", "write_report"]
@@ -243,6 +243,9 @@ def write_report(
     return path
 
 
+_TUNABLE = {name.removesuffix("-tuned") for name in TUNED}
+
+
 def claims_lines(data: StoreData, experiments, present: list[str], seeds) -> list[str]:
     """The claims C1-C11: one table per definition of "solved", each with the verdict at the
     paper's rate (the figure specs) and at tuned rates (the tuned spec of that figure)."""
@@ -273,11 +276,12 @@ def claims_lines(data: StoreData, experiments, present: list[str], seeds) -> lis
                 left = ("not run", "-")
             else:
                 left = _claim_cells(c, view, view, seeds)
-            right = (
-                _claim_cells(c, claims.Retargeted(view, tuned), view, seeds)
-                if fig in tuned
-                else ("not tuned yet", "-")
-            )
+            if fig in tuned:
+                right = _claim_cells(c, claims.Retargeted(view, tuned), view, seeds)
+            elif fig in _TUNABLE:
+                right = ("not tuned yet", "-")
+            else:  # Figure 4's claims are about the rates it sweeps
+                right = ("none: the claim names its rates", "-")
             out.append(
                 f"| {c.id} | {c.figure} | {c.statement} | {left[0]} | **{left[1]}** | "
                 f"{right[0]} | **{right[1]}** |"
