@@ -115,8 +115,11 @@ class Processes:
                 except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
                     failed(i, cfg, e)
         except KeyboardInterrupt:
-            for p in list(getattr(pool, "_processes", {}).values()):
-                p.terminate()  # finished runs are stored; the batches in flight resume later
+            # the pool's workers are this process's only multiprocessing children (Python 3.14's
+            # terminate_workers() says this directly); finished runs are stored, the batches in
+            # flight resume later
+            for p in multiprocessing.active_children():
+                p.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown()
