@@ -674,7 +674,8 @@ def build_parser() -> argparse.ArgumentParser:
         "figure",
         help="fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | "
         "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | beyond | "
-        "beyond-algorithms | beyond-sparse | beyond-schedules | beyond-sac | a spec file",
+        "beyond-algorithms | beyond-sparse | beyond-schedules | beyond-sac | beyond-navix | "
+        "a spec file",
     )
     p.add_argument(
         "--seeds",

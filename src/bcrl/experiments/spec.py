@@ -28,7 +28,13 @@ TUNED = ("fig2-tuned", "fig3-tuned", "fig5-tuned")
 # The per-step mechanism, one switch per panel.
 MECHANISM = ("mechanism",)
 # Experiments beyond the paper; `bcrl reproduce beyond` runs them all.
-BEYOND = ("beyond-algorithms", "beyond-sparse", "beyond-schedules", "beyond-sac")
+BEYOND = (
+    "beyond-algorithms",
+    "beyond-sparse",
+    "beyond-schedules",
+    "beyond-sac",
+    "beyond-navix",
+)
 SECTIONS = ("paper", "beyond")  # the reports a packaged spec belongs to
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
