@@ -1,8 +1,12 @@
-"""Start-up as a user sees it (#12 target 2), each timed from the shell as a fresh process:
+"""Start-up as a user sees it (#16 target 2), each timed from the shell as a fresh process:
 `bcrl --help`, `bcrl train --help`, and a 1-episode `bcrl train` on gymnax CartPole with an
 empty compilation cache, then again with the cache it left (then with the cache off).
+`--whole-process`: the issue's whole run, `bcrl train --env gymnax:CartPole-v1 --algo
+reinforce-baseline --episodes 400 --seeds 0-9` (empty cache, then warm), against the PyTorch +
+Gymnasium reference script on one seed x 400 episodes (it runs seeds one after another, so one
+seed gives its rate), each a fresh process timed from the shell, in env steps per second.
 
-    python -m benchmarks.startup [--repeats 3] [--out benchmarks/startup.json]
+    python -m benchmarks.startup [--repeats 3] [--whole-process] [--out benchmarks/startup.json]
 
 Medians of the repeats; the machine's load is recorded beside them (os.getloadavg), since a
 busy machine doubles these figures.
@@ -45,9 +49,47 @@ def _time(args, env) -> float:
     return time.perf_counter() - t
 
 
+TORCH = (
+    "import json, sys; from benchmarks.torch_reference import train; "
+    "print(json.dumps(train('CartPole-v1', 0, int(sys.argv[1]))))"
+)
+
+
+def whole_process(episodes: int) -> dict:
+    """Env steps/s of bcrl's 10-seed run and of the PyTorch script's one seed, each including
+    its process's start-up."""
+    import pandas as pd
+
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        env = {**os.environ, "BCRL_CACHE_DIR": str(Path(d) / "cache")}
+        for name in ("bcrl, 10 seeds, empty cache", "bcrl, 10 seeds, warm cache"):
+            run = Path(d) / name.replace(" ", "").replace(",", "_")
+            args = ["train", "--env", "gymnax:CartPole-v1", "--algo", "reinforce-baseline"]
+            args += ["--episodes", str(episodes), "--seeds", "0-9", "--no-progress"]
+            s = _time(args + ["--out", str(run)], env)
+            lengths = pd.read_parquet(run / "metrics.parquet", columns=["length"])["length"]
+            steps = int(lengths.sum())
+            out[name] = {"seconds": s, "env_steps": steps, "steps_per_s": steps / s}
+    t = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, "-c", TORCH, str(episodes)], check=True, capture_output=True, text=True
+    )
+    s = time.perf_counter() - t
+    steps = json.loads(done.stdout.strip().splitlines()[-1])["env_steps"]
+    torch = {"seconds": s, "env_steps": steps, "steps_per_s": steps / s}
+    out["PyTorch + Gymnasium, 1 seed"] = torch
+    ref = torch["steps_per_s"]
+    for v in out.values():
+        v["vs_pytorch"] = v["steps_per_s"] / ref
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--whole-process", action="store_true")
+    p.add_argument("--episodes", type=int, default=400, help="of the whole-process runs")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     rows: dict[str, list[float]] = {}
@@ -62,13 +104,20 @@ def main(argv=None) -> int:
             off = {**env, "BCRL_COMPILE_CACHE": "0"}
             rows.setdefault("train 1 episode, cache off", []).append(_time(TRAIN + out, off))
             shutil.rmtree(Path(d) / "cache", ignore_errors=True)
-    result = {
+    result: dict = {
         "median_s": {k: statistics.median(v) for k, v in rows.items()},
         "all_s": rows,
-        "load_average_1min": os.getloadavg()[0],
     }
     for k, v in result["median_s"].items():
         print(f"{k:<32} {v:6.2f} s")
+    if args.whole_process:
+        result["whole_process"] = whole_process(args.episodes)
+        for k, v in result["whole_process"].items():
+            print(
+                f"{k:<32} {v['seconds']:6.1f} s, {v['env_steps']:,} env steps, "
+                f"{v['steps_per_s']:,.0f}/s, {v['vs_pytorch']:.1f}x"
+            )
+    result["load_average_1min"] = os.getloadavg()[0]
     print(f"load average (1 min): {result['load_average_1min']:.2f}")
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
