@@ -1,12 +1,14 @@
 """The floor of a reproduction on this machine (issue #4, target 3), from its run store.
 
     python -m benchmarks.floor docs/reproduction [--updates-json benchmarks/results.json]
+        [--spec fig2-tuned --spec fig3-tuned ...]
 
 Sums, over every finished run in the store, the environment steps (per backend) and the
 optimizer steps (each weighted by its network's parameter count relative to 2x128, since an
 update's cost is its bytes moved; see roofline.py), measures the raw step rate of the fastest
 backend of each env once (random actions, no learning), takes the per-step update rate from the
-benchmark's results, and divides the sum of both times by the 2 cores. The floor assumes
+benchmark's results, and divides the sum of both times by the 2 cores. `--spec NAME` (repeatable)
+counts only the runs of those experiment specs (their tuning runs included). The floor assumes
 perfect use of both cores and no compile time; the achieved wall time is printed beside it.
 """
 
@@ -26,12 +28,23 @@ from benchmarks.roofline import update_cost
 CORES = 2
 
 
-def store_totals(root: Path) -> dict:
+def spec_keys(root: Path, names) -> set[str]:
+    """The store keys of the configs of experiment specs `names` that are in the store."""
+    from bcrl.experiments.spec import load
+    from bcrl.experiments.tuning import stored_configs
+    from bcrl.io import store
+
+    return {store.config_key(c) for n in names for c in stored_configs(root, load(n))}
+
+
+def store_totals(root: Path, keys: set[str] | None = None) -> dict:
     """{env id: {"steps", "updates" (2x128-equivalent), "runs", "batches" (seed batch ->
-    its wall seconds)}} over the finished runs."""
+    its wall seconds)}} over the finished runs (of the configs `keys`, if given)."""
     base = update_cost()["parameters"]
     totals = defaultdict(lambda: {"steps": 0, "updates": 0.0, "runs": 0, "batches": {}})
     for run_json in sorted(Path(root).glob("runs/*/seed_*/run.json")):
+        if keys is not None and run_json.parent.parent.name not in keys:
+            continue
         rec = json.loads(run_json.read_text())
         cfg, env = rec["config"], rec["env"]
         m = pd.read_parquet(run_json.parent / "metrics.parquet", columns=["length", "updates"])
@@ -89,12 +102,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("store")
     ap.add_argument("--updates-json", default="benchmarks/results.json")
+    ap.add_argument("--spec", action="append", default=None, help="only this spec's runs")
     args = ap.parse_args()
     rows = json.loads(Path(args.updates_json).read_text())["rows"]
     update_rate = max(
         r["median"] for r in rows if r["contender"].startswith("bcrl") and r["unit"] == "updates/s"
     )
-    totals = store_totals(Path(args.store))
+    root = Path(args.store)
+    totals = store_totals(root, spec_keys(root, args.spec) if args.spec else None)
     floor_s = 0.0
     for env_id, t in totals.items():
         rate = raw_step_rate(env_id)
