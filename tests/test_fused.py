@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bcrl import envs
-from bcrl.algos import make_algorithm
+from bcrl.algos import fused, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.core.trajectory import Trajectory
 from bcrl.errors import ConfigError
@@ -156,3 +156,11 @@ def test_the_cli_trains_with_the_fused_kernel(tmp_path):
     assert main([*args.split(), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     assert main([*args.split(), "--hidden", "16", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
+
+
+def test_the_library_is_rebuilt_when_its_compiler_flags_change(monkeypatch):
+    """The cached library was named by the source and JAX version only: a change of FLAGS
+    kept loading the library built with the old ones."""
+    before = fused._library_path()
+    monkeypatch.setattr(fused, "FLAGS", (*fused.FLAGS, "-funroll-loops"))
+    assert fused._library_path() != before

@@ -55,13 +55,14 @@ def unsupported(cfg, algo) -> str | None:
 def _library_path() -> Path:
     from bcrl import cache
 
-    digest = hashlib.sha256(SOURCE.read_bytes() + jax.__version__.encode()).hexdigest()[:16]
+    made_from = SOURCE.read_bytes() + jax.__version__.encode() + " ".join(FLAGS).encode()
+    digest = hashlib.sha256(made_from).hexdigest()[:16]
     return cache.root() / "fused" / f"episode-{digest}.so"
 
 
 @lru_cache(maxsize=1)
 def ensure_built() -> Path:
-    """Compile (once per source and JAX version) and register the kernel; a ConfigError if no
+    """Compile (once per source, flags and JAX version) and register the kernel; a ConfigError if no
     compiler is found or it fails."""
     lib = _library_path()
     if not lib.is_file():
