@@ -383,3 +383,31 @@ def test_figure_4s_claims_are_not_waiting_for_a_tuned_run():
     assert fig4 == {"C7", "C8", "C9"}
     assert all(cell[c] == "none: the claim names its rates" for c in fig4)
     assert all(cell[c.id] == "not tuned yet" for c in claims.CLAIMS if c.id not in fig4)
+
+
+def test_tuning_scores_of_returns_below_one_keep_their_digits():
+    """navix's and DeepSea's returns lie in [0, 1]: the tuning table printed them as
+    '0 [0, 1]' and '1 [1, 1]', hiding which rate won."""
+    import types
+
+    from bcrl.analysis.tuning_report import tuning_lines
+
+    def arm(scores):
+        return types.SimpleNamespace(
+            scores={r: np.array(v) for r, v in scores.items()},
+            rates=sorted(scores),
+            chosen=max(scores, key=lambda r: np.mean(scores[r])),
+            diverged=dict.fromkeys(scores, False),
+        )
+
+    runs = [types.SimpleNamespace(label="backward", config="b")]
+    panel = types.SimpleNamespace(title="(a)", runs=runs, reference=[])
+    t = types.SimpleNamespace(lrs=[1e-4, 3e-4], seeds=[100, 101, 102], score="", extend=0)
+    t.episodes = None
+    exp = types.SimpleNamespace(name="x", tune=t, panels=[panel])
+    tunings = {"b": arm({1e-4: [0.81, 0.83, 0.85], 3e-4: [0.12, 0.1, 0.14]})}
+    row = next(r for r in tuning_lines(exp, tunings, None) if r.startswith("| backward"))
+    assert "**0.830 [" in row and "0.120 [" in row
+    tunings = {"b": arm({1e-4: [120.0, 130.0, 140.0], 3e-4: [-50.0, -40.0, -30.0]})}
+    row = next(r for r in tuning_lines(exp, tunings, None) if r.startswith("| backward"))
+    assert "**130 [" in row and "| -40 [" in row

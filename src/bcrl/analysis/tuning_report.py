@@ -46,6 +46,9 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
     for panel in exp.panels:
         rows = _arm_rows(panel, tunings)
         rates = sorted({r for _, a in rows for r in a.rates})
+        # returns within [-1, 1] (navix, DeepSea) need decimals to tell rates apart
+        small = all(np.all(np.abs(v) <= 1) for _, a in rows for v in a.scores.values())
+        digits = 3 if small else 0
         out += [
             f"**{panel.title}**",
             "",
@@ -60,7 +63,7 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
                     continue
                 p, lo, hi = stats.bootstrap_iqm(a.scores[r])
                 mark = " (diverged)" if a.diverged[r] else ""
-                cell = f"{p:.0f} [{lo:.0f}, {hi:.0f}]{mark}"
+                cell = f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]{mark}"
                 cells.append(f"**{cell}**" if r == a.chosen else cell)
             edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
             chosen = (
