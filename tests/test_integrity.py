@@ -453,7 +453,7 @@ def test_memory_estimate_counts_both_networks_and_adam():
     from bcrl.envs import resolve
     from bcrl.training import parameter_bytes
 
-    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(10,), seeds=(0, 1, 2))
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(10,), seeds=(0, 1, 2), seed_batch=3)
     # policy (4+1)*10 + (10+1)*2 and value (4+1)*10 + (10+1)*1 parameters, float32: the
     # parameters, their gradients and Adam's 2 moments, for 3 seeds
     assert parameter_bytes(cfg, resolve(cfg.env)) == (72 + 61) * 4 * 4 * 3

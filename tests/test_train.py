@@ -128,3 +128,20 @@ def test_seed_batches_do_not_change_results(seed_batch):
         whole.metrics.drop(columns="wall_time_s"), split.metrics.drop(columns="wall_time_s")
     )
     assert split.status == whole.status
+
+
+def test_the_default_seed_batch_is_two_for_compiled_rollouts_on_a_cpu():
+    """Lockstep batches wait for their longest episode; on a CPU a batch buys little per
+    update, so compiled rollouts default to batches of 2 (an explicit --seed-batch wins, host
+    rollouts keep every seed in one batch)."""
+    from bcrl import envs
+    from bcrl.config import TrainConfig
+    from bcrl.training import seeds_per_batch
+
+    ten = tuple(range(10))
+    gymnax = envs.resolve("gymnax:CartPole-v1")
+    assert seeds_per_batch(TrainConfig(seeds=ten), gymnax) == 2
+    assert seeds_per_batch(TrainConfig(seeds=(4,)), gymnax) == 1
+    assert seeds_per_batch(TrainConfig(seeds=ten, seed_batch=5), gymnax) == 5
+    host = envs.resolve("CartPole-v1")
+    assert seeds_per_batch(TrainConfig(env="CartPole-v1", seeds=ten), host) == 10

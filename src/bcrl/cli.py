@@ -134,10 +134,10 @@ def _train_seeds(args) -> tuple[int, ...]:
 
 def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options):
     from bcrl import envs
-    from bcrl.training import train
+    from bcrl.training import seeds_per_batch, train
 
-    envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
-    k = cfg.seed_batch or len(cfg.seeds)
+    spec = envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
+    k = seeds_per_batch(cfg, spec)
     batches = -(-len(cfg.seeds) // k)  # train() counts episodes over its seed batches
     bar, close = (
         _progress_bar(label or cfg.order, cfg.episodes * batches) if show_progress else (None, None)

@@ -89,7 +89,7 @@ class TrainConfig:
     # Batched seeds step in lockstep, so a batch waits for its longest episode. Results do not
     # change with it.
     seed_batch: int | None = _option(
-        None, "seeds per vmapped batch (default: all; 2 is fastest on 2 cores)"
+        None, "seeds per vmapped batch (default: 2 for gymnax and navix envs on a CPU, else all)"
     )
 
     # --- A2C, PPO and DQN ---
