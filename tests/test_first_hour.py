@@ -118,7 +118,11 @@ def test_ctrl_c_during_train_is_one_line_and_exit_130(tmp_path):
         str(out),
         "--no-progress",
     ]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # a suite started as a background job (`cmd &` without job control) ignores SIGINT, and
+    # children inherit that; the user's Ctrl-C under test is the default one
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint
+    )
     deadline = time.time() + 120
     while not list(out.glob("checkpoints/*/meta.json")) and time.time() < deadline:
         time.sleep(0.2)
@@ -309,3 +313,7 @@ def test_the_progress_bar_starts_after_compilation_and_at_a_resumed_episode():
     # the rate and ETA count from the first update on: the bar's clock restarted there
     assert first > created and bar.start_t == first
     close()
+
+
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -713,7 +713,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=MAX_SWEEP_CONFIGS,
         help="refuse a grid of more configs than this",
     )
-    _add_batch_options(p, None, "seeds per vmapped batch (default: all)")
+    _add_batch_options(
+        p, None, "seeds per vmapped batch (default: 2 for gymnax and navix envs on a CPU, else all)"
+    )
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("export", help="one long table of a store's runs, as CSV or Parquet")
