@@ -1,8 +1,8 @@
 """Environment registry: an id names a backend and an environment.
 
-(One module of ~370 lines: the three backends' resolution, their one error contract and the
+(One module of ~380 lines: the three backends' resolution, their one error contract and the
 user registrations share the `EnvSpec` cache; the backends' own code lives in `sparse.py`,
-`navix.py` and `rollout.py`.)
+`navix.py`, `rollout.py` and `gymnax_import.py`.)
 
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
 a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
@@ -16,12 +16,11 @@ Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a g
 
 from __future__ import annotations
 
-import importlib
 import sys
-import types
 from dataclasses import dataclass
 from functools import lru_cache
 
+from bcrl.envs.gymnax_import import gymnax as _gymnax
 from bcrl.errors import ConfigError
 
 GYMNAX_PREFIX = "gymnax:"
@@ -34,33 +33,6 @@ _SUPPORTED = (
     "observation (e.g. CartPole-v1, LunarLander-v3, Pendulum-v1) or gymnax ids written "
     "gymnax:NAME (e.g. gymnax:CartPole-v1)"
 )
-
-
-# gymnax imports every env module, and its Pong, Catch and MetaMaze import pyplot and seaborn
-# at the top for rendering only: ~3 s of a run's start-up. While gymnax imports, those names
-# are stand-ins that import the real module on first use; afterwards the real ones import
-# as usual. (importlib's LazyLoader does not do: `import x` itself reads x.__spec__ and runs it.)
-_RENDER_ONLY = ("matplotlib.pyplot", "seaborn")
-
-
-class _OnFirstUse(types.ModuleType):
-    def __getattr__(self, attr):
-        return getattr(importlib.import_module(self.__name__), attr)
-
-
-def _gymnax():
-    """gymnax, imported without its render-only plotting imports."""
-    if "gymnax" in sys.modules:
-        return sys.modules["gymnax"]
-    stand_ins = [n for n in _RENDER_ONLY if n not in sys.modules]
-    sys.modules.update({n: _OnFirstUse(n) for n in stand_ins})
-    try:
-        import gymnax
-    finally:
-        for n in stand_ins:
-            if isinstance(sys.modules.get(n), _OnFirstUse):
-                del sys.modules[n]
-    return gymnax
 
 
 @dataclass(frozen=True)
