@@ -142,6 +142,28 @@ def test_the_mechanism_spec_switches_one_thing_per_panel():
     assert changed["f", "forward"] == set() and changed["f", "backward"] == {"lr"}
 
 
+@pytest.mark.parametrize("name", ["mechanism-tuned", "mechanism-lunarlander"])
+def test_the_other_mechanism_specs_switch_one_thing_per_panel(name):
+    from bcrl.experiments import spec
+
+    exp = spec.load(name)
+    assert exp.switches_from == "a"
+    base = {r.label: r.config.to_dict() for r in exp.panels[0].runs}
+    switched = set()
+    for p in exp.panels[1:]:
+        for r in p.runs:
+            diff = {k for k, v in r.config.to_dict().items() if v != base[r.label][k]}
+            assert len(diff) == 1, (p.id, r.label, diff)
+            switched |= diff
+    assert switched == {"baseline", "gradient_at"}
+    # panel a is the tuned figure's panel b, whose stored runs it shares (the rate aside: a
+    # tuned spec loads at its grid's first rate; fig3-tuned chose 3e-5 for both orders)
+    figure = spec.load("fig2-tuned" if name == "mechanism-tuned" else "fig3-tuned")
+    theirs = {r.label: r.config.to_dict() for p in figure.panels if p.id == "b" for r in p.runs}
+    for label, cfg in base.items():
+        assert {**theirs[label], "lr": None} == {**cfg, "lr": None}
+
+
 def _diagnosed(**kw):
     from bcrl.metrics import DIAGNOSTIC_COLUMNS
 

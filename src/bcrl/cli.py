@@ -673,7 +673,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "figure",
         help="fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | "
-        "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | beyond | "
+        "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | mechanism-tuned | "
+        "mechanism-lunarlander | beyond | "
         "beyond-algorithms | beyond-sparse | beyond-schedules | beyond-sac | beyond-navix | "
         "a spec file",
     )

@@ -26,7 +26,7 @@ FIGURES = ("fig2", "fig3", "fig4", "fig5")
 # The paper's comparisons with every arm at its own tuned rate.
 TUNED = ("fig2-tuned", "fig3-tuned", "fig5-tuned")
 # The per-step mechanism, one switch per panel.
-MECHANISM = ("mechanism",)
+MECHANISM = ("mechanism", "mechanism-tuned", "mechanism-lunarlander")
 # Experiments beyond the paper; `bcrl reproduce beyond` runs them all.
 BEYOND = (
     "beyond-algorithms",
