@@ -289,6 +289,24 @@ def test_mechanism_report_sections_from_the_store(tmp_path):
     assert (out / "tiny-mechanism-e-diagnostics.png").stat().st_size > 10_000
 
 
+def test_a_switch_cannot_remove_a_lead_backward_does_not_have():
+    from bcrl.analysis.mechanism_report import lead_change
+
+    clear, unclear = (57.0, 31.0, 90.0), (37.0, -2.0, 76.0)
+    above, across, below = (17.0, 1.0, 38.0), (5.0, -10.0, 20.0), (-244.0, -260.0, -222.0)
+    assert [lead_change(clear, d) for d in (above, across, below)] == [
+        "keeps",
+        "removes",
+        "reverses",
+    ]
+    # as trained backward is not clearly ahead: say where it stands under the switch instead
+    assert [lead_change(unclear, d) for d in (above, across, below)] == [
+        "backward ahead",
+        "no clear difference",
+        "backward behind",
+    ]
+
+
 def test_switches_from_must_name_a_panel(tmp_path):
     from bcrl.experiments import spec as specs
 

@@ -122,23 +122,23 @@ def plot_diagnostics(runs: dict, title: str, path: Path) -> None:
     plt.close(fig)
 
 
+def lead_change(base: tuple, d: tuple) -> str:
+    """What one switch does to backward's as-trained lead, from the (point, lo, hi) CIs of
+    backward - forward as trained (`base`) and under the switch (`d`). Only a clear lead can
+    be kept, removed or reversed; without one, say where backward stands under the switch."""
+    if base[1] > 0:
+        return "keeps" if d[1] > 0 else "reverses" if d[2] < 0 else "removes"
+    return (
+        "backward ahead" if d[1] > 0 else "backward behind" if d[2] < 0 else "no clear difference"
+    )
+
+
 def what_helps_lines(data, exp) -> list[str]:
     """Backward minus forward mean return in the `switches_from` panel and in each other
     panel (one switch each), and what each switch does to that lead."""
     base = exp.switches_from
-    out = [
-        "## What makes backward better here",
-        "",
-        f"Backward's lead over forward (mean return over all episodes, IQM difference [95% CI] "
-        f"across seeds) in panel ({base}), as trained, and in each panel that changes one thing "
-        "from it (a switch of the per-step mechanism, or the network). A change **removes** "
-        "the lead when the CI of the difference includes 0, **reverses** it when the CI lies "
-        "below 0, **keeps** it when the CI stays above 0.",
-        "",
-        "| panel | backward - forward | the lead |",
-        "|---|---|---|",
-    ]
     start = {r.label: r.config for p in exp.panels if p.id == base for r in p.runs}
+    rows, lead = [], None
     for panel in exp.panels:
         runs = data.panel_runs(exp.name, panel.id)
         if "backward" not in runs or "forward" not in runs:
@@ -148,9 +148,22 @@ def what_helps_lines(data, exp) -> list[str]:
             continue  # the base panel again (with diagnostics logged): no switch
         d = stats.difference_ci(runs["backward"].mean_return, runs["forward"].mean_return)
         if panel.id == base:
-            what = "as trained"
+            lead, what = d, "as trained"
         else:
-            what = "keeps" if d[1] > 0 else "reverses" if d[2] < 0 else "removes"
-            what = f"**{what}**"
-        out.append(f"| {panel.title} | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}] | {what} |")
-    return [*out, ""]
+            what = f"**{lead_change(lead, d)}**" if lead is not None else "-"
+        rows.append(f"| {panel.title} | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}] | {what} |")
+    out = [
+        f"## What makes backward better here: {exp.title}",
+        "",
+        f"Backward's lead over forward (mean return over all episodes, IQM difference [95% CI] "
+        f"across seeds) in panel ({base}), as trained, and in each panel that changes one thing "
+        "from it (a switch of the per-step mechanism, or the network). A change **removes** "
+        "the lead when the CI of the difference includes 0, **reverses** it when the CI lies "
+        "below 0, **keeps** it when the CI stays above 0.",
+    ]
+    if lead is not None and not lead[1] > 0:
+        out[-1] += (
+            " Here backward has no clear lead as trained (its CI reaches 0), so no switch can "
+            "remove one: the table says where backward stands under each switch instead."
+        )
+    return [*out, "", "| panel | backward - forward | the lead |", "|---|---|---|", *rows, ""]
