@@ -361,6 +361,7 @@ def test_comparisons_pair_runs_by_config_not_by_label():
 
 def test_a_spec_says_which_report_it_belongs_to(tmp_path):
     assert spec.load("fig2").section == "paper" and spec.load("beyond-sparse").section == "beyond"
+    assert {spec.load(n).section for n in spec.MECHANISM} == {"mechanism"}
     path = tmp_path / "s.toml"
     path.write_text(SMALL.replace('name = "small"', 'name = "small"\nsection = "elsewhere"'))
     with pytest.raises(ConfigError, match="section = 'elsewhere'; allowed: paper, beyond"):

@@ -142,6 +142,8 @@ def write_report(
             "# Beyond the paper: backward ordering for A2C, PPO, DQN and SAC, order schedules, "
             "sparse rewards"
         )
+    elif all(e.section == "mechanism" for e in everything):
+        title = "# Why backward helps where it does: the per-step mechanism, one switch per panel"
     else:  # a store of other specs (the mechanism's, a user's) is titled by them
         title = "# " + "; ".join(e.title for e in everything)
     out = [

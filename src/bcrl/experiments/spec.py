@@ -35,7 +35,7 @@ BEYOND = (
     "beyond-sac",
     "beyond-navix",
 )
-SECTIONS = ("paper", "beyond")  # the reports a packaged spec belongs to
+SECTIONS = ("paper", "beyond", "mechanism")  # the reports a packaged spec belongs to
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
 REFERENCE_LRS = (1e-3, 3e-3, 1e-2)
 DEFAULT_SEEDS = 10
