@@ -46,15 +46,21 @@ def test_load_errors(trained, tmp_path):
         bcrl.load(trained / "agent", seed=7)
 
 
-def test_evaluate_matches_the_end_of_training_in_distribution(trained, capsys):
+def test_evaluate_matches_training_in_distribution(tmp_path, trained, capsys):
     import pandas as pd
 
     from bcrl.tools.evaluate import evaluate
 
-    m = pd.read_parquet(trained / "run" / "metrics.parquet")
-    last = m[m.seed == 0]["return"].to_numpy()[-40:]
-    ev = evaluate(bcrl.load(trained / "agent"), "CartPole-v1", episodes=40, seed=123)
-    assert mannwhitneyu(ev.returns, last).pvalue > 0.001, (ev.returns.mean(), last.mean())
+    # A rate so small that no parameter moves in float32: every training episode ran the saved
+    # policy, so evaluating it must give the same return distribution. (Against the last
+    # episodes of a moving policy the check depended on where the trajectory happened to end:
+    # on one machine the final updates had cut the returns from ~200 to ~50.)
+    args = "train --env CartPole-v1 --granularity episode --lr 1e-38 --episodes 80 --seeds 0"
+    assert main([*args.split(), "--out", str(tmp_path / "run"), "--save", str(tmp_path / "a")]) == 0
+    m = pd.read_parquet(tmp_path / "run" / "metrics.parquet")
+    ev = evaluate(bcrl.load(tmp_path / "a"), "CartPole-v1", episodes=80, seed=123)
+    got, want = ev.returns, m["return"].to_numpy()
+    assert mannwhitneyu(got, want).pvalue > 0.001, (got.mean(), want.mean())
     assert main(["evaluate", str(trained / "agent"), "--episodes", "5"]) == 0
     out = capsys.readouterr().out
     assert "mean" in out and "at or above 475" in out
