@@ -376,6 +376,44 @@ def test_runs_that_differ_only_in_their_rate_are_not_an_order_comparison():
     assert not order_pair(bwd, bwd.replace(lr=1e-5))  # Figure 4's panels: one order, four rates
 
 
+def test_the_vectorized_statistics_equal_their_definitions_resample_by_resample():
+    """The bootstrap evaluates each statistic on a batch of resamples at once: every row of the
+    batch must equal the statistic computed on that resample alone, by its definition."""
+    from scipy.stats import trim_mean
+
+    rng = np.random.default_rng(3)
+    xs, ys = rng.integers(0, 5, (7, 10)).astype(float), rng.integers(0, 5, (7, 8)).astype(float)
+    for x, y, poi, diff in zip(
+        xs,
+        ys,
+        stats._probability_of_improvement(xs, ys),
+        stats._iqm_difference(xs, ys),
+        strict=True,
+    ):
+        by_hand = np.mean([1.0 if a > b else 0.5 if a == b else 0.0 for a in x for b in y])
+        assert poi == pytest.approx(by_hand)
+        assert diff == pytest.approx(trim_mean(x, 0.25) - trim_mean(y, 0.25))
+    sorted_x = np.sort(xs[0])
+    assert stats.iqm(xs[0]) == pytest.approx(sorted_x[2:8].mean())  # 2 of 10 cut each end
+
+
+def test_a_bootstrap_interval_holds_its_point_and_narrows_with_more_seeds():
+    rng = np.random.default_rng(0)
+    few, many = rng.normal(size=10), rng.normal(size=1000)
+    for x in (few, many):
+        p, lo, hi = stats.iqm_ci(x)
+        assert lo <= p <= hi
+    assert np.diff(stats.iqm_ci(many)[1:])[0] < np.diff(stats.iqm_ci(few)[1:])[0] / 5
+    p, lo, hi = stats.difference_ci(few + 10, few)
+    assert p == pytest.approx(10) and lo < 10 < hi
+
+
+def test_one_seed_gives_the_point_as_its_own_interval_not_an_error():
+    assert stats.iqm_ci(np.array([3.0])) == (3.0, 3.0, 3.0)
+    assert stats.difference_ci(np.array([3.0]), np.array([1.0, 2.0]))[0] == pytest.approx(1.5)
+    assert stats.probability_of_improvement(np.array([3.0]), np.array([1.0])) == (1.0, 1.0, 1.0)
+
+
 def test_a_performance_profile_is_the_fraction_of_runs_above_each_threshold():
     scores = np.array([1.0, 2.0, 3.0, 4.0])
     frac, lo, hi = stats.performance_profile(scores, np.array([0.0, 1.5, 3.5, 5.0]), reps=200)

@@ -215,12 +215,11 @@ def test_tuned_claims_read_the_tuned_figure():
 
 def test_plot_and_report_compute_the_same_iqm():
     from bcrl.analysis import stats
-    from bcrl.analysis.figures import _iqm_band
     from bcrl.tools.plots import iqm_by_column
 
     x = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55], float)[:, None]
     assert iqm_by_column(x)[0] == pytest.approx(stats.iqm(x[:, 0])) == pytest.approx(8.6667, 1e-4)
-    assert _iqm_band(x)[0][0] == pytest.approx(iqm_by_column(x)[0])
+    assert stats.iqm_band(x)[0][0] == pytest.approx(iqm_by_column(x)[0])
 
 
 @pytest.mark.parametrize("n_seeds, episodes", [(1, 300), (2, 300), (3, 300), (2, 50)])

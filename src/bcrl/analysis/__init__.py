@@ -1,1 +1,1 @@
-"""Reading the run store: statistics (rliable), figures, the claim-by-claim report."""
+"""Reading the run store: statistics across seeds, figures, the claim-by-claim report."""

@@ -118,7 +118,7 @@ class StoreData:
 
     def reference(self, figure: str, panel: str) -> PanelRun | None:
         """The one-step-per-episode reference at its best rate (highest final IQM)."""
-        from scipy.stats import trim_mean
+        from bcrl.analysis import stats
 
         p = self._panel(figure, panel)
         best = None
@@ -127,7 +127,7 @@ class StoreData:
                 pr = self.run(r)
             except KeyError:
                 continue
-            score = trim_mean(pr.final, 0.25)
+            score = stats.iqm(pr.final)
             if best is None or score > best[0]:
                 best = (score, pr)
         return best[1] if best else None

@@ -3,28 +3,14 @@ bands, by episode and by environment steps."""
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 
+from bcrl.analysis import stats
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Experiment
 from bcrl.metrics import moving_average, window_for
-
-
-def _iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
-    """IQM across seeds (rows) at each column, with a 95% bootstrap band over seeds."""
-    from scipy.stats import trim_mean
-
-    rng = np.random.default_rng(k)
-    idx = rng.integers(0, curves.shape[0], (reps, curves.shape[0]))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        point = trim_mean(curves, 0.25, axis=0)
-        boot = np.stack([trim_mean(curves[i], 0.25, axis=0) for i in idx])
-        lo, hi = np.nanquantile(boot, [0.025, 0.975], axis=0)
-    return point, lo, hi
 
 
 def episode_curves(run: PanelRun, n_points: int = 300):
@@ -75,13 +61,13 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
             ax = axes[row, j]
             for label, run in runs.items():
                 x, c = curves(run)
-                point, lo, hi = _iqm_band(c)
+                point, lo, hi = stats.iqm_band(c)
                 tag = " (diverged)" if run.diverged.any() else ""
                 ax.plot(x, point, label=f"{label}{tag}")
                 ax.fill_between(x, lo, hi, alpha=0.2)
             if ref is not None:
                 x, c = curves(ref)
-                ax.plot(x, _iqm_band(c)[0], "k:", label=f"reference: {ref.label}")
+                ax.plot(x, stats.iqm_band(c)[0], "k:", label=f"reference: {ref.label}")
             thr = next(iter(runs.values())).threshold
             if thr is not None:
                 ax.axhline(thr, color="gray", ls="--", lw=1)
@@ -112,8 +98,6 @@ def plot_profiles(data: StoreData, exp: Experiment, path: Path) -> None:
     import textwrap
 
     import matplotlib.pyplot as plt
-
-    from bcrl.analysis import stats
 
     n = len(exp.panels)
     cols = min(n, 3)

@@ -64,7 +64,7 @@ def diagnostics_lines(data, exp, root: Path) -> list[str]:
                 if not len(x):
                     cells.append("-")
                     continue
-                p, lo, hi = stats.bootstrap_iqm(x)
+                p, lo, hi = stats.iqm_ci(x)
                 cells.append(f"{p:.3g} [{lo:.3g}, {hi:.3g}]")
             out.append(f"| {label} | {len(r.metrics)} | " + " | ".join(cells) + " |")
         out.append("")

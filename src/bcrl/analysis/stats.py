@@ -1,106 +1,95 @@
-"""Statistics across seeds, with rliable: IQM and stratified bootstrap CIs, probability of
-improvement, and the verdict rule of the claims table."""
+"""Statistics across seeds: the IQM, probability of improvement and performance profiles as
+rliable defines them, with 95% percentile bootstrap CIs over seeds (scipy.stats.bootstrap,
+vectorized), and the verdict rule of the claims table.
+
+For one task rliable's stratified bootstrap is this plain bootstrap over runs; rliable itself is
+not used: its bootstrap (through arch) resamples in a Python loop, ~2 ms a replicate, 4-8 s an
+interval, which made `bcrl report` take minutes per store."""
 
 from __future__ import annotations
 
-import warnings
-from contextlib import contextmanager
-
 import numpy as np
 
-# rliable's bootstrap (through arch) costs ~2 ms a replicate; 2000 keeps a full report to minutes.
 # Read at call time (reps=None), so tests may lower it in one place.
 BOOTSTRAP_REPS = 2000
-# arch warns about RandomState on every call; rliable 1.2 passes one.
-warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
 CI = 0.95
 
 
-def _rng(k: int = 0):
-    return np.random.RandomState(k)
+def _iqm(x, axis=-1):
+    from scipy.stats import trim_mean
 
-
-@contextmanager
-def _seeded(k: int = 0):
-    """rliable 1.2 draws its stratified resamples from NumPy's global RNG (not from the
-    random_state it is given), so a report is reproducible only with that RNG seeded; the
-    caller's global state is restored after."""
-    saved = np.random.get_state()
-    np.random.seed(k)
-    try:
-        yield
-    finally:
-        np.random.set_state(saved)
+    return trim_mean(np.asarray(x, float), 0.25, axis=axis)
 
 
 def iqm(scores: np.ndarray) -> float:
-    """Interquartile mean of per-seed scores (the 25% trimmed mean, as rliable's IQM)."""
-    from scipy.stats import trim_mean
-
-    return float(trim_mean(np.asarray(scores, float), 0.25))
+    """Interquartile mean of per-seed scores (the 25% trimmed mean, rliable's IQM)."""
+    return float(_iqm(scores))
 
 
-def iqm_ci(scores: np.ndarray, reps: int | None = None) -> tuple[float, float, float]:
-    """IQM of one config's per-seed scores with its 95% stratified bootstrap CI."""
-    from rliable import library as rly
-    from rliable import metrics
+def _bootstrap(statistic, samples: tuple, reps: int | None, k: int, axis: int = -1):
+    """(point, lo, hi) of `statistic` over `samples` whose seeds (along `axis`) are resampled
+    independently: a seeded, reproducible percentile bootstrap. A sample of one seed gives no
+    interval: lo = hi = point."""
+    from scipy.stats import bootstrap
 
-    x = np.asarray(scores, float).reshape(-1, 1)
-    with _seeded():
-        point, ci = rly.get_interval_estimates(
-            {"x": x},
-            lambda s: np.array([metrics.aggregate_iqm(s)]),
-            reps=reps or BOOTSTRAP_REPS,
-            random_state=_rng(),
-        )
-    return float(point["x"][0]), float(ci["x"][0, 0]), float(ci["x"][1, 0])
+    samples = tuple(np.asarray(x, float) for x in samples)
+    point = statistic(*samples, axis=axis)
+    if min(x.shape[axis] for x in samples) < 2:
+        return point, point, point
+    res = bootstrap(
+        samples,
+        statistic,
+        n_resamples=reps or BOOTSTRAP_REPS,
+        vectorized=True,
+        axis=axis,
+        method="percentile",
+        confidence_level=CI,
+        rng=np.random.default_rng(k),
+    )
+    return point, res.confidence_interval.low, res.confidence_interval.high
+
+
+def _floats(t) -> tuple[float, float, float]:
+    return float(t[0]), float(t[1]), float(t[2])
+
+
+def iqm_ci(scores: np.ndarray, reps: int | None = None, k: int = 0) -> tuple[float, float, float]:
+    """IQM of one config's per-seed scores with its 95% bootstrap CI over seeds."""
+    return _floats(_bootstrap(_iqm, (scores,), reps, k))
+
+
+def iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
+    """IQM across seeds (rows) at each column of `curves`, with its 95% bootstrap band."""
+    import warnings
+
+    with warnings.catch_warnings():  # a column of NaNs (no seed got that far) stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _bootstrap(_iqm, (curves,), reps, k, axis=0)
+
+
+def _probability_of_improvement(x, y, axis=-1):
+    x, y = np.moveaxis(x, axis, -1), np.moveaxis(y, axis, -1)
+    pairs = x[..., :, None] - y[..., None, :]
+    return ((pairs > 0) + 0.5 * (pairs == 0)).mean(axis=(-2, -1))
 
 
 def probability_of_improvement(
-    x: np.ndarray, y: np.ndarray, reps: int | None = None
+    x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0
 ) -> tuple[float, float, float]:
-    """P(a run of X scores higher than a run of Y), with its 95% CI (rliable, ties count 1/2)."""
-    from rliable import library as rly
-    from rliable import metrics
+    """P(a run of X scores higher than a run of Y), ties counting 1/2 (rliable's definition),
+    with its 95% CI from resampling the seeds of each side independently."""
+    return _floats(_bootstrap(_probability_of_improvement, (x, y), reps, k))
 
-    sx, sy = np.asarray(x, float).reshape(-1, 1), np.asarray(y, float).reshape(-1, 1)
-    with _seeded():
-        point, ci = rly.get_interval_estimates(
-            {"p": [sx, sy]},
-            lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-            reps=reps or BOOTSTRAP_REPS,
-            random_state=_rng(),
-        )
-    return float(point["p"][0]), float(ci["p"][0, 0]), float(ci["p"][1, 0])
+
+def _iqm_difference(x, y, axis=-1):
+    return _iqm(x, axis) - _iqm(y, axis)
 
 
 def difference_ci(
     x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0
 ) -> tuple[float, float, float]:
     """IQM(x) - IQM(y) with a 95% CI from resampling the seeds of each side independently."""
-    from scipy.stats import trim_mean
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    rng = np.random.default_rng(k)
-    reps = reps or BOOTSTRAP_REPS
-    bx = rng.choice(x, (reps, len(x)))
-    by = rng.choice(y, (reps, len(y)))
-    d = trim_mean(bx, 0.25, axis=1) - trim_mean(by, 0.25, axis=1)
-    lo, hi = np.quantile(d, [(1 - CI) / 2, 1 - (1 - CI) / 2])
-    return float(trim_mean(x, 0.25) - trim_mean(y, 0.25)), float(lo), float(hi)
-
-
-def bootstrap_iqm(x: np.ndarray, reps: int | None = None, k: int = 0) -> tuple[float, float, float]:
-    """IQM of per-seed scores with a 95% percentile bootstrap CI over seeds (for one task the
-    same resampling as rliable's stratified bootstrap, in NumPy: the tuning tables need
-    hundreds of them)."""
-    from scipy.stats import trim_mean
-
-    x = np.asarray(x, float)
-    draws = np.random.default_rng(k).choice(x, (reps or BOOTSTRAP_REPS, len(x)))
-    boot = trim_mean(draws, 0.25, axis=1)
-    lo, hi = np.quantile(boot, [(1 - CI) / 2, 1 - (1 - CI) / 2])
-    return float(trim_mean(x, 0.25)), float(lo), float(hi)
+    return _floats(_bootstrap(_iqm_difference, (x, y), reps, k))
 
 
 SUPPORTED, CONTRADICTED, INCONCLUSIVE = "supported", "contradicted", "inconclusive"
@@ -156,16 +145,16 @@ def verdict_no_difference(x: np.ndarray, y: np.ndarray) -> tuple[str, tuple[floa
 
 
 def performance_profile(
-    scores: np.ndarray, taus: np.ndarray, reps: int | None = None
+    scores: np.ndarray, taus: np.ndarray, reps: int | None = None, k: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """rliable's performance profile of one config's per-seed scores: at each threshold tau,
     the fraction of runs scoring above it, with its 95% bootstrap band (over runs).
     Returns (fraction, lo, hi), each of len(taus)."""
-    from rliable import library as rly
+    taus = np.asarray(taus, float)
 
-    x = np.asarray(scores, float).reshape(-1, 1)
-    with _seeded():
-        profile, ci = rly.create_performance_profile(
-            {"x": x}, np.asarray(taus, float), reps=reps or BOOTSTRAP_REPS
-        )
-    return np.asarray(profile["x"]), np.asarray(ci["x"][0]), np.asarray(ci["x"][1])
+    def above(x, axis=-1):
+        x = np.moveaxis(x, axis, -1)
+        return (x[None] > taus.reshape((-1,) + (1,) * x.ndim)).mean(axis=-1)
+
+    frac, lo, hi = _bootstrap(above, (scores,), reps, k)
+    return np.asarray(frac), np.asarray(lo), np.asarray(hi)

@@ -139,9 +139,9 @@ def sweep_report(root: Path, title: str) -> Path:
     ]
     for r in prs.values():
         out.append(
-            f"| {r.label} | {len(r.metrics)} | {_fmt(*stats.bootstrap_iqm(r.solve))} | "
-            f"{r.solved_fraction:.0%} | {_fmt(*stats.bootstrap_iqm(r.mean_return), 1)} | "
-            f"{_fmt(*stats.bootstrap_iqm(r.final), 1)} |"
+            f"| {r.label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
+            f"{r.solved_fraction:.0%} | {_fmt(*stats.iqm_ci(r.mean_return), 1)} | "
+            f"{_fmt(*stats.iqm_ci(r.final), 1)} |"
         )
     out.append("")
     for f in fields:  # a main-effect table: every run with that value, pooled
@@ -155,7 +155,7 @@ def sweep_report(root: Path, title: str) -> Path:
             scores = np.concatenate(
                 [r.mean_return for c, r in prs.items() if _value(getattr(c, f)) == v]
             )
-            out.append(f"| {v} | {len(scores)} | {_fmt(*stats.bootstrap_iqm(scores), 1)} |")
+            out.append(f"| {v} | {len(scores)} | {_fmt(*stats.iqm_ci(scores), 1)} |")
         out.append("")
     out += _order_comparisons(prs, fields, _fmt)
     plot_learning_curves(

@@ -23,7 +23,7 @@ def _ci(x) -> str:
     x = np.asarray(x, float)
     if len(x) == 1:
         return f"{x[0]:.1f}"
-    p, lo, hi = stats.bootstrap_iqm(x)
+    p, lo, hi = stats.iqm_ci(x)
     return f"{p:.1f} [{lo:.1f}, {hi:.1f}]"
 
 

@@ -61,7 +61,7 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
                 if r not in a.scores:
                     cells.append("-")
                     continue
-                p, lo, hi = stats.bootstrap_iqm(a.scores[r])
+                p, lo, hi = stats.iqm_ci(a.scores[r])
                 mark = " (diverged)" if a.diverged[r] else ""
                 cell = f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]{mark}"
                 cells.append(f"**{cell}**" if r == a.chosen else cell)
@@ -188,7 +188,7 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
             rates = [r for r in a.rates if r in a.scores]
             if not rates:
                 continue
-            est = np.array([stats.bootstrap_iqm(a.scores[r]) for r in rates])
+            est = np.array([stats.iqm_ci(a.scores[r]) for r in rates])
             line = ax.errorbar(
                 rates,
                 est[:, 0],
