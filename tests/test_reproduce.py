@@ -341,6 +341,29 @@ def test_bcrl_report_rereads_a_store_filled_from_a_spec_file(tmp_path):
     assert (out / "specs" / "small.toml").read_text() == SMALL
 
 
+def test_a_report_shows_the_finished_panels_of_an_experiment_still_running(tmp_path):
+    """A long experiment's report showed nothing of it ("Not run yet") until its last panel
+    had finished; the finished panels are shown and the others named as not run."""
+    import shutil
+
+    panel_b = SMALL[SMALL.index("[[panels]]") :].replace('id = "a"', 'id = "b"\ntitle = "B two"')
+    text = SMALL.replace('id = "a"', 'id = "a"\ntitle = "A one"') + panel_b.replace(
+        'order = "backward" }', 'order = "backward", lr = 3e-4 }'
+    )
+    path = tmp_path / "two.toml"
+    path.write_text(text)
+    root = tmp_path / "store"
+    args = ["reproduce", str(path), "--seeds", "0-1", "--out", str(root), "--no-progress"]
+    assert main(args) == 0
+    b_backward = spec.load(str(path)).panels[1].runs[1].config
+    shutil.rmtree(store.seed_dir(root, b_backward, 0).parent)  # panel b: one arm not run yet
+    assert main(["report", str(root)]) == 0
+    report = (root / "report.md").read_text()
+    assert "**A one**" in report and "**B two**" not in report
+    assert f"Panel b not run yet: no finished runs of {store.config_key(b_backward)}" in report
+    assert "| small A one |" in report and "| small B two |" not in report  # comparisons
+
+
 def test_comparisons_pair_runs_by_config_not_by_label():
     """The old rule paired '<name> backward' with '<name> <other>' by label: it missed
     DQN-EBU against uniform DQN, and would pair runs of different networks that share a

@@ -6,6 +6,7 @@ the data access `data.py`'s, the tuning section `tuning_report.py`'s, sweep repo
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from bcrl.analysis import claims, stats
@@ -193,15 +194,18 @@ def write_report(
                 "evaluated; " + tuning_report.progress_line(originals[name], tunings[name]),
                 "",
             ]
+    shown: dict[str, Experiment] = {}
     for exp in experiments:
-        try:
-            png = root / f"{exp.name}.png"
-            plot_experiment(data, exp, png)
-        except KeyError as e:
-            out += [f"## {exp.title}", "", f"Not run yet: {e}", ""]
+        done, missing = _finished_panels(data, exp)
+        if not done:
+            out += [f"## {exp.title}", "", f"Not run yet: {missing[0][1]}", ""]
             continue
+        exp = shown[exp.name] = dataclasses.replace(exp, panels=tuple(done))
         present.append(exp.name)
+        png = root / f"{exp.name}.png"
+        plot_experiment(data, exp, png)
         out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
+        out += [f"Panel {pid} not run yet: {e}" for pid, e in missing] + ([""] if missing else [])
         if timings and exp.name in timings:
             out += [
                 f"Training time of its seed batches, summed: {timings[exp.name]:.0f} s "
@@ -232,8 +236,8 @@ def write_report(
             *compared,
             "",
         ]
-    for exp in experiments:
-        if exp.switches_from and exp.name in present:
+    for exp in shown.values():
+        if exp.switches_from in {p.id for p in exp.panels}:
             out += mechanism_report.what_helps_lines(data, exp)
     if not paper:
         path = root / "report.md"
@@ -243,6 +247,19 @@ def write_report(
     path = root / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
+
+
+def _finished_panels(data: StoreData, exp: Experiment):
+    """The panels of `exp` each of whose runs has a finished seed, and (panel id, why) of the
+    others: a long experiment's report shows what has finished."""
+    done, missing = [], []
+    for panel in exp.panels:
+        try:
+            data.panel_runs(exp.name, panel.id)
+            done.append(panel)
+        except KeyError as e:
+            missing.append((panel.id, e.args[0]))
+    return done, missing
 
 
 _TUNABLE = {name.removesuffix("-tuned") for name in TUNED}
