@@ -362,6 +362,7 @@ def test_a_report_shows_the_finished_panels_of_an_experiment_still_running(tmp_p
     assert "**A one**" in report and "**B two**" not in report
     assert f"Panel b not run yet: no finished runs of {store.config_key(b_backward)}" in report
     assert "| small A one |" in report and "| small B two |" not in report  # comparisons
+    assert "**Incomplete store**: 1 config has fewer than 2 finished seeds" in report
 
 
 def test_comparisons_pair_runs_by_config_not_by_label():

@@ -166,7 +166,9 @@ def write_report(
     )
     if short:
         out += [
-            f"**Incomplete store**: {len(short)} configs have fewer than {len(seeds)} finished "
+            f"**Incomplete store**: {len(short)} "
+            + ("config has" if len(short) == 1 else "configs have")
+            + f" fewer than {len(seeds)} finished "
             "seeds (each table row gives its count; claims on them rest on fewer seeds). "
             "Run `bcrl reproduce` again on this folder to finish them.",
             "",
