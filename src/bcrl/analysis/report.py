@@ -1,8 +1,9 @@
 """`bcrl report DIR`: a table per panel, backward against the other orders, the claims table
 and the provenance of the numbers, from the run store alone; the figures are `figures.py`'s,
 the data access `data.py`'s, the tuning section `tuning_report.py`'s, sweep reports
-`store_runs.py`'s. (~345 lines: the tables, the pairing rule and the claims' sections read one
-`StoreData` and one comparison rule; apart they would pass both around.)"""
+`store_runs.py`'s. One job, the report's text; ~400 lines because the tables, the pairing
+rule, the claims' sections and which panels have finished read one `StoreData` and one
+comparison rule; apart they would pass both around."""
 
 from __future__ import annotations
 
@@ -174,7 +175,7 @@ def write_report(
             "",
         ]
     out += provenance_lines(root, experiments, seeds, timings)
-    present, compared = [], []
+    compared: list[str] = []
     for exp in pending:  # no panel evaluated yet: its tuning so far
         chosen = tuning.resolve(exp, tunings[exp.name])
         configs = chosen.configs() if chosen is not None else []
@@ -203,7 +204,6 @@ def write_report(
             out += [f"## {exp.title}", "", f"Not run yet: {missing[0][1]}", ""]
             continue
         exp = shown[exp.name] = dataclasses.replace(exp, panels=tuple(done))
-        present.append(exp.name)
         png = root / f"{exp.name}.png"
         plot_experiment(data, exp, png)
         out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
@@ -245,7 +245,7 @@ def write_report(
         path = root / "report.md"
         store.write_text(path, "\n".join(out) + "\n")
         return path
-    out += claims_lines(data, experiments, present, seeds)
+    out += claims_lines(data, experiments, list(shown), seeds)
     path = root / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
