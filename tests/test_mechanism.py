@@ -272,9 +272,9 @@ def test_mechanism_report_sections_from_the_store(tmp_path):
     assert "## What makes backward better here" in text
     section = text.split("## What makes backward better here")[1]
     rows = [r for r in section.split("\n## ")[0].splitlines() if r.startswith("|")][2:]
-    assert len(rows) == 2 and rows[0].endswith(
-        "| as trained |"
-    )  # panels a and b; e only logs diagnostics, it switches nothing
+    # panels a and b; e only logs diagnostics, it switches nothing; 3 seeds carry no verdict
+    assert len(rows) == 2 and "| as trained |" in rows[0]
+    assert all(r.endswith("| 3 seeds: too few for a verdict |") for r in rows)
     # panel b's difference re-derived from the stored runs
     from bcrl.experiments import spec as specs
 
@@ -284,7 +284,7 @@ def test_mechanism_report_sections_from_the_store(tmp_path):
         for r in exp.panels[1].runs
     }
     d = stats.difference_ci(mean["backward"], mean["forward"])
-    assert f"| (b) frozen | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}] |" in section
+    assert f"| (b) frozen | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}]" in section
     assert "**Order diagnostics, (e) diagnosed**" in text
     assert (out / "tiny-mechanism-e-diagnostics.png").stat().st_size > 10_000
 

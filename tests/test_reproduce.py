@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from bcrl.analysis import stats
+from bcrl.analysis import compare, stats
 from bcrl.cli import main
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
@@ -257,7 +257,7 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_config():
 
     import pandas as pd
 
-    from bcrl.analysis.report import PanelRun, comparison_rows
+    from bcrl.analysis.report import PanelRun, comparison_lines, comparisons
     from bcrl.config import TrainConfig
 
     def run(mean, order, hidden, seeds=10):
@@ -276,13 +276,16 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_config():
     data = types.SimpleNamespace(panel_runs=lambda fig, panel: runs)
     exp = types.SimpleNamespace(name="figX")
     panel = types.SimpleNamespace(id="a", title="(a)")
-    rows = comparison_rows(data, exp, panel)
-    verdicts = {r.split(" | ")[1]: r.split("**")[1] for r in rows}
+    found = comparisons(data, exp, panel, with_reference=False)
+    lines = comparison_lines(found, compare.holm([c.diff for c in found]))
+    rows = [line for line in lines if line.startswith("| figX")]
+    verdicts = {r.split(" | ")[1]: r.split("**")[-2] for r in rows}
     assert verdicts == {
-        "A backward vs forward": "backward better",
+        "A backward vs forward": "backward better (clear)",
         "A backward vs random": "no clear difference",
-        "B backward vs forward": "backward worse",
+        "B backward vs forward": "backward worse (clear)",
     }
+    assert "Family: the 3 comparisons of this table." in lines
     assert all(r.startswith("| figX (a) |") for r in rows)
 
 
@@ -452,7 +455,7 @@ def test_an_env_without_a_threshold_reports_no_solve_times():
 
     import pandas as pd
 
-    from bcrl.analysis.report import PanelRun, comparison_rows, panel_table
+    from bcrl.analysis.report import PanelRun, comparison_lines, comparisons, panel_table
     from bcrl.config import TrainConfig
 
     def run(mean, order):
@@ -467,5 +470,6 @@ def test_an_env_without_a_threshold_reports_no_solve_times():
     table = "\n".join(panel_table(data, exp, panel))
     assert "| backward | 10 | n/a | n/a |" in table
     assert "solves sooner" not in table
-    (row,) = comparison_rows(data, exp, panel)
-    assert row.split(" | ")[4] == "n/a" and "**backward better**" in row
+    found = comparisons(data, exp, panel, with_reference=False)
+    (row,) = [r for r in comparison_lines(found, ["clear"]) if r.startswith("| figX")]
+    assert row.split(" | ")[4] == "n/a" and "**backward better (clear)**" in row

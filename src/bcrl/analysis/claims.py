@@ -161,8 +161,11 @@ def evaluate_check(check: Check, data) -> tuple[str, str]:
         assert x is not None, "a comparison names its run"  # only 'diverges' reads '*'
         y = data(check.figure, check.panel, check.y)
         rule = stats.verdict_better if check.kind == "better" else stats.verdict_no_difference
-        auc = stats.difference_ci(x.mean_return, y.mean_return)
-        auc_text = f"; mean return {check.x} - {check.y} = {_fmt(auc)}"
+        # over the episodes both ran: C3 pits 1,000 episodes with baseline against 3,000
+        n = min(x.config.episodes, y.config.episodes)
+        auc = stats.difference_ci(x.mean_return_over(n), y.mean_return_over(n))
+        over = f" over the first {n} episodes" if x.config.episodes != y.config.episodes else ""
+        auc_text = f"; mean return {check.x} - {check.y}{over} = {_fmt(auc)}"
         if not x.solved_mask.any() and not y.solved_mask.any():
             # neither solves: episodes-to-solve are all the budget; compare final averages
             v, d = rule(-x.final, -y.final)

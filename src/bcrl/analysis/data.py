@@ -66,6 +66,10 @@ class PanelRun:
         """Mean return over all episodes trained (the area under the learning curve)."""
         return np.array([m["return"].to_numpy().mean() for m in self.metrics])
 
+    def mean_return_over(self, n: int) -> np.ndarray:
+        """Mean return over the first n episodes (a diverged seed: over those it ran)."""
+        return np.array([m["return"].to_numpy()[:n].mean() for m in self.metrics])
+
     @property
     def diverged(self) -> np.ndarray:
         return np.array([len(m) < self.config.episodes for m in self.metrics])

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl.analysis import compare, stats
 from bcrl.metrics import moving_average, window_for
 
 TABLE = (  # (column, what the table calls it)
@@ -133,9 +133,10 @@ def lead_change(base: tuple, d: tuple) -> str:
     )
 
 
-def what_helps_lines(data, exp) -> list[str]:
+def what_helps_lines(data, exp, verdicts: dict) -> list[str]:
     """Backward minus forward mean return in the `switches_from` panel and in each other
-    panel (one switch each), and what each switch does to that lead."""
+    panel (one switch each), and what each switch does to that lead. `verdicts`: the report's
+    family, (experiment, panel id, label, other) -> (Difference, strength)."""
     base = exp.switches_from
     start = {r.label: r.config for p in exp.panels if p.id == base for r in p.runs}
     rows, lead = [], None
@@ -146,16 +147,25 @@ def what_helps_lines(data, exp) -> list[str]:
         same = {r.label: r.config.replace(diagnostics=False) for r in panel.runs} == start
         if panel.id != base and same:
             continue  # the base panel again (with diagnostics logged): no switch
-        d = stats.difference_ci(runs["backward"].mean_return, runs["forward"].mean_return)
+        key = (exp.name, panel.id, "backward", "forward")
+        if key in verdicts:
+            diff, strength = verdicts[key]
+        else:
+            diff = compare.difference(runs["backward"].mean_return, runs["forward"].mean_return)
+            strength = compare.holm([diff])[0]
+        d = diff.ci()
         if panel.id == base:
             lead, what = d, "as trained"
         else:
             what = f"**{lead_change(lead, d)}**" if lead is not None else "-"
-        rows.append(f"| {panel.title} | {d[0]:.1f} [{d[1]:.1f}, {d[2]:.1f}] | {what} |")
+        rows.append(
+            f"| {panel.title} | {compare.interval_text(diff, 1)} | {what} | "
+            f"{compare.verdict(diff, strength)} |"
+        )
     out = [
         f"## What makes backward better here: {exp.title}",
         "",
-        f"Backward's lead over forward (mean return over all episodes, IQM difference [95% CI] "
+        f"Backward's lead over forward (mean return over all episodes, IQM difference [95% BCa CI] "
         f"across seeds) in panel ({base}), as trained, and in each panel that changes one thing "
         "from it (a switch of the per-step mechanism, or the network). A change **removes** "
         "the lead when the CI of the difference includes 0, **reverses** it when the CI lies "
@@ -166,4 +176,15 @@ def what_helps_lines(data, exp) -> list[str]:
             " Here backward has no clear lead as trained (its CI reaches 0), so no switch can "
             "remove one: the table says where backward stands under each switch instead."
         )
-    return [*out, "", "| panel | backward - forward | the lead |", "|---|---|---|", *rows, ""]
+    out[-1] += (
+        " The last column is the verdict of the same comparison in the report's family "
+        "(Holm-adjusted; see Backward against the other orders)."
+    )
+    return [
+        *out,
+        "",
+        "| panel | backward - forward | the lead | verdict |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+    ]

@@ -10,14 +10,14 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from bcrl.analysis import claims, stats
+from bcrl.analysis import claims, compare, stats
+from bcrl.analysis.compare import order_pair
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
-from bcrl.config import TrainConfig
 from bcrl.experiments.spec import TUNED, Experiment
 from bcrl.io import store
 
-__all__ = ["PanelRun", "StoreData", "seeds_in_store", "write_report"]
+__all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
 
 
 def _fmt(p, lo, hi, digits=0):
@@ -61,61 +61,108 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
 COMPARISON_RULE = (
     "each backward run against every other run of its panel whose config differs only in "
     "the order (and, at tuned rates, the learning rates; DQN-EBU's control is uniform-replay "
-    "DQN), on the mean return over all episodes (the area under the learning curve, which "
-    "also ranks runs that never reach the threshold): **backward better** when the 95% "
-    "bootstrap CI of IQM(backward) - IQM(other) lies above 0, **backward worse** when below 0, "
-    "else **no clear difference**. P(backward > other) is rliable's probability of "
-    "improvement on the same scores."
+    "DQN), and at tuned rates also against the same algorithm with one optimizer step per "
+    "episode (the standard update) at its own tuned rate. " + compare.RULE
 )
 
 
-def backward_verdict(d) -> str:
-    """The comparison rule on (difference, lo, hi) of backward minus the other order."""
-    return (
-        "backward better" if d[1] > 0 else "backward worse" if d[2] < 0 else "no clear difference"
-    )
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """One row of a report's family of comparisons."""
+
+    exp: str
+    panel: str  # the panel's id
+    title: str  # the panel's title
+    label: str  # 'backward', 'backward vs random', ...
+    other: str  # 'forward', 'random', 'one step per episode'
+    diff: compare.Difference
+    solve: str  # the episodes-to-solve difference, or 'n/a'
 
 
-# What may differ between a backward run and the run it is compared with: the order, and
-# the rates each arm was tuned to; DQN-EBU's order-free control is uniform-replay DQN.
-_PAIRED = {"order", "lr", "value_lr"}
-
-
-def order_pair(backward: TrainConfig, other: TrainConfig) -> bool:
-    """Whether `other` is a control of `backward`: the same config but for the order (and
-    tuned rates), or uniform-replay DQN beside DQN-EBU."""
-    a, b = backward.result_fields().to_dict(), other.result_fields().to_dict()
-    differ = {k for k in a if a[k] != b[k]}
-    allowed = _PAIRED | ({"algo"} if {a["algo"], b["algo"]} == {"dqn-ebu", "dqn"} else set())
-    return "order" in differ and differ <= allowed
-
-
-def comparison_rows(data: StoreData, exp: Experiment, panel) -> list[str]:
-    """One table row per (backward, other) pair of the panel, by the rule above."""
+def comparisons(data: StoreData, exp: Experiment, panel, with_reference: bool) -> list[Comparison]:
+    """Each (backward, other) pair of the panel by the rule above; with_reference adds each
+    backward run against the panel's one-step-per-episode reference."""
     runs = dict(data.panel_runs(exp.name, panel.id))
-    rows = []
+    ref = data.reference(exp.name, panel.id) if with_reference else None
+    out = []
     for label, bwd in runs.items():
         if bwd.config.order != "backward":
             continue
         prefix = label[: -len("backward")] if label.endswith("backward") else ""
-        for other_label, other in runs.items():
-            if other_label == label or not order_pair(bwd.config, other.config):
-                continue
-            d = stats.difference_ci(bwd.mean_return, other.mean_return)
+        others = [
+            (other_label.removeprefix(prefix), other)
+            for other_label, other in runs.items()
+            if other_label != label and compare.order_pair(bwd.config, other.config)
+        ]
+        if ref is not None and ref.config.algo == bwd.config.algo:
+            others.append(("one step per episode", ref))
+        for other_label, other in others:
             solve = (
                 _fmt(*stats.difference_ci(bwd.solve, other.solve))
                 if bwd.threshold is not None
                 else "n/a"
             )
-            poi = stats.probability_of_improvement(bwd.mean_return, other.mean_return)
-            verdict = backward_verdict(d)
-            digits = 3 if max(map(abs, d)) < 1 else 1  # DeepSea's returns lie in [0, 1]
-            rows.append(
-                f"| {exp.name} {panel.title} | {label} vs {other_label.removeprefix(prefix)} | "
-                f"{_fmt(*d, digits)} | "
-                f"{_fmt(*poi, 2)} | {solve} | **{verdict}** |"
-            )
-    return rows
+            d = compare.difference(bwd.mean_return, other.mean_return)
+            out.append(Comparison(exp.name, panel.id, panel.title, label, other_label, d, solve))
+    return out
+
+
+def _digits(d: compare.Difference) -> int:
+    return 3 if max(map(abs, d.ci())) < 1 else 1  # navix's and DeepSea's returns lie in [0, 1]
+
+
+def comparison_lines(rows: list[Comparison], words: list[str]) -> list[str]:
+    """The family's table: every comparison with its interval and verdict."""
+    table = [
+        f"| {r.exp} {r.title} | {r.label} vs {r.other} | "
+        f"{compare.interval_text(r.diff, _digits(r.diff))} | "
+        f"{_fmt(*r.diff.improvement, 2)} | {r.solve} | **{compare.verdict(r.diff, w)}** |"
+        for r, w in zip(rows, words, strict=True)
+    ]
+    return [
+        "## Backward against the other orders",
+        "",
+        f"Rule: {COMPARISON_RULE}",
+        "",
+        f"Family: the {compare.family_size([r.diff for r in rows])} comparisons of this table.",
+        "",
+        "| panel | comparison | mean-return difference, IQM [95% BCa CI] | "
+        "P(backward > other) | episodes-to-solve difference | verdict |",
+        "|---|---|---|---|---|---|",
+        *table,
+        "",
+    ]
+
+
+HEADLINE_OTHERS = ("forward", "random", "one step per episode")
+
+
+def headline_lines(rows: list[Comparison], words: list[str], tuned: set[str]) -> list[str]:
+    """The three-way headline of every tuned panel: backward against forward, random order and
+    the standard one-update-per-episode algorithm, each at its tuned rate (the family's
+    verdicts, so the words match the table below)."""
+    cells: dict[tuple[str, str], dict[str, str]] = {}
+    for r, w in zip(rows, words, strict=True):
+        if r.exp in tuned and r.label == "backward" and r.other in HEADLINE_OTHERS:
+            word = compare.verdict(r.diff, w)
+            text = f"{compare.interval_text(r.diff, _digits(r.diff))}: {word}"
+            cells.setdefault((r.exp, r.title), {})[r.other] = text
+    if not cells:
+        return []
+    return [
+        "## In short: backward at its tuned rate against the others at theirs",
+        "",
+        "Mean return over all episodes, IQM(backward) - IQM(other) [95% BCa CI] across seeds, "
+        "with the verdict of the family of comparisons below (Holm-adjusted).",
+        "",
+        "| panel | vs forward | vs random order | vs one step per episode |",
+        "|---|---|---|---|",
+        *(
+            f"| {exp} {title} | " + " | ".join(c.get(o, "not run") for o in HEADLINE_OTHERS) + " |"
+            for (exp, title), c in cells.items()
+        ),
+        "",
+    ]
 
 
 def write_report(
@@ -175,7 +222,7 @@ def write_report(
             "",
         ]
     out += provenance_lines(root, experiments, seeds, timings)
-    compared: list[str] = []
+    compared: list[Comparison] = []
     for exp in pending:  # no panel evaluated yet: its tuning so far
         chosen = tuning.resolve(exp, tunings[exp.name])
         configs = chosen.configs() if chosen is not None else []
@@ -217,7 +264,7 @@ def write_report(
             ]
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
-            compared += comparison_rows(data, exp, panel)
+            compared += comparisons(data, exp, panel, with_reference=exp.name in tunings)
         profiles = root / f"{exp.name}-profiles.png"
         plot_profiles(data, exp, profiles)
         out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]
@@ -226,21 +273,18 @@ def write_report(
             png = root / f"{exp.name}-tuning.png"
             tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
             out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png, root)
+    words = compare.holm([r.diff for r in compared])
     if compared:
-        out += [
-            "## Backward against the other orders",
-            "",
-            f"Rule: {COMPARISON_RULE}",
-            "",
-            "| panel | comparison | mean-return difference, IQM [95% CI] | "
-            "P(backward > other) | episodes-to-solve difference | verdict |",
-            "|---|---|---|---|---|---|",
-            *compared,
-            "",
-        ]
+        out += comparison_lines(compared, words)
+        top = 3  # after the title and the store line
+        out[top:top] = headline_lines(compared, words, set(tunings))
+    verdicts = {
+        (r.exp, r.panel, r.label, r.other): (r.diff, w)
+        for r, w in zip(compared, words, strict=True)
+    }
     for exp in shown.values():
         if exp.switches_from in {p.id for p in exp.panels}:
-            out += mechanism_report.what_helps_lines(data, exp)
+            out += mechanism_report.what_helps_lines(data, exp, verdicts)
     if not paper:
         path = root / "report.md"
         store.write_text(path, "\n".join(out) + "\n")

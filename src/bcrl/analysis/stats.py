@@ -1,6 +1,7 @@
 """Statistics across seeds: the IQM, probability of improvement and performance profiles as
-rliable defines them, with 95% percentile bootstrap CIs over seeds (scipy.stats.bootstrap,
-vectorized), and the verdict rule of the claims table.
+rliable defines them, with 95% bootstrap CIs over seeds (scipy.stats.bootstrap, vectorized):
+BCa for differences, where the percentile interval is too narrow at 10 seeds, percentile
+elsewhere; and the verdict rule of the claims table.
 
 For one task rliable's stratified bootstrap is this plain bootstrap over runs; rliable itself is
 not used: its bootstrap (through arch) resamples in a Python loop, ~2 ms a replicate, 4-8 s an
@@ -26,27 +27,44 @@ def iqm(scores: np.ndarray) -> float:
     return float(_iqm(scores))
 
 
-def _bootstrap(statistic, samples: tuple, reps: int | None, k: int, axis: int = -1):
+def _bootstrap(
+    statistic,
+    samples: tuple,
+    reps: int | None,
+    k: int,
+    axis: int = -1,
+    method: str = "percentile",
+    level: float = CI,
+):
     """(point, lo, hi) of `statistic` over `samples` whose seeds (along `axis`) are resampled
-    independently: a seeded, reproducible percentile bootstrap. A sample of one seed gives no
-    interval: lo = hi = point."""
+    independently: a seeded, reproducible bootstrap (the same resamples for either method). A
+    sample of one seed gives no interval: lo = hi = point. BCa on a degenerate sample (every
+    resample equal) has no interval either; the percentile one is used there."""
+    import warnings
+
     from scipy.stats import bootstrap
 
     samples = tuple(np.asarray(x, float) for x in samples)
     point = statistic(*samples, axis=axis)
     if min(x.shape[axis] for x in samples) < 2:
         return point, point, point
-    res = bootstrap(
-        samples,
-        statistic,
-        n_resamples=reps or BOOTSTRAP_REPS,
-        vectorized=True,
-        axis=axis,
-        method="percentile",
-        confidence_level=CI,
-        rng=np.random.default_rng(k),
-    )
-    return point, res.confidence_interval.low, res.confidence_interval.high
+    for m in (method, "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # scipy's DegenerateDataWarning: handled below
+            res = bootstrap(
+                samples,
+                statistic,
+                n_resamples=reps or BOOTSTRAP_REPS,
+                vectorized=True,
+                axis=axis,
+                method=m,
+                confidence_level=level,
+                rng=np.random.default_rng(k),
+            )
+        lo, hi = res.confidence_interval.low, res.confidence_interval.high
+        if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)):
+            break
+    return point, lo, hi
 
 
 def _floats(t) -> tuple[float, float, float]:
@@ -86,10 +104,38 @@ def _iqm_difference(x, y, axis=-1):
 
 
 def difference_ci(
-    x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0
+    x: np.ndarray,
+    y: np.ndarray,
+    reps: int | None = None,
+    k: int = 0,
+    method: str = "BCa",
+    level: float = CI,
 ) -> tuple[float, float, float]:
-    """IQM(x) - IQM(y) with a 95% CI from resampling the seeds of each side independently."""
-    return _floats(_bootstrap(_iqm_difference, (x, y), reps, k))
+    """IQM(x) - IQM(y) with a CI (95%, BCa by default) from resampling the seeds of each side
+    independently."""
+    return _floats(_bootstrap(_iqm_difference, (x, y), reps, k, method=method, level=level))
+
+
+def difference_p_value(x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0) -> float:
+    """Two-sided bootstrap p-value of IQM(x) - IQM(y) = 0: twice the smaller share of
+    resampled differences on either side of 0 (with the +1 of an exact permutation count), from
+    10x the interval's resamples so that Holm's smallest levels are resolved."""
+    from scipy.stats import bootstrap
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if min(len(x), len(y)) < 2:
+        return 1.0
+    res = bootstrap(
+        (x, y),
+        _iqm_difference,
+        n_resamples=10 * (reps or BOOTSTRAP_REPS),
+        vectorized=True,
+        method="percentile",
+        rng=np.random.default_rng(k),
+    )
+    d, b = res.bootstrap_distribution, 10 * (reps or BOOTSTRAP_REPS)
+    side = min(np.sum(d <= 0), np.sum(d >= 0))
+    return float(min(1.0, 2 * (side + 1) / (b + 1)))
 
 
 SUPPORTED, CONTRADICTED, INCONCLUSIVE = "supported", "contradicted", "inconclusive"

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bcrl.analysis import compare
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.io import store
@@ -173,41 +174,40 @@ def sweep_report(root: Path, title: str) -> Path:
 
 ORDER_RULE = (
     "each backward config against each config of another order with the same values of the "
-    "other varying fields, on the mean return over all episodes (the area under the learning "
-    "curve): **backward better** when the 95% bootstrap CI of IQM(backward) - IQM(other) lies "
-    "above 0, **backward worse** when below 0, else **no clear difference**."
+    "other varying fields. " + compare.RULE
 )
 
 
 def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
     """backward vs every other order at equal values of the other varying fields."""
-    from bcrl.analysis import stats
-    from bcrl.analysis.report import backward_verdict
-
     if "order" not in fields:
         return []
-    rest = [f for f in fields if f != "order"]
-    rows = []
-    for cfg, bwd in prs.items():
-        if cfg.order != "backward":
-            continue
-        for other_cfg, other in prs.items():
-            same = all(getattr(other_cfg, f) == getattr(cfg, f) for f in rest)
-            if other_cfg.order == "backward" or not same:
-                continue
-            d = stats.difference_ci(bwd.mean_return, other.mean_return)
-            verdict = backward_verdict(d)
-            at = label(cfg, rest)
-            rows.append(f"| {at} | backward vs {other_cfg.order} | {fmt(*d, 1)} | **{verdict}** |")
-    if not rows:
+    pairs = [
+        (cfg, other_cfg, compare.difference(bwd.mean_return, other.mean_return))
+        for cfg, bwd in prs.items()
+        if cfg.order == "backward"
+        for other_cfg, other in prs.items()
+        if compare.order_pair(cfg, other_cfg, rates_may_differ=False)
+    ]
+    if not pairs:
         return []
+    rest = [f for f in fields if f != "order"]
+    words = compare.holm([d for _, _, d in pairs])
+    rows = [
+        f"| {label(cfg, rest)} | backward vs {other_cfg.order} | {compare.interval_text(d, 1)} | "
+        f"{fmt(*d.improvement, 2)} | **{compare.verdict(d, w)}** |"
+        for (cfg, other_cfg, d), w in zip(pairs, words, strict=True)
+    ]
     return [
         "## Backward against the other orders",
         "",
         f"Rule: {ORDER_RULE}",
         "",
-        "| at | comparison | mean-return difference, IQM [95% CI] | verdict |",
-        "|---|---|---|---|",
+        f"Family: the {compare.family_size([d for _, _, d in pairs])} comparisons of this table.",
+        "",
+        "| at | comparison | mean-return difference, IQM [95% BCa CI] | P(backward > other) "
+        "| verdict |",
+        "|---|---|---|---|---|",
         *rows,
         "",
     ]

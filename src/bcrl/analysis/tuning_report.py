@@ -163,7 +163,8 @@ def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
             f"{cells[0]} | {cells[1]} | {'yes' if c['same_best'] else '**no**'} | "
             f"{c['tau']:.2f} |"
         )
-    agree = sum(c["same_best"] and c["tau"] == 1.0 for c in checks)
+    # scipy's tau of two equal rankings can be 0.9999999999999999
+    agree = sum(bool(c["same_best"]) and bool(np.isclose(c["tau"], 1.0)) for c in checks)
     best = sum(bool(c["same_best"]) for c in checks)
     out += [
         "",

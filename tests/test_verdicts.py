@@ -1,0 +1,123 @@
+"""The verdict rule every report uses (analysis/compare.py): BCa and percentile intervals,
+Holm-Bonferroni over a report's family, the three words, no verdict from too few seeds; and
+the two report bugs of the second look (ranking agreement, C3 over unequal budgets)."""
+
+import numpy as np
+import pandas as pd
+
+from bcrl.analysis import claims, compare, stats, tuning_report
+from bcrl.analysis.data import PanelRun
+from bcrl.config import TrainConfig
+
+RNG = np.random.default_rng(0)
+BASE = RNG.normal(0, 1, 10)
+
+
+def test_bca_interval_differs_from_percentile_on_a_skewed_sample_and_holds_the_point():
+    x = np.exp(RNG.normal(0, 1.2, 10))  # skewed: BCa corrects the percentile interval
+    y = np.exp(RNG.normal(0, 1.2, 10))
+    p, lo, hi = stats.difference_ci(x, y)
+    _, plo, phi = stats.difference_ci(x, y, method="percentile")
+    assert lo <= p <= hi and plo <= p <= phi
+    assert (lo, hi) != (plo, phi)
+
+
+def test_bca_on_a_degenerate_sample_falls_back_to_the_percentile_interval():
+    x, y = np.full(10, 1000.0), np.full(10, 1000.0)  # every seed unsolved at the budget
+    assert stats.difference_ci(x, y) == (0.0, 0.0, 0.0)
+
+
+def test_p_value_is_small_for_a_large_shift_and_large_for_none():
+    assert stats.difference_p_value(BASE + 5, BASE) < 0.002
+    assert stats.difference_p_value(BASE, BASE[::-1]) > 0.5
+
+
+def test_holm_keeps_a_strong_effect_clear_and_demotes_a_marginal_one_in_a_large_family():
+    strong = compare.difference(BASE + 5, BASE)
+    # a shift whose 95% interval just excludes 0: clear alone, not among 30 comparisons
+    marginal = compare.difference(BASE + 1.1, BASE)
+    assert marginal.bca[0] > 0, "the fixture must exclude 0 at 95%"
+    nothing = compare.difference(BASE, RNG.normal(0, 1, 10))
+    alone = compare.holm([marginal])
+    assert alone == [compare.CLEAR]
+    family = compare.holm([strong, marginal] + [nothing] * 28)
+    assert family[0] == compare.CLEAR
+    assert family[1] == compare.WEAK
+    assert compare.verdict(marginal, family[1]) == "backward better (weak)"
+    assert compare.verdict(strong, family[0]) == "backward better (clear)"
+
+
+def test_no_verdict_word_from_fewer_than_five_seeds():
+    d = compare.difference(BASE[:2] + 50, BASE[:2])
+    [word] = compare.holm([d])
+    assert word == compare.TOO_FEW
+    assert compare.verdict(d, word) == "2 seeds: too few for a verdict"
+    assert compare.family_size([d]) == 0
+
+
+def test_a_difference_whose_intervals_disagree_shows_both():
+    d = compare.difference(BASE + 0.9, BASE)
+    d = compare.Difference(d.x, d.y, 0.9, (-0.1, 1.8), (0.1, 1.7), d.p_value, d.improvement)
+    assert d.intervals_disagree
+    assert compare.interval_text(d, 1) == "0.9 [-0.1, 1.8] (percentile [0.1, 1.7])"
+
+
+def test_the_sweep_pairing_rule_needs_equal_rates_and_the_tuned_one_does_not():
+    bwd = TrainConfig(order="backward", lr=1e-4)
+    assert compare.order_pair(bwd, bwd.replace(order="forward", lr=3e-5))
+    assert not compare.order_pair(bwd, bwd.replace(order="forward", lr=3e-5), False)
+    assert compare.order_pair(bwd, bwd.replace(order="forward"), False)
+
+
+def test_ranking_agreement_counts_a_tau_that_is_one_up_to_rounding(monkeypatch, tmp_path):
+    """scipy's Kendall tau of two equal rankings can be 0.9999999999999999: `tau == 1.0`
+    counted such a group as disagreeing (fig3-tuned said 1 of 4 where its table showed 2)."""
+    check = {
+        "config": TrainConfig(),
+        "episodes": 3000,
+        "seeds": 10,
+        "lrs": np.array([1e-5, 3e-5, 1e-4]),
+        "short": np.array([1.0, 2.0, 3.0]),
+        "full": np.array([10.0, 20.0, 30.0]),
+        "tau": 0.9999999999999999,
+        "same_best": True,
+    }
+    monkeypatch.setattr(tuning_report, "ranking_check", lambda *a: [check])
+
+    class Exp:
+        env = "CartPole-v1"
+
+        class tune:
+            score = "mean_return"
+
+    text = "\n".join(tuning_report.ranking_check_lines(tmp_path, Exp, 1000))
+    assert "is the full budget's on 1 of 1 groups" in text
+
+
+def _run(label, returns_per_seed, episodes, algo):
+    metrics = [pd.DataFrame({"return": r, "episode": np.arange(len(r))}) for r in returns_per_seed]
+    cfg = TrainConfig(algo=algo, order="backward", episodes=episodes)
+    return PanelRun(label, cfg, metrics, threshold=475.0)
+
+
+def test_c3_compares_mean_returns_over_the_same_episodes():
+    """C3's 'with baseline' runs 1,000 episodes, REINFORCE 3,000: their mean returns over all
+    episodes compare different stretches of training; over the shared first 1,000 they agree."""
+    early = np.full(1000, 100.0)
+    reinforce = [np.concatenate([early, np.full(2000, 400.0)]) for _ in range(10)]
+    baseline = [early.copy() for _ in range(10)]
+    runs = {
+        "with baseline": _run("with baseline", baseline, 1000, "reinforce-baseline"),
+        "REINFORCE": _run("REINFORCE", reinforce, 3000, "reinforce"),
+    }
+
+    class Data:
+        def __call__(self, figure, panel, label):
+            return runs[label]
+
+        def panel_runs(self, figure, panel):
+            return runs
+
+    check = claims.Check("better", "fig2", "c", "with baseline", "REINFORCE")
+    _, text = claims.evaluate_check(check, Data())
+    assert "mean return with baseline - REINFORCE over the first 1000 episodes = 0 [0, 0]" in text
