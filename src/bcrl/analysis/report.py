@@ -34,10 +34,10 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
     lines = [
         f"**{panel.title}** (episode budget {_budgets(panel)})",
         "",
-        "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | final 100-ep avg, "
-        "IQM [95% CI] | diverged |"
+        "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | mean return, IQM [95% CI] "
+        "| final 100-ep avg, IQM [95% CI] | diverged |"
         + (" final evaluation, deterministic, IQM [95% CI] |" if evaluated else ""),
-        "|---|---|---|---|---|---|" + ("---|" if evaluated else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if evaluated else ""),
     ]
     for label, r in rows:
         final = stats.iqm_ci(r.final)
@@ -48,8 +48,10 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
             if r.threshold is not None
             else "n/a | n/a"  # the env has no threshold (Pendulum)
         )
+        mean = stats.iqm_ci(r.mean_return)
         lines.append(
-            f"| {label} | {len(r.metrics)} | {solve} | {_fmt(*final, digits)} | "
+            f"| {label} | {len(r.metrics)} | {solve} | {_fmt(*mean, digits)} | "
+            f"{_fmt(*final, digits)} | "
             f"{int(r.diverged.sum())} |{ev}"
         )
     if "backward" in runs and "forward" in runs and runs["backward"].threshold is not None:
