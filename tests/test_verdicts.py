@@ -121,3 +121,18 @@ def test_c3_compares_mean_returns_over_the_same_episodes():
     check = claims.Check("better", "fig2", "c", "with baseline", "REINFORCE")
     _, text = claims.evaluate_check(check, Data())
     assert "mean return with baseline - REINFORCE over the first 1000 episodes = 0 [0, 0]" in text
+
+
+def test_a_runner_up_within_noise_of_the_chosen_rate_is_a_near_tie():
+    from bcrl.experiments.tuning import ArmTuning, runner_up_tie
+
+    def tuned(scores):
+        rates = tuple(sorted(scores))
+        best = max(rates, key=lambda r: stats.iqm(scores[r]))
+        div = dict.fromkeys(rates, False)
+        return ArmTuning(TrainConfig(), rates, scores, div, (), best)
+
+    close = {1e-4: BASE + 10.0, 3e-4: BASE[::-1] + 10.2, 1e-3: BASE}
+    apart = {1e-4: BASE + 10.0, 3e-4: BASE + 20.0, 1e-3: BASE}
+    assert runner_up_tie(tuned(close)) == 1e-4
+    assert runner_up_tie(tuned(apart)) is None

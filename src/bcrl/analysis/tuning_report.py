@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from bcrl.analysis import stats
+from bcrl.experiments import tuning
 
 
 def _arm_rows(panel, tunings: dict):
@@ -38,7 +39,15 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
         + "; of a rate: the IQM over the tuning seeds [95% bootstrap CI]; chosen: the best "
         "rate (ties: the smaller), a rate with a diverged tuning seed only if all diverged. A "
         f"best rate at an edge of the grid adds the next rate on the 1-3-10 ladder (at most "
-        f"{t.extend} per arm); **edge** marks a choice still at an edge.",
+        f"{t.extend} per arm); **edge** marks a choice still at an edge; *near-tie with R*: the "
+        "runner-up R is not clearly apart (the 95% BCa interval of the two rates' IQM "
+        "difference over the tuning seeds reaches 0), so a verdict at the chosen rate may not "
+        f"hold at R. {len(t.seeds)} tuning seeds"
+        + (
+            " (fewer than 5: the IQM is the mean, and near-ties are the rule)."
+            if len(t.seeds) < 5
+            else "."
+        ),
         "",
     ]
     if png is not None:
@@ -66,8 +75,13 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
                 cell = f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]{mark}"
                 cells.append(f"**{cell}**" if r == a.chosen else cell)
             edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
+            tie = tuning.runner_up_tie(a)
             chosen = (
-                "tuning" if a.chosen is None else f"{a.chosen:g}" + (" **edge**" if edge else "")
+                "tuning"
+                if a.chosen is None
+                else f"{a.chosen:g}"
+                + (" **edge**" if edge else "")
+                + (f" near-tie with {tie:g}" if tie is not None else "")
             )
             out.append(f"| {label} | " + " | ".join(cells) + f" | {chosen} |")
         out.append("")

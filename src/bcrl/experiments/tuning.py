@@ -13,7 +13,10 @@ Protocol (one definition, used by the runner and the report):
      direction, trained on the tuning seeds and the choice made again, at most
      `extend` times per arm;
   4. the arm trains at its chosen rate on the evaluation seeds, which the tuning seeds never
-     overlap.
+     overlap;
+  5. where the runner-up rate is not clearly apart from the chosen one on the tuning seeds
+     (`runner_up_tie`), the report flags a near-tie: a verdict at the chosen rate is fragile
+     until the runner-up is evaluated too (not trained automatically yet).
 Every step reads the store only, so a killed tuning resumes where it stopped.
 """
 
@@ -140,6 +143,22 @@ def choose(rates, scores: dict, diverged: dict) -> float:
     """argmax of the rate scores (ties: the smaller rate), diverged rates last."""
     ok = [r for r in rates if not diverged[r]] or list(rates)
     return max(sorted(ok), key=lambda r: (rate_score(scores[r]), -r))
+
+
+def runner_up_tie(t: ArmTuning) -> float | None:
+    """The runner-up rate when it is not clearly apart from the chosen one on the tuning
+    seeds (the 95% BCa interval of IQM(chosen) - IQM(runner-up) reaches 0), else None: a
+    near-tie, where a verdict at the chosen rate may not hold at the runner-up's."""
+    from bcrl.analysis.stats import difference_ci
+
+    if t.chosen is None or len(t.scores) < 2:
+        return None
+    ok = [r for r in t.scores if r != t.chosen and not t.diverged[r]]
+    if not ok:
+        return None
+    second = max(sorted(ok), key=lambda r: (rate_score(t.scores[r]), -r))
+    _, lo, _ = difference_ci(t.scores[t.chosen], t.scores[second])
+    return second if lo <= 0 else None
 
 
 def run_score(root, cfg: TrainConfig, seed: int, score: str) -> tuple[float, bool] | None:
