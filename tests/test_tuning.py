@@ -42,9 +42,11 @@ def _finished(root, cfg):
 def test_tuning_then_evaluation_on_disjoint_seeds(tiny, tmp_path):
     root = tmp_path / "store"
     summary = runner.reproduce([tiny], root, [0, 1], log=lambda s: None)
-    # 3 arms x 2 rates x 2 tuning seeds, then 3 arms x 2 evaluation seeds
-    assert summary["runs"] == 12 + 6
     tunings = tuning.tune_experiment(root, tiny)
+    ties = {arm: tuning.runner_up_tie(t) for arm, t in tunings.items()}
+    # 3 arms x 2 rates x 2 tuning seeds, then 3 arms x 2 evaluation seeds, and each near-tie's
+    # runner-up on the 2 evaluation seeds
+    assert summary["runs"] == 12 + 6 + 2 * sum(t is not None for t in ties.values())
     assert len(tunings) == 3
     for arm, t in tunings.items():
         # the same grid and budget for every arm
@@ -55,12 +57,31 @@ def test_tuning_then_evaluation_on_disjoint_seeds(tiny, tmp_path):
         for lr in t.rates:
             cfg = tuning.with_lr(arm, lr)
             seeds = _finished(root, cfg)
-            # evaluation seeds only at the chosen rate; tuning seeds never evaluated
-            assert seeds == ([0, 1, 100, 101] if lr == best else [100, 101])
+            # evaluation seeds only at the chosen rate and a near-tie's runner-up
+            evaluated = lr == best or lr == ties[arm]
+            assert seeds == ([0, 1, 100, 101] if evaluated else [100, 101])
     resolved = tuning.resolve(tiny, tunings)
     assert {r.config.lr for p in resolved.panels for r in p.runs + p.reference} <= {1e-3, 1e-2}
     # a rerun trains nothing new
     assert runner.reproduce([tiny], root, [0, 1], log=lambda s: None)["runs"] == 0
+
+
+def test_a_near_tie_evaluates_the_runner_up_and_the_report_says_whether_the_verdict_holds(
+    tiny, tmp_path
+):
+    root = tmp_path / "store"
+    args = ["reproduce", str(tmp_path / "tiny.toml"), "--seeds", "0-4", "--out", str(root)]
+    assert main([*args, "--no-progress"]) == 0
+    tunings = tuning.tune_experiment(root, tiny)
+    ups = tuning.runner_ups(tunings)
+    assert ups, "2 tuning seeds: some arm must be a near-tie"
+    for chosen, up in ups.items():
+        assert up.lr != chosen.lr and _finished(root, up)[:5] == [0, 1, 2, 3, 4]
+    text = (root / "report.md").read_text()
+    rows = [r for r in text.splitlines() if r.startswith("| tiny-tuned") and " vs " in r]
+    # every runner-up is evaluated: each verdict resting on one says whether it holds there
+    assert rows and not any("near-tie untested" in r for r in rows)
+    assert any("holds at the runner-up rates" in r or "**fragile**" in r for r in rows)
 
 
 def test_killed_between_tuning_and_evaluation_resumes(tiny, tmp_path):

@@ -77,6 +77,12 @@ class Difference:
         return a if a == b else 0
 
 
+def side(d: Difference) -> int:
+    """+1 / -1 when a 95% interval (BCa or percentile) excludes 0 above / below, else 0: the
+    verdict's direction, clear or weak."""
+    return _side(*d.bca) or _side(*d.percentile)
+
+
 def _side(lo: float, hi: float) -> int:
     return 1 if lo > 0 else -1 if hi < 0 else 0
 
@@ -126,8 +132,8 @@ def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
         return f"{d.n} seeds: too few for a verdict"
     if strength == NONE:
         return NONE
-    side = _side(*d.bca) or _side(*d.percentile) or (1 if d.point > 0 else -1)
-    return f"{subject} {'better' if side > 0 else 'worse'} ({strength})"
+    way = side(d) or (1 if d.point > 0 else -1)
+    return f"{subject} {'better' if way > 0 else 'worse'} ({strength})"
 
 
 def interval_text(d: Difference, digits: int) -> str:

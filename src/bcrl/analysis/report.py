@@ -14,7 +14,8 @@ from bcrl.analysis import claims, compare, stats
 from bcrl.analysis.compare import order_pair
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
-from bcrl.experiments.spec import TUNED, Experiment
+from bcrl.config import TrainConfig
+from bcrl.experiments.spec import TUNED, Experiment, Run
 from bcrl.io import store
 
 __all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
@@ -64,7 +65,12 @@ COMPARISON_RULE = (
     "each backward run against every other run of its panel whose config differs only in "
     "the order (and, at tuned rates, the learning rates; DQN-EBU's control is uniform-replay "
     "DQN), and at tuned rates also against the same algorithm with one optimizer step per "
-    "episode (the standard update) at its own tuned rate. " + compare.RULE
+    "episode (the standard update) at its own tuned rate. " + compare.RULE + " Near-ties: "
+    "where an arm's chosen rate is a near-tie with its runner-up on the tuning seeds (see the "
+    "Tuning sections), the comparison is repeated with that arm at the runner-up rate, on the "
+    "same evaluation seeds; the verdict is **fragile** when its direction there (a 95% "
+    "interval above 0, below 0, or neither) differs, *near-tie untested* while that runner-up "
+    "is not evaluated."
 )
 
 
@@ -79,11 +85,40 @@ class Comparison:
     other: str  # 'forward', 'random', 'one step per episode'
     diff: compare.Difference
     solve: str  # the episodes-to-solve difference, or 'n/a'
+    # near-tie rule: (which arm moved to its runner-up rate, the difference there or None
+    # while that runner-up is not evaluated)
+    at_runner_up: tuple[tuple[str, compare.Difference | None], ...] = ()
+
+    def fragile(self) -> str:
+        """'' or the note of a verdict that the runner-up rates change (or may change)."""
+        moved = [
+            f"{what}: {compare.interval_text(d, _digits(d))}"
+            for what, d in self.at_runner_up
+            if d is not None and compare.side(d) != compare.side(self.diff)
+        ]
+        untested = [what for what, d in self.at_runner_up if d is None]
+        if moved:
+            return "; **fragile** (" + "; ".join(moved) + ")"
+        if untested:
+            return "; near-tie untested (" + ", ".join(untested) + " not evaluated)"
+        return "; holds at the runner-up rates" if self.at_runner_up else ""
 
 
-def comparisons(data: StoreData, exp: Experiment, panel, with_reference: bool) -> list[Comparison]:
+def comparisons(
+    data: StoreData, exp: Experiment, panel, with_reference: bool, runner_up: dict | None = None
+) -> list[Comparison]:
     """Each (backward, other) pair of the panel by the rule above; with_reference adds each
-    backward run against the panel's one-step-per-episode reference."""
+    backward run against the panel's one-step-per-episode reference. runner_up (chosen config
+    -> the arm at its near-tie runner-up rate) gives each pair again with one arm moved."""
+    runner_up = runner_up or {}
+
+    def moved(run, to: TrainConfig):
+        try:
+            alt = data.run(Run(run.label, to))
+        except KeyError:
+            return None
+        return alt if len(alt.metrics) == len(run.metrics) else None
+
     runs = dict(data.panel_runs(exp.name, panel.id))
     ref = data.reference(exp.name, panel.id) if with_reference else None
     out = []
@@ -105,7 +140,25 @@ def comparisons(data: StoreData, exp: Experiment, panel, with_reference: bool) -
                 else "n/a"
             )
             d = compare.difference(bwd.mean_return, other.mean_return)
-            out.append(Comparison(exp.name, panel.id, panel.title, label, other_label, d, solve))
+            alts = []
+            for side, run in (("backward", bwd), (other_label, other)):
+                if run.config in runner_up:
+                    to = runner_up[run.config]
+                    alt = moved(run, to)
+                    pair = (alt, other) if side == "backward" else (bwd, alt)
+                    alts.append(
+                        (
+                            f"{side} at {to.lr:g}",
+                            None
+                            if alt is None
+                            else compare.difference(pair[0].mean_return, pair[1].mean_return),
+                        )
+                    )
+            out.append(
+                Comparison(
+                    exp.name, panel.id, panel.title, label, other_label, d, solve, tuple(alts)
+                )
+            )
     return out
 
 
@@ -118,7 +171,8 @@ def comparison_lines(rows: list[Comparison], words: list[str]) -> list[str]:
     table = [
         f"| {r.exp} {r.title} | {r.label} vs {r.other} | "
         f"{compare.interval_text(r.diff, _digits(r.diff))} | "
-        f"{_fmt(*r.diff.improvement, 2)} | {r.solve} | **{compare.verdict(r.diff, w)}** |"
+        f"{_fmt(*r.diff.improvement, 2)} | {r.solve} | **{compare.verdict(r.diff, w)}**"
+        f"{r.fragile()} |"
         for r, w in zip(rows, words, strict=True)
     ]
     return [
@@ -147,7 +201,7 @@ def headline_lines(rows: list[Comparison], words: list[str], tuned: set[str]) ->
     for r, w in zip(rows, words, strict=True):
         if r.exp in tuned and r.label == "backward" and r.other in HEADLINE_OTHERS:
             word = compare.verdict(r.diff, w)
-            text = f"{compare.interval_text(r.diff, _digits(r.diff))}: {word}"
+            text = f"{compare.interval_text(r.diff, _digits(r.diff))}: {word}{r.fragile()}"
             cells.setdefault((r.exp, r.title), {})[r.other] = text
     if not cells:
         return []
@@ -266,7 +320,13 @@ def write_report(
             ]
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
-            compared += comparisons(data, exp, panel, with_reference=exp.name in tunings)
+            compared += comparisons(
+                data,
+                exp,
+                panel,
+                with_reference=exp.name in tunings,
+                runner_up=tuning.runner_ups(tunings[exp.name]) if exp.name in tunings else None,
+            )
         profiles = root / f"{exp.name}-profiles.png"
         plot_profiles(data, exp, profiles)
         out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]

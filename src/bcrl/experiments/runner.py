@@ -200,7 +200,7 @@ def reproduce(
         for panel in exp.panels:
             arms = list(dict.fromkeys(r.config for r in panel.runs + panel.reference))
             while True:  # each pass trains what the store says is missing, extensions included
-                todo = []
+                todo, later = [], []
                 for arm in arms:
                     assert exp.tune is not None
                     t = tuning.tune_arm(root, arm, exp.tune)
@@ -209,6 +209,12 @@ def reproduce(
                         cfg = t.config()
                         if missing := missing_seeds(root, cfg, seeds):
                             todo.append((cfg, missing))
+                        if (tie := tuning.runner_up_tie(t)) is not None:
+                            # a near-tie: the verdict is also given at the runner-up
+                            cfg = tuning.with_lr(t.arm, tie)
+                            if missing := missing_seeds(root, cfg, seeds):
+                                later.append((cfg, missing))
+                todo += later  # the chosen configs first: the panel's verdicts come first
                 todo = [(c, m) for c, m in todo if store.config_key(c) not in total["failures"]]
                 if not todo:
                     break

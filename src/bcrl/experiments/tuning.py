@@ -16,7 +16,8 @@ Protocol (one definition, used by the runner and the report):
      overlap;
   5. where the runner-up rate is not clearly apart from the chosen one on the tuning seeds
      (`runner_up_tie`), the report flags a near-tie: a verdict at the chosen rate is fragile
-     until the runner-up is evaluated too (not trained automatically yet).
+     until the runner-up is evaluated too: the runner trains it on the evaluation seeds after
+     the panel's chosen configs, and the report gives each verdict at the runner-up as well.
 Every step reads the store only, so a killed tuning resumes where it stopped.
 """
 
@@ -161,6 +162,17 @@ def runner_up_tie(t: ArmTuning) -> float | None:
     return second if lo <= 0 else None
 
 
+def runner_ups(tunings: dict) -> dict[TrainConfig, TrainConfig]:
+    """chosen config -> the same arm at its near-tie runner-up rate, for every arm of a tuned
+    experiment's tunings (arm -> ArmTuning) that has one."""
+    out = {}
+    for t in tunings.values():
+        tie = runner_up_tie(t)
+        if tie is not None:
+            out[t.config()] = with_lr(t.arm, tie)
+    return out
+
+
 def run_score(root, cfg: TrainConfig, seed: int, score: str) -> tuple[float, bool] | None:
     got = store.read_run(root, cfg, seed)
     if got is None:
@@ -224,9 +236,12 @@ def stored_configs(root, exp) -> list[TrainConfig]:
     if exp.resolved:
         return exp.configs()
     out: dict[TrainConfig, None] = {}
-    for t in tune_experiment(root, exp).values():
+    tunings = tune_experiment(root, exp)
+    for t in tunings.values():
         for lr in t.rates:
             out.setdefault(exp.tune.run_config(t.arm, lr), None)
         if t.chosen is not None:
             out.setdefault(t.config(), None)
+    for cfg in runner_ups(tunings).values():
+        out.setdefault(cfg, None)
     return list(out)
