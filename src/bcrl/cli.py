@@ -792,6 +792,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(_interrupted_line(), file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        _say_skipped()
+
+
+def _say_skipped() -> None:
+    """One closing line on the runs skipped as damaged (each was also named as it was met)."""
+    st = sys.modules.get("bcrl.io.store")  # never imported just for this
+    line = st.skipped_summary() if st is not None else None
+    if line:
+        print(line, file=sys.stderr)
 
 
 # What a Ctrl-C should say: the last episode done and where a resume would start from.

@@ -22,8 +22,9 @@ def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFra
         try:
             rec = store.read_json(rec_path)
             cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
-        except (OSError, ValueError, KeyError, TypeError, ConfigError):
-            continue  # read_run below would quarantine it; a record we cannot parse is skipped
+        except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
+            store.quarantine(root, rec_path.parent, f"run.json unreadable ({type(e).__name__})")
+            continue
         seed = int(rec_path.parent.name.removeprefix("seed_"))
         got = store.read_run(root, cfg, seed)
         if got is not None:

@@ -65,6 +65,33 @@ def read_json(path: Path):
         return json.load(f)
 
 
+# ---- seals: a record carries the SHA-256 of its own canonical content ----------------------
+
+SEAL = "seal"
+
+
+def _digest(body: dict) -> str:
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sealed(obj: dict) -> dict:
+    """`obj` with the SHA-256 of its canonical JSON (every field but the seal) under "seal":
+    any later edit of the record, a bit flip included, no longer matches."""
+    body = {k: v for k, v in obj.items() if k != SEAL}
+    return {**body, SEAL: _digest(body)}
+
+
+def seal_problem(obj) -> str | None:
+    """Why `obj` fails its seal, or None when it matches ("unsealed" when it has none)."""
+    if not isinstance(obj, dict):
+        return "not a JSON object"
+    if SEAL not in obj:
+        return "unsealed"
+    body = {k: v for k, v in obj.items() if k != SEAL}
+    return None if obj[SEAL] == _digest(body) else "does not match its seal (edited or damaged)"
+
+
 # ---- the run store: DIR/runs/<config key>/seed_<k>/{metrics.parquet, run.json} -------------
 # A seed's run.json is written last: a run without it is not finished and is redone.
 
@@ -95,13 +122,38 @@ def run_status(root: Path, cfg, seed: int) -> dict | None:
         return None
     try:
         rec = read_json(path)
-        problem = _verify(d, rec)
-    except (OSError, ValueError) as e:  # JSONDecodeError is a ValueError
+        problem = _verify(d, rec) or _record_problem(rec, cfg, seed)
+    except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         rec, problem = None, f"run.json unreadable ({type(e).__name__}: {e})"
     if problem:
         quarantine(root, d, problem)
         return None
     return rec
+
+
+STATUSES = ("done", "diverged")
+
+
+def _record_problem(rec: dict, cfg, seed: int) -> str | None:
+    """Why a record whose files verified is still not this run's: a broken seal, a status or
+    seed that is not one, or a config that does not parse or names another folder."""
+    from bcrl.config import TrainConfig
+    from bcrl.errors import ConfigError
+
+    seal = seal_problem(rec)
+    if seal not in (None, "unsealed"):
+        return f"run.json {seal}"
+    if rec.get("status") not in STATUSES:
+        return f"run.json's status {rec.get('status')!r} is not one of {', '.join(STATUSES)}"
+    if rec.get("seed", seed) != seed:
+        return f"run.json is seed {rec.get('seed')!r}'s, in seed_{seed}"
+    try:
+        stored = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
+    except (ConfigError, KeyError, TypeError, ValueError) as e:
+        return f"run.json's config is invalid ({e})"
+    if config_key(stored) != config_key(cfg):
+        return "run.json's config is not this folder's (edited or misplaced)"
+    return None
 
 
 METRICS = "metrics.parquet"
@@ -122,6 +174,12 @@ def _verify(d: Path, rec: dict) -> str | None:
         if name not in (METRICS, EVAL):
             return f"run.json lists an unknown file {name!r}"
         want = files.get(name)
+        if want is not None and not (
+            isinstance(want, dict)
+            and isinstance(want.get("rows"), int)
+            and isinstance(want.get("sha256"), str)
+        ):
+            return f"run.json's entry for {name} is not {{rows, sha256}}"
         rows = want["rows"] if want is not None else rec.get("episodes")
         problem = _verify_file(d / name, want, rows)
         if problem:
@@ -152,20 +210,70 @@ def _verify_file(path: Path, want: dict | None, rows) -> str | None:
 
 
 QUARANTINE = "quarantine"
+# Every run this process skipped as damaged, with the reason: what report, export and plot
+# sum up at their end.
+SKIPPED: list[tuple[str, str]] = []
 
 
-def quarantine(root: Path, d: Path, reason: str) -> Path:
-    """Move a damaged run folder out of the store, with the reason beside it."""
+def quarantine(root: Path, d: Path, reason: str) -> Path | None:
+    """Move a damaged run folder out of the store, with the reason beside it; in a store that
+    cannot be written (read-only), leave it and skip it. Either way, say so in one line."""
     import sys
 
+    SKIPPED.append((str(d), reason))
     dest = Path(root) / QUARANTINE / d.parent.name / d.name
-    if dest.exists():
-        shutil.rmtree(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.move(str(d), str(dest))
-    (dest / "reason.txt").write_text(reason + "\n")
+    try:
+        if dest.exists():
+            shutil.rmtree(dest)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(d), str(dest))
+        (dest / "reason.txt").write_text(reason + "\n")
+    except OSError as e:
+        print(
+            f"bcrl: warning: {d} failed verification ({reason}); skipped (not moved: "
+            f"{e.strerror or e})",
+            file=sys.stderr,
+        )
+        return None
     print(f"bcrl: warning: {d} failed verification ({reason}); moved to {dest}", file=sys.stderr)
     return dest
+
+
+def skipped_summary() -> str | None:
+    """One line on the runs skipped as damaged so far, or None."""
+    if not SKIPPED:
+        return None
+    reasons: dict[str, int] = {}
+    for _, r in SKIPPED:
+        reasons[r] = reasons.get(r, 0) + 1
+    why = "; ".join(f"{n} x {r}" for r, n in reasons.items())
+    return f"bcrl: skipped {len(SKIPPED)} damaged run(s): {why}"
+
+
+def reseal(root: Path) -> tuple[int, int]:
+    """Seal every verified record of a store written before records were sealed (its metrics
+    files verified by hash or row count first); returns (resealed, already sealed)."""
+    from bcrl.config import TrainConfig
+
+    done = already = 0
+    for path in sorted(Path(root).glob(f"{RUNS}/*/seed_*/run.json")):
+        rec = read_json(path)
+        if SEAL in rec:
+            already += 1
+            continue
+        cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
+        seed = int(path.parent.name.removeprefix("seed_"))
+        rec = run_status(root, cfg, seed)
+        if rec is None:
+            continue  # damaged: quarantined
+        files = dict(rec.get("files") or {})
+        for name in (METRICS, EVAL):
+            if name not in files and (path.parent / name).is_file():
+                n = len(pd.read_parquet(path.parent / name))
+                files[name] = {"rows": n, "sha256": sha256(path.parent / name)}
+        write_json(path, sealed({**rec, "files": files}))
+        done += 1
+    return done, already
 
 
 def write_run(
@@ -182,7 +290,8 @@ def write_run(
         if df is not None:
             write_parquet(d / name, df)
             files[name] = {"rows": len(df), "sha256": sha256(d / name)}
-    write_json(d / "run.json", {**record, "files": files})  # last: marks the run as finished
+    # last: marks the run as finished
+    write_json(d / "run.json", sealed({**record, "files": files}))
 
 
 def read_metrics(root: Path, cfg, seed: int) -> pd.DataFrame:

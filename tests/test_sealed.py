@@ -1,0 +1,147 @@
+"""Run records are sealed (#24): run.json carries the SHA-256 of its own canonical content, and
+every reader refuses a record that fails it, parses badly or names another run, by moving the
+run to quarantine with one line, never by trusting it or by a traceback."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bcrl.config import TrainConfig
+from bcrl.io import store
+
+CFG = TrainConfig(episodes=3, seeds=(0,))
+
+
+def _write(root, seed=0, status="done"):
+    m = pd.DataFrame({"episode": np.arange(3), "return": [1.0, 2.0, 3.0]})
+    rec = {"config": CFG.to_dict(), "seed": seed, "status": status, "episodes": 3}
+    store.write_run(root, CFG, seed, m, rec)
+    return store.seed_dir(root, CFG, seed) / "run.json"
+
+
+def _edit(path, change):
+    rec = json.loads(path.read_text())
+    change(rec)
+    path.write_text(json.dumps(rec))
+
+
+@pytest.fixture(autouse=True)
+def fresh_skips(monkeypatch):
+    monkeypatch.setattr(store, "SKIPPED", [])
+    monkeypatch.setattr(store, "_VERIFIED", {})
+
+
+def test_a_written_record_is_sealed_and_reads_back(tmp_path):
+    path = _write(tmp_path)
+    assert store.seal_problem(json.loads(path.read_text())) is None
+    rec, m = store.read_run(tmp_path, CFG, 0)
+    assert rec["status"] == "done" and len(m) == 3
+
+
+@pytest.mark.parametrize(
+    "change, why",
+    [
+        (
+            lambda r: r["config"].__setitem__(
+                "epksodes_per_call", r["config"].pop("episodes_per_call")
+            ),
+            "seal",
+        ),
+        (lambda r: r["config"].__setitem__("lr", "fast"), "seal"),
+        (lambda r: r.__setitem__("status", "diverged"), "seal"),
+        (lambda r: r.__setitem__("files", {"metrics.parquet": "x"}), "not {rows, sha256}"),
+    ],
+    ids=["renamed field", "lr fast", "status edited", "files entry a string"],
+)
+def test_an_edited_record_is_quarantined_with_the_reason(tmp_path, change, why, capsys):
+    _edit(_write(tmp_path), change)
+    assert store.read_run(tmp_path, CFG, 0) is None
+    assert why in capsys.readouterr().err
+    assert (tmp_path / store.QUARANTINE).is_dir() and store.skipped_summary()
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda r: r["config"].__setitem__("lr", "fast"),
+        lambda r: r.__setitem__("status", "finished"),
+        lambda r: r["config"].__setitem__("lr", 0.5),
+        lambda r: r.__setitem__("seed", 7),
+    ],
+    ids=["lr fast", "unknown status", "another config", "another seed"],
+)
+def test_an_unsealed_old_record_is_still_checked_for_what_it_claims(tmp_path, change):
+    def unseal_and_change(r):
+        r.pop(store.SEAL)
+        change(r)
+
+    _edit(_write(tmp_path), unseal_and_change)
+    assert store.read_run(tmp_path, CFG, 0) is None
+
+
+@pytest.mark.parametrize("text", ["", "{", "[1, 2]", '{"status": "done"'])
+def test_a_truncated_or_invalid_record_is_skipped_by_the_store_table_with_a_warning(
+    tmp_path, text, capsys
+):
+    from bcrl.analysis.store_runs import configs_in
+
+    _write(tmp_path, seed=0)
+    bad = _write(tmp_path, seed=1)
+    bad.write_text(text)
+    found = configs_in(tmp_path)
+    assert [s for s, _, _ in next(iter(found.values()))] == [0]
+    assert "failed verification" in capsys.readouterr().err
+    assert "skipped 1 damaged run" in store.skipped_summary()
+
+
+def test_every_97th_bit_flipped_in_a_record_is_detected(tmp_path):
+    path = _write(tmp_path)
+    original = path.read_bytes()
+    for bit in range(0, 8 * len(original), 97):
+        flipped = bytearray(original)
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        d = store.seed_dir(tmp_path, CFG, 0)
+        path.write_bytes(bytes(flipped))
+        assert store.run_status(tmp_path, CFG, 0) is None, f"bit {bit} not detected"
+        # put the run back for the next flip
+        q = tmp_path / store.QUARANTINE / d.parent.name / d.name
+        (q / "reason.txt").unlink()
+        q.rename(d)
+        path.write_bytes(original)
+        store._VERIFIED.clear()
+    assert store.run_status(tmp_path, CFG, 0) is not None
+
+
+def test_a_read_only_store_skips_a_damaged_run_without_a_traceback(tmp_path, monkeypatch, capsys):
+    path = _write(tmp_path)
+    _edit(path, lambda r: r.__setitem__("status", "diverged"))
+
+    def refuse(*a, **k):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(store.shutil, "move", refuse)
+    assert store.read_run(tmp_path, CFG, 0) is None
+    assert "skipped (not moved: Read-only file system)" in capsys.readouterr().err
+
+
+def test_reseal_seals_old_records_and_keeps_their_content(tmp_path):
+    path = _write(tmp_path)
+    _edit(path, lambda r: (r.pop(store.SEAL), r.pop("files")))
+    assert store.reseal(tmp_path) == (1, 0)
+    rec = json.loads(path.read_text())
+    assert store.seal_problem(rec) is None and rec["files"]["metrics.parquet"]["rows"] == 3
+    assert store.reseal(tmp_path) == (0, 1)
+
+
+def test_bcrl_export_names_the_runs_it_skipped(tmp_path, capsys):
+    from bcrl.cli import main
+
+    _write(tmp_path, seed=0)
+    _edit(_write(tmp_path, seed=1), lambda r: r.__setitem__("status", "diverged"))
+    (tmp_path / "sweep.json").write_text("{}")
+    assert main(["export", str(tmp_path), "--out", str(tmp_path / "all.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "bcrl: skipped 1 damaged run(s): 1 x run.json does not match its seal" in err
+    assert pd.read_csv(tmp_path / "all.csv").seed.unique().tolist() == [0]
