@@ -204,13 +204,24 @@ def cmd_train(args) -> int:
     for folder in (args.out, args.save, args.tensorboard):
         if folder:
             _check_out_dir(folder)
+    if args.tensorboard and args.wandb:
+        raise ConfigError("give --tensorboard or --wandb, not both")
+    import contextlib
+
+    from bcrl.io.store import StoreLock
+
+    with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)
+        for folder in dict.fromkeys(f for f in (args.out, args.save) if f):
+            held.enter_context(StoreLock(Path(folder)))
+        return _train_locked(args, cfg, ckpt)
+
+
+def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     if args.resume and _finished_run(Path(args.out), cfg):
         print(f"{args.out} holds a finished run of this config; nothing to resume")
         return 0
     snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
     log = None
-    if args.tensorboard and args.wandb:
-        raise ConfigError("give --tensorboard or --wandb, not both")
     if args.tensorboard:
         from bcrl.io.tensorboard import TensorBoardSink
 

@@ -43,6 +43,16 @@ def _option(default, help: str, applies: tuple[str, ...] = ALGOS):
     return dataclasses.field(default=default, metadata={"help": help, "applies": applies})
 
 
+def _float32(v: float) -> float:
+    """v rounded to float32 (what JAX and the fused kernel compute with), without NumPy."""
+    import struct
+
+    try:
+        return struct.unpack("f", struct.pack("f", v))[0]
+    except OverflowError:
+        return math.inf
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training configuration; `seeds` train together as one batch.
@@ -233,8 +243,18 @@ class TrainConfig:
             v = getattr(self, name)
             if v is None and name == "value_lr":
                 continue
-            if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v <= 0
+            ):
                 raise ConfigError(f"{name.replace('_', '-')} must be a positive number, got {v!r}")
+            if not 0 < _float32(v) < math.inf:  # the optimizers compute in float32
+                raise ConfigError(
+                    f"{name.replace('_', '-')} {v!r} is {_float32(v)!r} in float32, the "
+                    "precision training uses; give a rate between 1.4e-45 and 3.4e+38"
+                )
         if not (isinstance(self.gamma, int | float) and 0.0 <= self.gamma <= 1.0):
             raise ConfigError(f"gamma must be in [0, 1], got {self.gamma!r}")
         if (

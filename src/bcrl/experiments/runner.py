@@ -110,11 +110,16 @@ def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float
 def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     """What this store holds: which experiments, seeds and profile; `bcrl report` reads it.
     A store is either quick or full: mixing would mix episode budgets."""
+    from bcrl.errors import ConfigError
+
+    if (root / "sweep.json").is_file():  # the sweep's manifest (sweep.MANIFEST)
+        raise ConfigError(
+            f"{root} holds a sweep; reproduce into another --out (a store holds one kind of "
+            "experiment)"
+        )
     path = root / MANIFEST
     old = store.read_json(path) if path.is_file() else None
     if old is not None and old["quick"] != quick:
-        from bcrl.errors import ConfigError
-
         raise ConfigError(
             f"{root} holds a {'quick' if old['quick'] else 'full'} reproduction; "
             f"use another --out for a {'quick' if quick else 'full'} one"
