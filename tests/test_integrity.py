@@ -179,7 +179,7 @@ def test_an_agent_env_id_never_imports_a_module(agent_dir, tmp_path, monkeypatch
     shutil.copytree(agent_dir, bad)
     meta = store.read_json(bad / "agent.json")
     meta["env"] |= {"id": "evilmod:Foo-v0", "name": "evilmod:Foo-v0", "backend": "gymnasium"}
-    store.write_json(bad / "agent.json", meta)
+    store.write_json(bad / "agent.json", store.sealed(meta))  # re-sealed: the next check
     (tmp_path / "evilmod.py").write_text("open('RAN', 'w').write('x')\n")
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -195,7 +195,7 @@ def test_an_agent_whose_weights_do_not_fit_its_network_is_refused(agent_dir, tmp
     shutil.copytree(agent_dir, bad)
     meta = store.read_json(bad / "agent.json")
     meta["config"]["hidden"] = [32]
-    store.write_json(bad / "agent.json", meta)
+    store.write_json(bad / "agent.json", store.sealed(meta))  # re-sealed: the next check
     assert main(["evaluate", str(bad), "--episodes", "1"]) == 2
     assert "does not fit the network" in capsys.readouterr().err
 
@@ -267,7 +267,8 @@ def test_a_damaged_checkpoint_is_discarded_and_the_run_restarts(tmp_path, target
 def test_report_treats_a_damaged_run_as_missing(tmp_path):
     cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=3)
     m = pd.DataFrame({"return": [1.0, 2.0, 3.0]})
-    store.write_run(tmp_path, cfg, 0, m, {"status": "done", "episodes": 3})
+    rec = {"config": cfg.to_dict(), "seed": 0, "status": "done", "episodes": 3}
+    store.write_run(tmp_path, cfg, 0, m, rec)
     assert store.run_status(tmp_path, cfg, 0)["files"]["metrics.parquet"]["rows"] == 3
     store.write_parquet(store.seed_dir(tmp_path, cfg, 0) / "metrics.parquet", m.iloc[:2])
     assert store.read_run(tmp_path, cfg, 0) is None

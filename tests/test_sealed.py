@@ -145,3 +145,108 @@ def test_bcrl_export_names_the_runs_it_skipped(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "bcrl: skipped 1 damaged run(s): 1 x run.json does not match its seal" in err
     assert pd.read_csv(tmp_path / "all.csv").seed.unique().tolist() == [0]
+
+
+# ---- saved agents ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def agent_dir(tmp_path_factory):
+    from bcrl.cli import main
+
+    root = tmp_path_factory.mktemp("agent")
+    args = ["train", "--env", "CartPole-v1", "--episodes", "2", "--seeds", "0-1"]
+    assert (
+        main([*args, "--out", str(root / "run"), "--save", str(root / "a"), "--no-progress"]) == 0
+    )
+    return root / "a"
+
+
+def _refused(path, seed=None):
+    from bcrl.errors import ConfigError
+    from bcrl.io import agent
+
+    with pytest.raises(ConfigError) as e:
+        agent.load(path, seed)
+    assert "\n" not in str(e.value)
+    return str(e.value)
+
+
+def _copy(agent_dir, tmp_path):
+    import shutil
+
+    dest = tmp_path / "a"
+    shutil.copytree(agent_dir, dest)
+    return dest
+
+
+def test_a_saved_agent_is_sealed_and_names_its_weights(agent_dir):
+    from bcrl.io import agent
+
+    meta = json.loads((agent_dir / "agent.json").read_text())
+    assert store.seal_problem(meta) is None and set(meta["weights"]) == {"0", "1"}
+    assert agent.load(agent_dir, 1).seed == 1
+
+
+def test_another_seeds_weights_of_the_same_shape_are_refused(agent_dir, tmp_path):
+    a = _copy(agent_dir, tmp_path)
+    (a / "seed_0" / "policy.msgpack").write_bytes((a / "seed_1" / "policy.msgpack").read_bytes())
+    assert "does not match its SHA-256" in _refused(a, 0)
+
+
+def test_an_edited_config_is_refused_not_obeyed(agent_dir, tmp_path):
+    a = _copy(agent_dir, tmp_path)
+    _edit(a / "agent.json", lambda m: m["config"].__setitem__("activation", "tanh"))
+    assert "does not match its seal" in _refused(a)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ['{"format": "bcrl-agent/1"', "[1, 2]", "", '{"format": "bcrl-agent/1", "seeds": []}'],
+    ids=["truncated", "a list", "empty", "no seeds"],
+)
+def test_a_damaged_agent_description_is_one_line(agent_dir, tmp_path, text):
+    a = _copy(agent_dir, tmp_path)
+    (a / "agent.json").write_text(text)
+    _refused(a)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda m: m.__setitem__("seeds", 5),
+        lambda m: m.__setitem__("seeds", []),
+        lambda m: m.__setitem__("seeds", ["../../etc"]),
+        lambda m: m["env"].__setitem__("obs_dim", "4"),
+        lambda m: m["env"].__setitem__("n_actions", -1),
+    ],
+    ids=["seeds 5", "seeds []", "seeds a path", "obs_dim text", "n_actions -1"],
+)
+def test_an_unsealed_agent_with_bad_fields_is_refused_in_one_line(agent_dir, tmp_path, change):
+    a = _copy(agent_dir, tmp_path)
+
+    def unseal(m):
+        m.pop(store.SEAL)
+        change(m)
+
+    _edit(a / "agent.json", unseal)
+    _refused(a)
+
+
+def test_missing_weights_are_one_line(agent_dir, tmp_path):
+    a = _copy(agent_dir, tmp_path)
+    (a / "seed_0" / "policy.msgpack").unlink()
+    assert "missing or unreadable" in _refused(a, 0)
+
+
+@pytest.mark.parametrize("name", ["agent.json", "seed_0/policy.msgpack"])
+def test_every_97th_bit_flipped_in_an_agent_file_is_refused(agent_dir, tmp_path, name):
+    a = _copy(agent_dir, tmp_path)
+    path = a / name
+    original = path.read_bytes()
+    for bit in range(0, 8 * len(original), 97):
+        flipped = bytearray(original)
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        path.write_bytes(bytes(flipped))
+        _refused(a, 0)
+    path.write_bytes(original)

@@ -127,7 +127,8 @@ def test_a_diverged_rate_is_not_chosen(tmp_path):
     _fake_run(tmp_path, tuning.with_lr(arm, 1e-4), 100, 5)
     cfg = tuning.with_lr(arm, 3e-4)
     m = pd.DataFrame({"return": [50.0]})
-    store.write_run(tmp_path, cfg, 100, m, {"seed": 100, "status": "diverged"})
+    rec = {"config": cfg.to_dict(), "seed": 100, "status": "diverged"}
+    store.write_run(tmp_path, cfg, 100, m, rec)
     assert tuning.tune_arm(tmp_path, arm, tune).chosen == 1e-4
 
 

@@ -795,6 +795,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, help_text in _commands(parser):
             print(f"  {name:<10} {help_text}")
         return 0
+    if (st := sys.modules.get("bcrl.io.store")) is not None:
+        st.SKIPPED.clear()  # what an earlier call in this process skipped is not this one's
     try:
         return args.func(args)
     except ConfigError as e:
@@ -813,6 +815,8 @@ def _say_skipped() -> None:
     line = st.skipped_summary() if st is not None else None
     if line:
         print(line, file=sys.stderr)
+    if st is not None:
+        st.SKIPPED.clear()  # per command, where main is called more than once
 
 
 # What a Ctrl-C should say: the last episode done and where a resume would start from.

@@ -2,8 +2,13 @@
 
 Layout of a folder given to `bcrl train --save DIR`:
 
-    DIR/agent.json               {"format": "bcrl-agent/1", "config", "env", "seeds"}
+    DIR/agent.json               {"format": "bcrl-agent/1", "config", "env", "seeds",
+                                  "weights": {seed: SHA-256 of its policy.msgpack}, "seal"}
     DIR/seed_<k>/policy.msgpack  flax.serialization.to_bytes of the policy's Flax params
+
+agent.json is sealed (the SHA-256 of its own content, `store.sealed`) and names each seed's
+weights by hash: an edited config or a changed, damaged or swapped weights file is refused
+on load, not obeyed. Agents saved before sealing load with a one-line warning.
     DIR/episode_<N>/...          with --save-every: the same layout after N episodes
 
 `load(DIR)` returns a `Policy` with `act(obs)`.
@@ -33,21 +38,35 @@ FORMAT = "bcrl-agent/1"
 def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, seeds=None) -> None:
     """policy_params: Flax params with a leading seed axis, in the order of `seeds` (default:
     cfg.seeds). Seeds of the same config saved into the folder earlier are kept."""
+    import hashlib
+
     out = Path(out)
     seeds = list(cfg.seeds if seeds is None else seeds)
+    weights = {}
     for i, seed in enumerate(seeds):
         one = jax.tree.map(lambda x, i=i: np.asarray(x[i]), policy_params)
         data = serialization.to_bytes(one)
         store._atomic(
             out / f"seed_{seed}" / "policy.msgpack", lambda t, d=data: Path(t).write_bytes(d)
         )
+        weights[str(seed)] = hashlib.sha256(data).hexdigest()
     meta_path = out / "agent.json"
     if meta_path.is_file():
-        old = store.read_json(meta_path)
-        if old.get("config") == cfg.to_dict():
+        try:
+            old = store.read_json(meta_path)
+        except (OSError, ValueError):
+            old = None  # damaged: rewritten for the seeds saved now
+        if isinstance(old, dict) and old.get("config") == cfg.to_dict():
             seeds = sorted(set(old["seeds"]) | set(seeds))
-    meta = {"format": FORMAT, "config": cfg.to_dict(), "env": spec.__dict__, "seeds": seeds}
-    store.write_json(meta_path, meta)
+            weights = {**old.get("weights", {}), **weights}
+    meta = {
+        "format": FORMAT,
+        "config": cfg.to_dict(),
+        "env": spec.__dict__,
+        "seeds": seeds,
+        "weights": weights,
+    }
+    store.write_json(meta_path, store.sealed(meta))
 
 
 @dataclass
@@ -100,9 +119,7 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
             f"{path} is not a saved agent (no agent.json); save one with "
             "`bcrl train ... --save DIR`"
         )
-    meta = store.read_json(meta_path)
-    if meta.get("format") != FORMAT:
-        raise ConfigError(f"{meta_path}: unknown format {meta.get('format')!r}; expected {FORMAT}")
+    meta = _read_meta(meta_path)
     seeds = meta["seeds"]
     seed = seeds[0] if seed is None else seed
     if seed not in seeds:
@@ -115,13 +132,30 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
             k: tuple(v) if isinstance(v, list) else v for k, v in meta["env"].items()
         }
         spec = envs.EnvSpec(**fields)
-    except (KeyError, TypeError) as e:
+    except (KeyError, TypeError, AttributeError) as e:
         raise ConfigError(f"{meta_path}: not a valid agent description ({e})") from None
+    for name, low in (("obs_dim", 1), ("n_actions", 0), ("max_steps", 1), ("action_dim", 0)):
+        v = getattr(spec, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise ConfigError(f"{meta_path}: env {name} must be an integer >= {low}, got {v!r}")
     envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
     # a Q network has the shape of a categorical policy's (one output per action)
     net = policy_network(cfg, policies.for_env(spec, cfg.algo))
     template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
-    raw = (path / f"seed_{seed}" / "policy.msgpack").read_bytes()
+    weights_path = path / f"seed_{seed}" / "policy.msgpack"
+    try:
+        raw = weights_path.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{weights_path} is missing or unreadable ({e.strerror})") from None
+    want_hash = meta.get("weights", {}).get(str(seed))
+    if want_hash is not None:
+        import hashlib
+
+        if hashlib.sha256(raw).hexdigest() != want_hash:
+            raise ConfigError(
+                f"{weights_path} does not match its SHA-256 in agent.json: the file was changed, "
+                "damaged or mixed up with another seed's"
+            )
     try:
         params = serialization.from_bytes(jax.tree.map(np.asarray, template), raw)
     except Exception as e:  # noqa: BLE001 - msgpack or structure errors: a damaged file
@@ -136,3 +170,42 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
             f"(hidden {list(cfg.hidden)}, {spec.obs_dim} inputs): the file was changed or mixed up"
         )
     return Policy(cfg, spec, seed, params)
+
+
+def _read_meta(meta_path: Path) -> dict:
+    """agent.json, verified: a JSON object with a matching seal (older agents: unsealed, with
+    a warning), this format, and a non-empty list of seeds."""
+    import sys
+
+    from bcrl.config import MAX_SEED
+
+    try:
+        meta = store.read_json(meta_path)
+    except (OSError, ValueError) as e:  # truncated, not JSON, not UTF-8
+        raise ConfigError(
+            f"{meta_path} is unreadable ({type(e).__name__}): save the agent again"
+        ) from None
+    if not isinstance(meta, dict):
+        raise ConfigError(f"{meta_path} is not an agent description (not a JSON object)")
+    problem = store.seal_problem(meta)
+    if problem == "unsealed":
+        print(
+            f"bcrl: warning: {meta_path} predates sealed agents: its config and weights are "
+            "not verified",
+            file=sys.stderr,
+        )
+    elif problem is not None:
+        raise ConfigError(f"{meta_path} {problem}; refusing to load it")
+    if meta.get("format") != FORMAT:
+        raise ConfigError(f"{meta_path}: unknown format {meta.get('format')!r}; expected {FORMAT}")
+    seeds = meta.get("seeds")
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)
+        or not all(0 <= s <= MAX_SEED for s in seeds)
+    ):
+        raise ConfigError(f"{meta_path}: seeds must be a non-empty list of seeds, got {seeds!r}")
+    if not isinstance(meta.get("weights", {}), dict):
+        raise ConfigError(f"{meta_path}: weights must map seeds to SHA-256 hashes")
+    return meta
