@@ -60,7 +60,7 @@ def test_a_checkpoint_claiming_more_than_the_budget_is_discarded(tmp_path, capsy
     _interrupted(cfg, tmp_path, 4)
     d = next(tmp_path.glob("seeds_*"))
     meta = store.read_json(d / "meta.json")
-    store.write_json(d / "meta.json", meta | {"episodes_done": 40})
+    store.write_json(d / "meta.json", store.sealed(meta | {"episodes_done": 40}))
     result = train(cfg, checkpoint=Checkpointer(tmp_path, every=4), resume=True)
     assert "claims 40 episodes" in capsys.readouterr().err
     assert len(result.metrics) == 8  # trained again from scratch, to the budget
@@ -256,10 +256,7 @@ def test_a_damaged_checkpoint_is_discarded_and_the_run_restarts(tmp_path, target
     _damage(d / name, how)
     result = train(cfg, checkpoint=Checkpointer(tmp_path, 4), resume=True)
     err = capsys.readouterr().err
-    if target == "meta" and how == "flip":  # a flipped bit in JSON may still parse
-        assert len(result.metrics) == 16
-        return
-    assert "discarded" in err
+    assert "discarded" in err  # meta.json included: its seal catches a bit that still parses
     whole = train(cfg).metrics.drop(columns="wall_time_s")
     pd.testing.assert_frame_equal(result.metrics.drop(columns="wall_time_s"), whole)
 

@@ -250,3 +250,70 @@ def test_every_97th_bit_flipped_in_an_agent_file_is_refused(agent_dir, tmp_path,
         path.write_bytes(bytes(flipped))
         _refused(a, 0)
     path.write_bytes(original)
+
+
+# ---- checkpoints ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    """A checkpoint at episode 4 of 8, as a run killed right after it would leave."""
+    import bcrl
+    from test_integrity import _interrupted
+
+    root = tmp_path_factory.mktemp("ckpt")
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=8, seeds=(0,))
+    _interrupted(cfg, root, 4)
+    return cfg, root
+
+
+def _resume(cfg, folder):
+    from bcrl.io.checkpoint import Checkpointer
+    from bcrl.training import train
+
+    return train(cfg, checkpoint=Checkpointer(folder, 4), resume=True)
+
+
+def _copy_ckpt(checkpoint, tmp_path):
+    import shutil
+
+    cfg, root = checkpoint
+    shutil.copytree(root, tmp_path / "c")
+    return cfg, tmp_path / "c", next((tmp_path / "c").glob("seeds_*")) / "meta.json"
+
+
+def test_a_checkpoint_claiming_to_be_finished_early_is_discarded(checkpoint, tmp_path, capsys):
+    cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
+    rec = json.loads(meta.read_text())
+    rec["finished"] = True
+    meta.write_text(json.dumps(store.sealed(rec)))  # even re-sealed: 4 of 8 is not finished
+    result = _resume(cfg, folder)
+    assert "finished at episode 4 of 8" in capsys.readouterr().err
+    assert len(result.metrics) == 8
+
+
+def test_a_checkpoint_without_the_hashes_of_its_files_is_discarded(checkpoint, tmp_path, capsys):
+    cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
+    _edit(meta, lambda r: (r.pop(store.SEAL), r.pop("sha256")))
+    assert len(_resume(cfg, folder).metrics) == 8
+    assert "does not give the SHA-256" in capsys.readouterr().err
+
+
+def test_every_97th_bit_flipped_in_a_checkpoint_record_is_discarded(checkpoint, tmp_path, capsys):
+    from bcrl.io.checkpoint import Checkpointer, _meta_problem
+
+    cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
+    original = meta.read_bytes()
+    for bit in range(0, 8 * len(original), 97):
+        flipped = bytearray(original)
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        try:
+            rec = json.loads(bytes(flipped))
+            caught = _meta_problem(rec, int(rec["episodes_done"]), 8) is not None
+        except (ValueError, KeyError, TypeError):
+            caught = True  # unreadable: discarded by load
+        assert caught, f"bit {bit} not detected"
+    meta.write_bytes(original)
+    ck = Checkpointer(folder, 4)
+    ck.bind(cfg)
+    assert _meta_problem(json.loads(original), 4, 8) is None

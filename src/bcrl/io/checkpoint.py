@@ -79,16 +79,18 @@ class Checkpointer:
         store._atomic(rows_path, write_rows)
         store.write_json(
             d / "meta.json",
-            {
-                "episodes_done": episodes_done,
-                "wall_s": wall_s,
-                "columns": list(columns),
-                "extra": extra or {},
-                "finished": finished,
-                "evals": evals or [],
-                "config": self.identity,
-                "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
-            },
+            store.sealed(
+                {
+                    "episodes_done": episodes_done,
+                    "wall_s": wall_s,
+                    "columns": list(columns),
+                    "extra": extra or {},
+                    "finished": finished,
+                    "evals": evals or [],
+                    "config": self.identity,
+                    "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
+                }
+            ),
         )
         for old in d.glob("*_*.*"):
             if old.stem.rsplit("_", 1)[-1] != str(episodes_done):
@@ -123,6 +125,8 @@ class Checkpointer:
             if self.strict:
                 raise ConfigError(msg)
             return self._discard(seeds, msg)
+        if (problem := _meta_problem(meta, n, self.budget)) is not None:
+            return self._discard(seeds, problem)
         try:
             state_path, rows_path = d / f"state_{n}.msgpack", d / f"rows_{n}.npz"
             for p in (state_path, rows_path):
@@ -175,3 +179,26 @@ def _flatten_rows(rows):
 
 def _column_keys(meta: dict) -> dict[str, str]:
     return {c: f"col_{c}" for c in meta["columns"]}
+
+
+def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
+    """Why meta.json cannot be trusted, or None: a broken seal, files it does not vouch for by
+    hash, columns without the return, or 'finished' before the budget."""
+    seal = store.seal_problem(meta)
+    if seal not in (None, "unsealed"):  # checkpoints before sealing: their file hashes
+        return f"meta.json {seal}"
+    hashes = meta.get("sha256")
+    if not isinstance(hashes, dict) or {f"state_{n}.msgpack", f"rows_{n}.npz"} - set(hashes):
+        return "meta.json does not give the SHA-256 of its files"
+    cols = meta.get("columns")
+    if (
+        not isinstance(cols, list)
+        or "return" not in cols
+        or not all(isinstance(c, str) for c in cols)
+    ):
+        return "meta.json's columns are damaged"
+    if meta.get("finished") and budget is not None and n != budget:
+        return f"meta.json says finished at episode {n} of {budget}"
+    if not isinstance(meta.get("wall_s"), int | float) or not isinstance(meta.get("extra"), dict):
+        return "meta.json's fields have the wrong types"
+    return None
