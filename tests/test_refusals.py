@@ -50,3 +50,90 @@ def test_a_second_train_into_the_same_folder_is_refused_naming_the_first(tmp_pat
     finally:
         assert first.wait(timeout=300) == 0
     assert len(pd.read_parquet(out / "metrics.parquet")) == 400  # the first run, whole
+
+
+LONG = "x" * 300
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--order", "anneal:2147483648"],
+        ["train", "--order", "anneal:\u00b2"],
+        ["train", "--order", "backward-then-forward:\u00b2"],
+        ["train", "--granularity", "chunk:\u00b2"],
+        ["train", "--granularity", "chunk:\u0663"],  # an Arabic-Indic 3
+        ["train", "--seeds", "\u0663"],
+        ["reproduce", "fig2", "--seeds", "\u00b2", "--out", "OUT/r"],
+        ["train", "--env", "gymnax:DeepSea-bsuite?size=0"],
+        ["train", "--env", "gymnax:MNISTBandit-bsuite"],
+        ["train", "--out", "OUT/" + LONG],
+    ],
+    ids=lambda a: " ".join(a)[:40],
+)
+def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = [a.replace("OUT", str(tmp_path)) for a in argv]
+    if argv[0] == "train" and "--out" not in argv:
+        argv += ["--out", str(tmp_path / "o")]
+    assert main([*argv, "--episodes", "1"] if argv[0] == "train" else argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("bcrl: error: ") and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.fixture(scope="module")
+def train_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("t") / "run"
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--out", str(out)]
+    assert main([*args, "--no-progress"]) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    "out",
+    ["/proc/c.png", "AFILE/c.png", "ADIR"],
+    ids=["proc", "under a file", "a directory"],
+)
+def test_plot_to_a_bad_output_is_one_line(train_dir, tmp_path, capsys, out):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "adir").mkdir()
+    out = out.replace("AFILE", str(tmp_path / "afile")).replace("ADIR", str(tmp_path / "adir"))
+    assert main(["plot", str(train_dir), "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("bcrl: error: ") and err.count("\n") == 1, err
+
+
+def test_plot_of_metrics_without_a_seed_column_is_one_line(tmp_path, capsys):
+    import pandas as pd
+
+    d = tmp_path / "d"
+    d.mkdir()
+    pd.DataFrame({"episode": [0, 1], "return": [1.0, 2.0]}).to_parquet(d / "metrics.parquet")
+    assert main(["plot", str(d), "--out", str(tmp_path / "c.png")]) == 2
+    assert "seed" in capsys.readouterr().err
+
+
+def test_a_sweep_into_a_file_and_a_spec_that_is_not_utf8_are_one_line(tmp_path, capsys):
+    spec = tmp_path / "sw.toml"
+    spec.write_text('name = "s"\nseeds = [0]\n[base]\nepisodes = 2\n[grid]\nlr = [1e-4]\n')
+    (tmp_path / "afile").write_text("x")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "afile")]) == 2
+    spec.write_bytes(b'name = "\xff\xfe"\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert main(["reproduce", str(spec), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and all(e.startswith("bcrl: error: ") for e in err), err
+    assert "UTF-8" in err[1] and "UTF-8" in err[2]
+
+
+def test_evaluate_episodes_are_bounded(train_dir, tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "none"), "--episodes", "100000000"]) == 2
+    assert "--episodes must be at most 100,000" in capsys.readouterr().err
+
+
+def test_render_episodes_are_bounded(tmp_path, capsys):
+    assert (
+        main(["render", str(tmp_path), "--out", str(tmp_path / "a.gif"), "--episodes", "101"]) == 2
+    )
+    assert "--episodes must be at most 100" in capsys.readouterr().err

@@ -157,6 +157,21 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options
             close()
 
 
+# evaluate plays its episodes one after another on the host; render keeps every frame
+MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
+
+
+def _at_most(flag: str, value: int, limit: int) -> None:
+    if value > limit:
+        raise ConfigError(f"{flag} must be at most {limit:,}, got {value:,}")
+
+
+def _check_out_file(path) -> None:
+    from bcrl.experiments.api import check_out_file
+
+    check_out_file(path)
+
+
 def _check_out_dir(path) -> None:
     from bcrl.experiments.api import check_out_dir
 
@@ -375,7 +390,7 @@ def _seed_list(args, default: tuple[int, ...]) -> tuple[int, ...]:
     text = args.seeds
     if text is None:
         return default
-    if text.isdigit():
+    if text.isascii() and text.isdigit():
         if int(text) < 1:
             raise ConfigError(f"--seeds must be at least 1, got {text!r}")
         _notice(
@@ -443,6 +458,7 @@ def cmd_evaluate(args) -> int:
     from bcrl.tools.evaluate import evaluate
 
     _positive("--episodes", args.episodes)
+    _at_most("--episodes", args.episodes, MAX_EVAL_EPISODES)
     agent_seed, rng_seed = _agent_seeds(args)
     _non_negative("--seed", rng_seed)
     policy = load(args.path, seed=agent_seed)
@@ -466,12 +482,13 @@ def cmd_render(args) -> int:
     from bcrl.tools.render import render
 
     _positive("--episodes", args.episodes)
+    _at_most("--episodes", args.episodes, MAX_RENDER_EPISODES)
     _positive("--fps", args.fps)
     agent_seed, rng_seed = _agent_seeds(args)
     _non_negative("--seed", rng_seed)
     if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
         raise ConfigError(f"--out {args.out!r}: write a .gif or an .mp4 file")
-    _check_out_dir(Path(args.out).parent)
+    _check_out_file(args.out)
     policy = load(args.path, seed=agent_seed)
     env_id = args.env or policy.env.id
     rec = render(policy, env_id, args.out, args.episodes, args.deterministic, rng_seed, args.fps)
@@ -493,6 +510,7 @@ def cmd_plot(args) -> int:
         raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
     if args.eval not in (None, *EVAL_MODES):
         raise ConfigError(f"--eval {args.eval!r}: allowed: {', '.join(EVAL_MODES)}")
+    _check_out_file(args.out)
     from bcrl.analysis import store_runs
     from bcrl.io import store
 
@@ -523,6 +541,9 @@ def cmd_plot(args) -> int:
             m = pd.read_parquet(path)
         except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
             raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
+        need = {"seed", "episode", "mean" if args.eval else "return"} - set(m.columns)
+        if need:
+            raise ConfigError(f"{path} lacks the column(s) {', '.join(sorted(need))}")
         if args.eval:
             m = m[m["mode"] == args.eval]
         runs[_unique(runs, Path(d).name, Path(d))] = m
@@ -558,7 +579,7 @@ def cmd_export(args) -> int:
         raise ConfigError(f"--out {args.out!r}: write a .csv or a .parquet file")
     if not (Path(args.dir) / store.RUNS).is_dir():
         raise ConfigError(f"{args.dir} is not a run store (no runs/)")
-    _check_out_dir(out.parent)
+    _check_out_file(out)
     if args.table not in ("episodes", "eval"):
         raise ConfigError(f"--table {args.table!r}: allowed: episodes, eval")
     table = long_table(Path(args.dir), args.table)

@@ -475,7 +475,7 @@ def parse_seeds(value) -> tuple[int, ...]:
     seeds: list[int] = []
     for part in text.split(","):
         part = part.strip()
-        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part)
+        m = re.fullmatch(r"(\d+)(?:-(\d+))?", part, re.ASCII)  # not superscripts, other digits
         if not m:
             raise ConfigError(f"bad seeds {text!r}; write e.g. 0-9, 3 or 0,4,7")
         lo = int(m.group(1))
@@ -494,12 +494,10 @@ def parse_seeds(value) -> tuple[int, ...]:
 
 def parse_hidden(text: str) -> tuple[int, ...]:
     """'128,128' -> (128, 128)."""
-    try:
-        sizes = tuple(int(x) for x in str(text).split(","))
-    except ValueError:
-        raise ConfigError(
-            f"hidden sizes must be positive integers like 128,128, got {text!r}"
-        ) from None
+    parts = [x.strip() for x in str(text).split(",")]
+    if not all(x.isascii() and x.isdigit() for x in parts):  # int() also reads other digits
+        raise ConfigError(f"hidden sizes must be positive integers like 128,128, got {text!r}")
+    sizes = tuple(int(x) for x in parts)
     if not sizes or any(s <= 0 for s in sizes):
         raise ConfigError(f"hidden sizes must be positive integers like 128,128, got {text!r}")
     return sizes

@@ -24,6 +24,18 @@ ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward", "anneal
 _COUNTED = ("backward-then-forward", "anneal")  # kinds that take an episode count
 
 
+MAX_COUNT = 2**31 - 1  # counts become int32 in compiled code
+
+
+def count(text: str) -> int | None:
+    """A positive count written in ASCII digits ('500'), or None: str.isdigit also takes
+    superscripts and other scripts' digits, which int() then rejects or reads as numbers."""
+    if not (text.isascii() and text.isdigit()):
+        return None
+    k = int(text)
+    return k if 1 <= k <= MAX_COUNT else None
+
+
 @dataclass(frozen=True)
 class Order:
     """In which order an episode's steps are trained on.
@@ -46,9 +58,13 @@ class Order:
                 "backward-then-forward:K, anneal:K"
             )
         if name in _COUNTED:
-            if not arg.isdigit() or int(arg) < 1:
-                raise ConfigError(f"order {text!r} needs a positive episode count, e.g. {name}:500")
-            return cls(name, int(arg))
+            k = count(arg)
+            if k is None:
+                raise ConfigError(
+                    f"order {text!r} needs a positive episode count (ASCII digits, at most "
+                    f"{MAX_COUNT:,}), e.g. {name}:500"
+                )
+            return cls(name, k)
         if arg:
             raise ConfigError(f"order {text!r} takes no ':' argument")
         return cls(name)
@@ -92,11 +108,11 @@ class Granularity:
         if text == "episode":
             return cls(None)
         name, _, arg = text.partition(":")
-        if name == "chunk" and arg.isdigit() and int(arg) >= 1:
-            return cls(int(arg))
+        if name == "chunk" and (k := count(arg)) is not None:
+            return cls(k)
         raise ConfigError(
             f"unknown granularity {text!r}; allowed: step, episode, chunk:K "
-            "with K a positive integer"
+            f"with K a positive integer in ASCII digits (at most {MAX_COUNT:,})"
         )
 
     def __str__(self) -> str:

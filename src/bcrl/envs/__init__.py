@@ -298,6 +298,10 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
         env.close()
 
 
+# gymnax envs that fetch a data set when made (this machine, and many, reach no such host)
+NEEDS_DOWNLOAD = {"MNISTBandit-bsuite": "MNIST"}
+
+
 def _gymnax_options(env_id: str, text: str) -> dict:
     """'size=10,seed=3' -> {'size': 10, 'seed': 3} (integers, floats or words)."""
     options: dict[str, int | float | str] = {}
@@ -306,12 +310,14 @@ def _gymnax_options(env_id: str, text: str) -> dict:
         if not sep or not key.isidentifier():
             raise ConfigError(f"bad option {part!r} in env {env_id!r}; write e.g. ?size=10")
         value: int | float | str = text_value
-        for parse in (int, float):
+        for parse in (int, float) if text_value.isascii() else ():  # not other scripts' digits
             try:
                 value = parse(text_value)
                 break
             except ValueError:
                 pass
+        if key == "size" and not (isinstance(value, int) and value >= 1):
+            raise ConfigError(f"env {env_id!r}: size must be an integer >= 1, got {text_value!r}")
         options[key] = value
     return options
 
@@ -346,11 +352,19 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
     custom = base in _CUSTOM_GYMNAX
     if not custom and base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
         raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
+    if base in NEEDS_DOWNLOAD:
+        raise ConfigError(
+            f"env {env_id!r} downloads {NEEDS_DOWNLOAD[base]} when made; bcrl fetches no data, "
+            "so it is not supported"
+        )
     spec = EnvSpec(env_id, "gymnax", name, 0, 0, 0, None)
     try:
         env, params = make_gymnax(spec)
-    except TypeError as e:  # an option the env's constructor does not take
-        raise ConfigError(f"env {env_id!r}: {e}") from None
+        env.action_space(params), env.observation_space(params)
+    except ConfigError:
+        raise
+    except Exception as e:  # noqa: BLE001 - an option the env does not take or cannot hold
+        raise ConfigError(f"env {env_id!r} rejects its options ({type(e).__name__}: {e})") from None
     act_space = env.action_space(params)
     obs_shape = tuple(env.observation_space(params).shape)
     discrete = isinstance(act_space, spaces.Discrete)

@@ -22,21 +22,49 @@ def _check_parallelism(workers: int, seed_batch: int | None) -> None:
 
 
 def check_out_dir(path) -> None:
-    """An output folder must be creatable and writable before any training starts."""
+    """An output folder must be creatable and writable before any training starts. Nothing is
+    created here: a command refused later leaves no folder behind."""
     import os
+
+    p = Path(path)
+    name = str(p) if len(str(p)) <= 60 else str(p)[:57] + "..."
+    if (
+        any(len(os.fsencode(part)) > 255 for part in p.parts)
+        or len(os.fsencode(str(p.absolute()))) >= 4096
+    ):
+        raise ConfigError(
+            f"output folder {name!r} is too long a path (names of at most 255 bytes, paths "
+            "under 4096)"
+        )
+    try:
+        if p.exists() and not p.is_dir():
+            raise ConfigError(f"output folder {name!r} is a file; choose a folder")
+        existing = p
+        while not existing.exists():
+            existing = existing.parent
+        if not existing.is_dir():
+            raise ConfigError(f"output folder {name!r} would lie under {str(existing)!r}, a file")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ConfigError(f"output folder {name!r} is not writable ({str(existing)!r} is not)")
+    except OSError as e:
+        raise ConfigError(f"output folder {name!r} cannot be used ({e.strerror})") from None
+
+
+def check_out_file(path) -> None:
+    """An output file (a figure, a table, a video) must be writable before any work: not a
+    folder, in a folder that can be written (tried with a temp file where it exists)."""
     import tempfile
 
     p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"output folder {str(p)!r} is a file; choose a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=p):
-            pass
-    except OSError as e:
-        raise ConfigError(f"output folder {str(p)!r} is not writable ({e.strerror})") from None
-    if not os.access(p, os.W_OK):
-        raise ConfigError(f"output folder {str(p)!r} is not writable")
+    if p.is_dir():
+        raise ConfigError(f"--out {str(p)!r} is a folder; give a file name")
+    check_out_dir(p.parent)
+    if p.parent.is_dir():
+        try:
+            with tempfile.TemporaryFile(dir=p.parent):
+                pass
+        except OSError as e:
+            raise ConfigError(f"--out {str(p)!r} cannot be written ({e.strerror})") from None
 
 
 def reproduce(
@@ -162,8 +190,8 @@ def sweep(
     limit = {} if max_configs is None else {"max_configs": max_configs}
     exp, seeds = sweeps.load(str(spec_path), **limit)
     out = Path(out)
+    check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
     sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
-    check_out_dir(out)
     with store.StoreLock(out):
         sweeps.claim_folder(out, exp)
         summary = runner.reproduce(

@@ -211,6 +211,18 @@ def _roles(doc: dict, source: str, tune, panels) -> tuple:
     return tunes, switches_from, section
 
 
+def read_spec_text(path: Path) -> str:
+    """A spec file's text; TOML is UTF-8, and anything else is one line, not a traceback."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(
+            f"{path.name} is not UTF-8 text (byte {e.start}); TOML files are UTF-8"
+        ) from None
+    except OSError as e:
+        raise ConfigError(f"{path.name} cannot be read ({e.strerror})") from None
+
+
 def load(name_or_path: str, quick: bool = False) -> Experiment:
     """A packaged figure ('fig2') or a spec file path."""
     if name_or_path in FIGURES + BEYOND + TUNED + MECHANISM:
@@ -224,7 +236,7 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
                 f"{', '.join(FIGURES + BEYOND + TUNED + MECHANISM)}, all, beyond, tuned, "
                 "or a spec file"
             )
-        source, raw = path.name, path.read_text()
+        source, raw = path.name, read_spec_text(path)
     try:
         doc = tomllib.loads(raw)
     except tomllib.TOMLDecodeError as e:

@@ -24,7 +24,7 @@ from pathlib import Path
 from bcrl import envs
 from bcrl.config import TrainConfig, check_fields
 from bcrl.errors import ConfigError
-from bcrl.experiments.spec import Experiment, Panel, Run
+from bcrl.experiments.spec import Experiment, Panel, Run, read_spec_text
 from bcrl.io import store
 
 _FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
@@ -99,7 +99,7 @@ def load(path: str | Path, max_configs: int = 10_000) -> tuple[Experiment, tuple
     if not path.is_file():
         raise ConfigError(f"sweep spec {str(path)!r} does not exist")
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(read_spec_text(path))
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
     return parse(doc, path.name, max_configs)
