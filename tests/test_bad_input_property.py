@@ -31,6 +31,78 @@ BAD_TRAIN = st.one_of(
 )
 
 
+# #24's input classes, generated: digits of other scripts and superscripts where a count
+# goes, integers past int32, rates that float32 rounds to 0 or inf, names past 255 bytes
+OTHER_DIGITS = st.text(
+    st.characters(categories=["Nd", "No"]).filter(lambda c: not c.isascii()),
+    min_size=1,
+    max_size=3,
+)
+HUGE = st.integers(2**31, 2**80).map(str)
+GENERATED = st.one_of(
+    st.tuples(st.just("--order"), st.builds("anneal:{}".format, st.one_of(OTHER_DIGITS, HUGE))),
+    st.tuples(st.just("--order"), st.builds("backward-then-forward:{}".format, OTHER_DIGITS)),
+    st.tuples(
+        st.just("--granularity"), st.builds("chunk:{}".format, st.one_of(OTHER_DIGITS, HUGE))
+    ),
+    st.tuples(st.just("--seeds"), st.one_of(OTHER_DIGITS, HUGE)),
+    st.tuples(st.just("--hidden"), OTHER_DIGITS),
+    st.tuples(
+        st.just("--lr"),
+        st.one_of(
+            st.floats(min_value=1e-320, max_value=1e-46, exclude_min=False), st.floats(4e38, 1e308)
+        ).map(repr),
+    ),
+    st.tuples(st.just("--env"), st.builds("gymnax:DeepSea-bsuite?size={}".format, OTHER_DIGITS)),
+)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(bad=GENERATED)
+def test_generated_bad_inputs_of_the_classes_that_once_broke(bad, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "out"
+        _check(
+            ["train", *bad, "--episodes", "1", "--out", str(out), "--no-progress"], capsys, Path(d)
+        )
+
+
+@settings(
+    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(n=st.integers(256, 600))
+def test_a_path_name_past_255_bytes_is_refused(n, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / ("x" * n)
+        _check(["train", "--episodes", "1", "--out", str(out), "--no-progress"], capsys, Path(d))
+
+
+@settings(
+    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(junk=st.binary(min_size=1, max_size=20).filter(lambda b: not _utf8(b)))
+def test_a_spec_file_that_is_not_utf8_is_refused(junk, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        spec = Path(d) / "spec" / "sw.toml"
+        spec.parent.mkdir()
+        (Path(d) / "out").mkdir()
+        spec.write_bytes(b'name = "' + junk + b'"\n')
+        _check(["sweep", str(spec), "--out", str(Path(d) / "out" / "o")], capsys, Path(d) / "out")
+        _check(
+            ["reproduce", str(spec), "--out", str(Path(d) / "out" / "o")], capsys, Path(d) / "out"
+        )
+
+
+def _utf8(b: bytes) -> bool:
+    try:
+        b.decode("utf-8")
+        return True
+    except UnicodeDecodeError:
+        return False
+
+
 def _check(argv, capsys, folder: Path):
     capsys.readouterr()
     try:

@@ -137,3 +137,65 @@ def test_render_episodes_are_bounded(tmp_path, capsys):
         main(["render", str(tmp_path), "--out", str(tmp_path / "a.gif"), "--episodes", "101"]) == 2
     )
     assert "--episodes must be at most 100" in capsys.readouterr().err
+
+
+def test_a_full_disk_stops_with_one_line_and_leaves_no_partial_file(tmp_path, capsys, monkeypatch):
+    import errno
+    import os
+
+    from bcrl.io import store
+
+    def full(tmp):
+        with open(tmp, "wb") as f:
+            f.write(b"half")  # a partial write, as a full disk leaves it
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
+
+    real = store._atomic
+    monkeypatch.setattr(store, "_atomic", lambda path, write: real(path, full))
+    out = tmp_path / "run"
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--out", str(out)]
+    assert main([*args, "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err
+    assert not [p for p in out.rglob("*") if p.is_file() and p.name != ".lock"]
+
+
+def test_a_read_only_store_is_reported_elsewhere(tmp_path, capsys):
+    import os
+    import shutil
+    import stat
+    import subprocess
+
+    from bcrl.io import store as st
+
+    src = tmp_path / "st"
+    spec = tmp_path / "sw.toml"
+    spec.write_text(
+        'name = "s"\nseeds = [0, 1]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 2\n'
+        'hidden = [8]\n[grid]\norder = ["forward", "backward"]\n'
+    )
+    assert main(["sweep", str(spec), "--out", str(src), "--no-progress"]) == 0
+    # one damaged run: skipped, not quarantined, in a store that cannot be written
+    rec = next(src.glob("runs/*/seed_0/run.json"))
+    rec.write_text(rec.read_text().replace('"done"', '"diverged"'))
+    (src / "report.md").unlink(missing_ok=True)
+    if os.geteuid() == 0:  # root writes anywhere: make the folder read-only by mounting it so
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        if subprocess.run(["mount", "--bind", "-o", "ro", str(src), str(ro)]).returncode:
+            pytest.skip("no read-only bind mount here")
+        subprocess.run(["mount", "-o", "remount,ro,bind", str(ro)], check=False)
+    else:
+        ro = src
+        for p in [ro, *ro.rglob("*")]:
+            p.chmod(p.stat().st_mode & ~(stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH))
+    try:
+        st._VERIFIED.clear()
+        assert main(["report", str(ro), "--out", str(tmp_path / "rep")]) == 0
+        err = capsys.readouterr().err
+        assert "skipped (not moved" in err and "bcrl: skipped 1 damaged run(s)" in err
+        assert (tmp_path / "rep" / "report.md").is_file() and not (src / "report.md").exists()
+    finally:
+        if ro != src:
+            subprocess.run(["umount", str(ro)], check=False)
+        shutil.rmtree(tmp_path / "rep", ignore_errors=True)

@@ -447,8 +447,8 @@ def cmd_reproduce(args) -> int:
 def cmd_report(args) -> int:
     from bcrl.experiments import api
 
-    path = api.report(args.dir)
-    figures = sorted(p.name for p in Path(args.dir).glob("*.png"))
+    path = api.report(args.dir, args.out)
+    figures = sorted(p.name for p in path.parent.glob("*.png"))
     print(f"wrote {path} and {', '.join(figures)}")
     return 0
 
@@ -764,6 +764,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="write DIR/report.md and its figures, for any run store")
     p.add_argument("dir", help="a run store written by `bcrl reproduce` or `bcrl sweep`")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="write report.md and its figures here instead (a store you cannot write)",
+    )
     p.set_defaults(func=cmd_report)
     return parser
 
@@ -826,6 +831,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(_interrupted_line(), file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as e:
+        import errno
+
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+            raise
+        where = f" writing {e.filename}" if e.filename else ""
+        print(
+            f"bcrl: error: {e.strerror}{where}; files are written whole or not at all, so "
+            "what was stored before is intact",
+            file=sys.stderr,
+        )
+        return 1
     finally:
         _say_skipped()
 

@@ -222,12 +222,19 @@ def headline_lines(rows: list[Comparison], words: list[str], tuned: set[str]) ->
 
 
 def write_report(
-    root: Path, experiments: list[Experiment], seeds, timings: dict | None = None
+    root: Path,
+    experiments: list[Experiment],
+    seeds,
+    timings: dict | None = None,
+    dest: Path | None = None,
 ) -> Path:
+    """DEST/report.md and its figures (DEST: the store, or another folder for a store that
+    cannot be written) from the store ROOT."""
     from bcrl.analysis import mechanism_report, tuning_report
     from bcrl.experiments import tuning
 
     root = Path(root)
+    out_dir = Path(dest) if dest is not None else root
     tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
     resolved = {
         n: _evaluated(root, tuning.resolve(e, tunings[n]), seeds)
@@ -286,7 +293,7 @@ def write_report(
         evaluation = (stored, len(configs) * len(seeds))
         line = tuning_report.progress_line(exp, tunings[exp.name], evaluation)
         out += [f"## {exp.title}", "", line, ""]
-        png = root / f"{exp.name}-tuning.png"
+        png = out_dir / f"{exp.name}-tuning.png"
         tuning_report.plot_tuning(exp, tunings[exp.name], png)
         out += tuning_report.tuning_lines(exp, tunings[exp.name], png, root)
     for name, r in resolved.items():
@@ -307,7 +314,7 @@ def write_report(
             out += [f"## {exp.title}", "", f"Not run yet: {missing[0][1]}", ""]
             continue
         exp = shown[exp.name] = dataclasses.replace(exp, panels=tuple(done))
-        png = root / f"{exp.name}.png"
+        png = out_dir / f"{exp.name}.png"
         plot_experiment(data, exp, png)
         out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
         out += [f"Panel {pid} not run yet: {e}" for pid, e in missing] + ([""] if missing else [])
@@ -327,12 +334,12 @@ def write_report(
                 with_reference=exp.name in tunings,
                 runner_up=tuning.runner_ups(tunings[exp.name]) if exp.name in tunings else None,
             )
-        profiles = root / f"{exp.name}-profiles.png"
+        profiles = out_dir / f"{exp.name}-profiles.png"
         plot_profiles(data, exp, profiles)
         out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]
         out += mechanism_report.diagnostics_lines(data, exp, root)
         if exp.name in tunings:
-            png = root / f"{exp.name}-tuning.png"
+            png = out_dir / f"{exp.name}-tuning.png"
             tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
             out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png, root)
     words = compare.holm([r.diff for r in compared])
@@ -348,11 +355,11 @@ def write_report(
         if exp.switches_from in {p.id for p in exp.panels}:
             out += mechanism_report.what_helps_lines(data, exp, verdicts)
     if not paper:
-        path = root / "report.md"
+        path = out_dir / "report.md"
         store.write_text(path, "\n".join(out) + "\n")
         return path
     out += claims_lines(data, experiments, list(shown), seeds)
-    path = root / "report.md"
+    path = out_dir / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
 

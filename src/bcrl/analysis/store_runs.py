@@ -112,7 +112,7 @@ def _grouped(runs: dict, group_by: str | None, frame_of) -> dict[str, pd.DataFra
     return out
 
 
-def sweep_report(root: Path, title: str) -> Path:
+def sweep_report(root: Path, title: str, dest: Path | None = None) -> Path:
     """report.md and report.png for a store without a figure spec (a sweep): a row per
     config, a table per varying field, and backward against the other orders where order
     varies, by the rule of the other reports."""
@@ -165,10 +165,10 @@ def sweep_report(root: Path, title: str) -> Path:
             r.label: pd.concat([m.assign(seed=i) for i, m in enumerate(r.metrics)])
             for r in prs.values()
         },
-        Path(root) / "report.png",
+        Path(dest or root) / "report.png",
         title=title,
     )
-    path = Path(root) / "report.md"
+    path = Path(dest or root) / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
 

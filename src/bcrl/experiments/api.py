@@ -114,14 +114,19 @@ def reproduce(
     return summary
 
 
-def report(directory: str | Path) -> Path:
-    """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's."""
+def report(directory: str | Path, out: str | Path | None = None) -> Path:
+    """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's;
+    `out`: another folder for them (a store that cannot be written)."""
     from bcrl.analysis.data import seeds_in_store
     from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
     from bcrl.io import store
 
     root = Path(directory)
+    dest = Path(out) if out is not None else None
+    if dest is not None:
+        check_out_dir(dest)
+        dest.mkdir(parents=True, exist_ok=True)
     manifest = root / runner.MANIFEST
     if not manifest.is_file():
         if not (root / store.RUNS).is_dir():
@@ -137,7 +142,7 @@ def report(directory: str | Path) -> Path:
                 title = str(store.read_json(root / "sweep.json").get("name", title))
             except (OSError, ValueError, AttributeError):
                 pass
-        return sweep_report(root, title)
+        return sweep_report(root, title, dest)
     try:
         m = store.read_json(manifest)
         names, quick = list(m["experiments"]), m.get("quick", False)
@@ -159,7 +164,7 @@ def report(directory: str | Path) -> Path:
         source = n if spec.packaged(n) else str(root / SPECS / f"{n}.toml")
         exps.append(spec.load(source, quick=quick))
     seeds = seeds_in_store(root, exps)
-    return write_report(root, exps, seeds, runner.figure_timings(root, exps))
+    return write_report(root, exps, seeds, runner.figure_timings(root, exps), dest)
 
 
 def sweep(
