@@ -199,3 +199,14 @@ def test_a_read_only_store_is_reported_elsewhere(tmp_path, capsys):
         if ro != src:
             subprocess.run(["umount", str(ro)], check=False)
         shutil.rmtree(tmp_path / "rep", ignore_errors=True)
+
+
+def test_a_ray_address_that_does_not_answer_is_one_line(tmp_path, capsys):
+    pytest.importorskip("ray")
+    spec = tmp_path / "sw.toml"
+    spec.write_text('name = "s"\nseeds = [0]\n[base]\nepisodes = 2\n[grid]\nlr = [1e-4]\n')
+    args = ["sweep", str(spec), "--out", str(tmp_path / "o"), "--backend", "ray"]
+    assert main([*args, "--address", "127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no Ray cluster answers at 127.0.0.1:1" in err
+    assert not (tmp_path / "o").exists()

@@ -191,6 +191,9 @@ def sweep(
             import ray  # noqa: F401
         except ImportError:
             raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
+        from bcrl.experiments.executors import check_reachable
+
+        check_reachable(address)  # before any work: ray.init retries a dead address for minutes
     _check_parallelism(workers, seed_batch)
     limit = {} if max_configs is None else {"max_configs": max_configs}
     exp, seeds = sweeps.load(str(spec_path), **limit)

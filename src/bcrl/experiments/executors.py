@@ -139,6 +139,7 @@ class Ray:
         env = {"XLA_FLAGS": ONE_THREAD}
         started = not ray.is_initialized()
         if started:
+            check_reachable(self.address)
             ray.init(
                 address=self.address,
                 num_cpus=None if self.address else self.workers,
@@ -175,3 +176,25 @@ def make(backend: str, workers: int, address: str | None = None, make_progress=N
     if backend == "ray":
         return Ray(workers, address)
     return Processes(workers) if workers > 1 else Serial(make_progress)
+
+
+def check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
+    """A Ray address given as host:port must answer within `timeout_s`: ray.init retries a
+    dead one for minutes without a word. ('auto' and ray:// addresses are Ray's to find.)"""
+    import socket
+
+    from bcrl.errors import ConfigError
+
+    if not address or address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isascii() or not port.isdigit():
+        raise ConfigError(f"--address {address!r}: write host:port, auto, or a ray:// URL")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise ConfigError(
+            f"no Ray cluster answers at {address} ({e.strerror or type(e).__name__} within "
+            f"{timeout_s:g} s); start one with `ray start --head` or use --address auto"
+        ) from None
