@@ -477,7 +477,7 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
     commits: Counter[str] = Counter()
     libs: Counter[str] = Counter()
     machines: Counter[str] = Counter()
-    n = 0
+    n = unsealed = 0
     configs = {store.config_key(c): c for exp in experiments for c in exp.configs()}
     for cfg in configs.values():  # figures share runs: each once
         for seed in seeds:
@@ -485,6 +485,7 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
             if rec is None:
                 continue
             n += 1
+            unsealed += store.SEAL not in rec
             v = rec.get("versions", {})
             commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
             libs[", ".join(f"{k} {v.get(k)}" for k in ("jax", "gymnax", "gymnasium"))] += 1
@@ -505,6 +506,11 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
         f"- Libraries: {counted(libs)}.",
         f"- Machine: {counted(machines)}.",
     ]
+    if unsealed:
+        out.append(
+            f"- {unsealed} records predate sealed run records: their files are verified by "
+            "hash, their own content is not (`bcrl.io.store.reseal(DIR)` seals them)."
+        )
     if timings:
         total = sum(timings.values())
         out.append(
