@@ -81,7 +81,6 @@ def reproduce(
     """Train a paper figure, a group (all, tuned, beyond) or a spec file into the resumable
     store `out`, then write its report. Returns the runner's summary with `timings`
     (training seconds per experiment) and `report` (the report's path)."""
-    from bcrl.analysis.report import write_report
     from bcrl.experiments import runner, spec
     from bcrl.io import store
 
@@ -110,7 +109,9 @@ def reproduce(
             **({} if log is None else {"log": log}),  # type: ignore[arg-type]
         )
     summary["timings"] = runner.figure_timings(out, exps)
-    summary["report"] = write_report(out, exps, seeds, summary["timings"])
+    # the store's whole report, as `bcrl report` writes it (one writer): the manifest lists
+    # every experiment the store holds, not only this call's
+    summary["report"] = report(out)
     return summary
 
 

@@ -1,0 +1,39 @@
+"""The first hour, second pass (#25): what a newcomer met after the first pass, each with a
+test that failed before its fix."""
+
+
+from bcrl.cli import main
+from test_reproduce import SMALL
+
+
+def test_reproduce_on_a_store_of_two_experiments_writes_the_report_bcrl_report_writes(tmp_path):
+    """`reproduce B` into a store that also holds A wrote a report of B alone; `bcrl report`
+    then restored A's sections. One writer now: the store's whole report, either way."""
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text(SMALL)
+    b.write_text(SMALL.replace('name = "small"', 'name = "other"').replace("[8]", "[4]"))
+    out = tmp_path / "st"
+    for spec in (a, b, a):
+        assert (
+            main(["reproduce", str(spec), "--seeds", "0-1", "--out", str(out), "--no-progress"])
+            == 0
+        )
+        after_reproduce = (out / "report.md").read_text()
+        assert main(["report", str(out)]) == 0
+        assert (out / "report.md").read_text() == after_reproduce
+    assert "## small" in after_reproduce.lower() or "small" in after_reproduce
+    assert "other" in after_reproduce
+
+
+def test_a_two_seed_sweep_report_gives_intervals_but_no_verdict(tmp_path):
+    spec = tmp_path / "sw.toml"
+    spec.write_text(
+        'name = "s"\nseeds = [0, 1]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 3\n'
+        'hidden = [8]\n[grid]\norder = ["forward", "backward"]\n'
+    )
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
+    assert main(["report", str(out)]) == 0
+    row = next(r for r in (out / "report.md").read_text().splitlines() if "backward vs" in r)
+    assert "**2 seeds: too few for a verdict**" in row
+    assert "better" not in row and "worse" not in row
