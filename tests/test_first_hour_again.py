@@ -1,6 +1,7 @@
 """The first hour, second pass (#25): what a newcomer met after the first pass, each with a
 test that failed before its fix."""
 
+import pytest
 
 from bcrl.cli import main
 from test_reproduce import SMALL
@@ -37,3 +38,19 @@ def test_a_two_seed_sweep_report_gives_intervals_but_no_verdict(tmp_path):
     row = next(r for r in (out / "report.md").read_text().splitlines() if "backward vs" in r)
     assert "**2 seeds: too few for a verdict**" in row
     assert "better" not in row and "worse" not in row
+
+
+def test_wandb_without_a_login_or_offline_mode_is_refused_before_any_work(
+    tmp_path, capsys, monkeypatch
+):
+    pytest.importorskip("wandb")
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.netrc
+    monkeypatch.setenv("NETRC", str(tmp_path / "none"))
+    out = tmp_path / "run"
+    args = ["train", "--episodes", "2", "--out", str(out), "--wandb", "proj"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "WANDB_MODE=offline" in err
+    assert not out.exists()

@@ -221,6 +221,15 @@ def cmd_train(args) -> int:
             _check_out_dir(folder)
     if args.tensorboard and args.wandb:
         raise ConfigError("give --tensorboard or --wandb, not both")
+    if args.wandb:
+        import importlib.util
+
+        if importlib.util.find_spec("wandb") is None:
+            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
+        from bcrl.io.tensorboard import wandb_usable
+
+        if (why := wandb_usable()) is not None:
+            raise ConfigError(why)
     import contextlib
 
     from bcrl.io.store import StoreLock
@@ -242,10 +251,6 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
 
         log = TensorBoardSink(args.tensorboard)
     if args.wandb:
-        try:
-            import wandb  # noqa: F401
-        except ImportError:
-            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'") from None
         from bcrl.io.tensorboard import WandbSink
 
         log = WandbSink(args.wandb, cfg)  # type: ignore[assignment]  # both are EpisodeSinks

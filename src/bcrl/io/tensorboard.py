@@ -93,6 +93,29 @@ class TensorBoardSink(EpisodeSink):
             w.close()
 
 
+def wandb_usable() -> str | None:
+    """Why a W&B run cannot start here, or None: online mode needs a login (WANDB_API_KEY or
+    a `wandb login` entry in ~/.netrc); WANDB_MODE=offline or disabled needs none. Checked
+    before training: wandb.init raises UsageError only once the first episode is logged."""
+    import netrc
+    import os
+
+    if os.environ.get("WANDB_MODE", "").lower() in ("offline", "disabled", "dryrun"):
+        return None
+    if os.environ.get("WANDB_API_KEY"):
+        return None
+    host = os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai").split("://")[-1]
+    try:
+        if netrc.netrc().authenticators(host.split("/")[0]):
+            return None
+    except (OSError, netrc.NetrcParseError):
+        pass
+    return (
+        "--wandb needs a W&B login (`wandb login`, or WANDB_API_KEY) or WANDB_MODE=offline "
+        "to keep the runs on disk"
+    )
+
+
 class WandbSink(EpisodeSink):
     """`--wandb PROJECT`: one Weights & Biases run per seed (named seed_<k>, grouped by the
     config's store key, the config as its run config), the same keys as TensorBoard, with the
