@@ -54,3 +54,13 @@ def test_wandb_without_a_login_or_offline_mode_is_refused_before_any_work(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "WANDB_MODE=offline" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("progress, shown", [(True, True), (False, False), (None, False)])
+def test_bcrl_train_shows_progress_when_asked_or_watched(progress, shown, capsys):
+    import bcrl
+
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=3)
+    result = bcrl.train(cfg, progress=progress)  # under pytest stderr is no terminal
+    assert len(result.metrics) == 3
+    assert ("ep" in capsys.readouterr().err) == shown

@@ -20,7 +20,7 @@ _LAZY = {
     "Policy": "bcrl.io.agent",
     "load": "bcrl.io.agent",
     "TrainResult": "bcrl.training",
-    "train": "bcrl.training",
+    "train": "bcrl.experiments.api",  # training.train, with a progress bar when watched
     "register_env": "bcrl.envs",
     "reproduce": "bcrl.experiments.api",
     "report": "bcrl.experiments.api",

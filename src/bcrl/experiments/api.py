@@ -21,6 +21,47 @@ def _check_parallelism(workers: int, seed_batch: int | None) -> None:
         raise ConfigError(f"--seed-batch must be at least 1, got {seed_batch}")
 
 
+def train(
+    cfg,
+    progress=None,
+    checkpoint=None,
+    resume: bool = False,
+    log=None,
+    snapshots=None,
+    env=None,
+):
+    """`bcrl.train`: `training.train` (the same arguments), with a progress bar where someone
+    watches: progress=None shows one when stderr is a terminal or a notebook runs the code
+    (tqdm.auto picks the widget), True always, False never; a callable(done, total, moving
+    average) gets the progress instead. Returns the TrainResult."""
+    import sys
+
+    from bcrl import training
+
+    if progress is None:
+        progress = sys.stderr.isatty() or "ipykernel" in sys.modules
+    close = None
+    if progress is True:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=None, desc=cfg.order, unit="ep", dynamic_ncols=True)
+
+        def show(done, total, ma):
+            bar.total = total
+            bar.n = done
+            bar.set_postfix_str(f"mean return of the last 100 episodes {ma:.1f}", refresh=False)
+            bar.refresh()
+
+        progress, close = show, bar.close
+    elif progress is False:
+        progress = None
+    try:
+        return training.train(cfg, progress, checkpoint, resume, log, snapshots, env)
+    finally:
+        if close is not None:
+            close()
+
+
 def check_out_dir(path) -> None:
     """An output folder must be creatable and writable before any training starts. Nothing is
     created here: a command refused later leaves no folder behind."""
