@@ -195,13 +195,15 @@ def _solved_text(ep, threshold) -> str:
 
 
 def cmd_train(args) -> int:
-    from bcrl.io.checkpoint import Checkpointer
-
-    cfg = _config(args)
+    cfg = _config(args)  # every option checked before JAX, Flax or pandas load (~1 s)
     _positive("--checkpoint-every", args.checkpoint_every)
     _positive("--save-every", args.save_every)
     if args.save_every and not args.save:
         raise ConfigError("--save-every needs --save DIR (where the policies go)")
+    if args.resume and not args.checkpoint_every:
+        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
+    from bcrl.io.checkpoint import Checkpointer
+
     ckpt = (
         Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every, strict=True)
         if args.checkpoint_every
