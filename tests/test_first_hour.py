@@ -86,7 +86,9 @@ def test_a_summary_without_a_threshold_prints_no_none(tmp_path, capsys):
     args = ["train", "--env", "gymnax:Pendulum-v1", "--episodes", "2", "--hidden", "8"]
     assert main([*args, "--out", str(out), "--no-progress", "--num-seeds", "2"]) == 0
     text = capsys.readouterr().out
-    assert "None" not in text and "no threshold" in text and "mean return" in text
+    assert "None" not in text and "mean return" in text
+    # no env threshold: no 'solved' column and no '0/2 seeds' as if every seed had failed (#25)
+    assert "solved" not in text and "0/2 seeds" not in text and "unsolved" not in text
 
 
 def test_compare_prints_the_difference_with_its_ci(tmp_path, capsys):

@@ -64,3 +64,29 @@ def test_bcrl_train_shows_progress_when_asked_or_watched(progress, shown, capsys
     result = bcrl.train(cfg, progress=progress)  # under pytest stderr is no terminal
     assert len(result.metrics) == 3
     assert ("ep" in capsys.readouterr().err) == shown
+
+
+def test_messages_say_what_they_mean(tmp_path, capsys):
+    spec = tmp_path / "sw.toml"
+    spec.write_text(
+        'name = "s"\nseeds = [0]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 1\n'
+        'hidden = [8]\n[grid]\norder = ["forward", "backward-then-forward:250"]\n'
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "bcrl sweep: 2 configs" in err and "bcrl reproduce" not in err
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "1", "--hidden", "8"]
+    assert main([*args, "--out", str(tmp_path / "t"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "1 episode x 1 seed in" in out and "IQM over 1 seed " in out
+    args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
+    orders = ["--orders", "forward,backward-then-forward:250"]
+    assert (
+        main([*args, *orders, "--seeds", "0-1", "--out", str(tmp_path / "c"), "--no-progress"]) == 0
+    )
+    text = capsys.readouterr().out.splitlines()
+    head = next(i for i, r in enumerate(text) if "solved (MA100" in r)
+    rows = text[head + 1 : head + 3]
+    # the long order name keeps the table's columns aligned
+    assert [r.split()[0] for r in rows] == ["forward", "backward-then-forward:250"]
+    assert len({r.index("0/2 seeds") for r in rows}) == 1, rows

@@ -161,6 +161,10 @@ def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options
 MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n:,} {noun}{'' if n == 1 else 's'}"
+
+
 def _at_most(flag: str, value: int, limit: int) -> None:
     if value > limit:
         raise ConfigError(f"{flag} must be at most {limit:,}, got {value:,}")
@@ -282,7 +286,8 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     thr = result.spec.solve_threshold
     print(
         f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
-        f"{cfg.episodes} episodes x {len(cfg.seeds)} seeds in {result.wall_time_s:.1f}s"
+        f"{_count(cfg.episodes, 'episode')} x {_count(len(cfg.seeds), 'seed')} in "
+        f"{result.wall_time_s:.1f}s"
     )
     if thr is not None:
         print(f"first episode with 100-episode average >= {thr:g}:")
@@ -359,14 +364,15 @@ def cmd_compare(args) -> int:
     first = next(iter(configs.values()))
     print(
         f"\n{spec.id} {args.algo}, granularity={args.granularity}, lr={args.lr:g}, "
-        f"{first.episodes} episodes x {len(first.seeds)} seeds"
+        f"{_count(first.episodes, 'episode')} x {_count(len(first.seeds), 'seed')}"
     )
     if thr is not None:
         print(f"episodes until the 100-episode average reached {thr:g}, per seed:")
-        print("seed  " + "".join(f"{o:>22}" for o in orders))
+        w = max(22, *(len(o) + 2 for o in orders))  # long order names keep the columns
+        print("seed  " + "".join(f"{o:>{w}}" for o in orders))
         for seed in first.seeds:
             cells = [_solved_text(results[o].solved()[seed], thr) for o in orders]
-            print(f"{seed:<6}" + "".join(f"{c:>22}" for c in cells))
+            print(f"{seed:<6}" + "".join(f"{c:>{w}}" for c in cells))
     print()
     print("\n".join(summary.lines(results)))
     print("wall: " + ", ".join(f"{o} {results[o].wall_time_s:.0f} s" for o in orders))

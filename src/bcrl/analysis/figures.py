@@ -83,9 +83,9 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
 
 
 PROFILE_CAPTION = (
-    "Performance profiles (rliable): per panel, the fraction of seeds whose mean return over "
-    "all episodes exceeds each threshold, with 95% bootstrap bands; a curve above another is "
-    "better at every threshold."
+    "Performance profiles (as rliable defines them): per panel, the fraction of seeds whose "
+    "mean return over all episodes exceeds each threshold, with 95% bootstrap bands; a curve "
+    "above another is better at every threshold."
 )
 
 

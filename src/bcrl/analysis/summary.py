@@ -28,50 +28,60 @@ def _ci(x) -> str:
 
 
 def lines(results: dict) -> list[str]:
-    """label -> TrainResult; the table, then each run's difference from the first."""
+    """label -> TrainResult; the table, then each run's difference from the first (forward
+    where there is one), with the reports' verdict words (analysis/compare.py)."""
+    from bcrl.analysis import compare
+
     first = next(iter(results.values()))
     thr, n_ep = first.spec.solve_threshold, first.config.episodes
     final_w = min(WINDOW, n_ep)
-    solve_head = (
-        f"solved (MA{WINDOW} >= {thr:g})"
-        if thr is not None
-        else "solved (this env has no threshold)"
-    )
-    out = [
-        f"{'':<12} {solve_head:<26} {'episodes-to-solve':<22} {'mean return':<22} "
-        f"{f'final {final_w}-ep return':<22}",
-    ]
+    w = max(12, *(len(label) + 1 for label in results))  # long order names keep the columns
+    cols = ["mean return", f"final {final_w}-ep return"]
+    if thr is not None:
+        cols = [f"solved (MA{WINDOW} >= {thr:g})", "episodes-to-solve", *cols]
+    out = [f"{'':<{w}} " + " ".join(f"{c:<26}" for c in cols).rstrip()]
     per = {}
     for label, res in results.items():
         s = _scores(res)
         per[label] = s
-        solved = [e for e, _, _ in s if e is not None]
-        to_solve = [e if e is not None else n_ep for e, _, _ in s]  # unsolved: the budget
-        solve_text = _ci(to_solve) if thr is not None else "-"
-        out.append(
-            f"{label:<12} {f'{len(solved)}/{len(s)} seeds':<26} {solve_text:<22} "
-            f"{_ci([m for _, m, _ in s]):<22} {_ci([f for _, _, f in s]):<22}"
-        )
+        cells = [_ci([m for _, m, _ in s]), _ci([f for _, _, f in s])]
+        if thr is not None:
+            solved = [e for e, _, _ in s if e is not None]
+            to_solve = [e if e is not None else n_ep for e, _, _ in s]  # unsolved: the budget
+            cells = [f"{len(solved)}/{len(s)} seeds", _ci(to_solve), *cells]
+        out.append(f"{label:<{w}} " + " ".join(f"{c:<26}" for c in cells).rstrip())
+    n = min(len(v) for v in per.values())
     out.append(
-        "IQM over seeds [95% bootstrap CI]; an unsolved seed counts at the budget "
-        f"({n_ep} episodes)."
+        f"IQM over {n} seed{'s' if n != 1 else ''} [95% bootstrap CI]"
+        + (
+            f"; an unsolved seed counts at the budget ({n_ep} episodes)."
+            if thr is not None
+            else "."
+        )
     )
     labels = list(results)
-    if len(labels) >= 2 and min(len(v) for v in per.values()) >= 2:
+    if len(labels) >= 2 and n >= 2:
         base = "forward" if "forward" in per else labels[0]
-        for label in labels:
-            if label == base:
-                continue
-            d_mean = stats.difference_ci(
-                np.array([m for _, m, _ in per[label]]), np.array([m for _, m, _ in per[base]])
+        others = [label for label in labels if label != base]
+
+        def diff(label, k):
+            return compare.difference(
+                np.array([x[k] for x in per[label]]), np.array([x[k] for x in per[base]])
             )
-            d_final = stats.difference_ci(
-                np.array([f for _, _, f in per[label]]), np.array([f for _, _, f in per[base]])
-            )
+
+        means = [diff(label, 1) for label in others]
+        words = compare.holm(means)
+        for label, d_mean, word in zip(others, means, words, strict=True):
+            d_final = diff(label, 2)
             out.append(
-                f"{label} - {base}: mean return {_fmt(d_mean)}, final return {_fmt(d_final)}"
-                + ("" if (d_mean[1] > 0) or (d_mean[2] < 0) else " (the CI includes 0)")
+                f"{label} - {base}: mean return {_fmt(d_mean.ci())}, final return "
+                f"{_fmt(d_final.ci())}: {compare.verdict(d_mean, word, label)}"
             )
+        family = f", Holm-adjusted over the {len(others)}" if len(others) > 1 else ""
+        out.append(
+            f"Differences: IQM(a) - IQM(b) [95% BCa CI]; verdict on the mean return{family} "
+            f"(clear / weak / no clear difference; none under {compare.MIN_SEEDS} seeds)."
+        )
     return out
 
 

@@ -62,6 +62,16 @@ def train(
             close()
 
 
+def _log_as(command: str) -> Callable[[str], None]:
+    """The runner's progress lines under the command that runs it (it says 'bcrl reproduce')."""
+    import sys
+
+    def log(line: str) -> None:
+        print(line.replace("bcrl reproduce:", f"{command}:", 1), file=sys.stderr)
+
+    return log
+
+
 def check_out_dir(path) -> None:
     """An output folder must be creatable and writable before any training starts. Nothing is
     created here: a command refused later leaves no folder behind."""
@@ -248,6 +258,7 @@ def sweep(
             [exp],
             Path(out),
             seeds,
+            log=_log_as("bcrl sweep"),
             make_progress=make_progress,
             workers=workers,
             seed_batch=seed_batch,

@@ -49,7 +49,10 @@ def plot_learning_curves(
             c = curves_by_episode(metrics, window)
             x = np.arange(1, c.shape[1] + 1)
             drawn[label] = (x, iqm_by_column(c))
-            ax.plot(*drawn[label], label=f"{label}: IQM of {c.shape[0]} seeds")
+            ax.plot(
+                *drawn[label],
+                label=f"{label}: IQM of {c.shape[0]} seed{'s' if c.shape[0] != 1 else ''}",
+            )
             lo, hi = np.nanpercentile(c, [25, 75], axis=0)
             ax.fill_between(x, lo, hi, alpha=0.2, label=f"{label}: 25th-75th percentile")
     if threshold is not None:
@@ -82,7 +85,12 @@ def plot_eval_curves(
         table = ev.pivot_table(index="seed", columns="episode", values="mean")
         x, c = table.columns.to_numpy(), table.to_numpy()
         drawn[label] = (x, iqm_by_column(c))
-        ax.plot(*drawn[label], marker="o", ms=3, label=f"{label}: IQM of {c.shape[0]} seeds")
+        ax.plot(
+            *drawn[label],
+            marker="o",
+            ms=3,
+            label=f"{label}: IQM of {c.shape[0]} seed{'s' if c.shape[0] != 1 else ''}",
+        )
         lo, hi = np.nanpercentile(c, [25, 75], axis=0)
         ax.fill_between(x, lo, hi, alpha=0.2)
     ax.set_xlabel("training episodes")
