@@ -90,3 +90,42 @@ def test_messages_say_what_they_mean(tmp_path, capsys):
     # the long order name keeps the table's columns aligned
     assert [r.split()[0] for r in rows] == ["forward", "backward-then-forward:250"]
     assert len({r.index("0/2 seeds") for r in rows}) == 1, rows
+
+
+def test_help_shows_zero_defaults_and_hides_empty_ones(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert (
+        "entropy bonus (default: 0.0)" in text
+        and "(0: never); rows in eval.parquet (default: 0)" in text
+    )
+    assert "global norm (default: no clipping)" in text
+    with pytest.raises(SystemExit):
+        main(["plot", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: [])" not in text and "(default: )" not in text
+
+
+@pytest.mark.parametrize(
+    "env, hint",
+    [("Taxi-v1", "Gymnasium has Taxi as version v"), ("cartpole-v1", "did you mean CartPole-v1?")],
+)
+def test_an_unknown_env_says_what_is_there(env, hint, tmp_path, capsys):
+    assert main(["train", "--env", env, "--out", str(tmp_path / "o")]) == 2
+    assert hint in capsys.readouterr().err
+
+
+def test_an_agent_of_an_env_this_session_does_not_know_says_so(tmp_path, capsys):
+    import json
+
+    args = ["train", "--env", "CartPole-v1", "--episodes", "1", "--hidden", "8"]
+    a = tmp_path / "a"
+    assert main([*args, "--out", str(tmp_path / "r"), "--save", str(a), "--no-progress"]) == 0
+    from bcrl.io import store
+
+    meta = json.loads((a / "agent.json").read_text())
+    meta["env"]["id"] = meta["env"]["name"] = "MyCorridor-v0"
+    (a / "agent.json").write_text(json.dumps(store.sealed(meta)))
+    assert main(["evaluate", str(a), "--episodes", "1"]) == 2
+    assert "which this session has not registered (your own env?" in capsys.readouterr().err

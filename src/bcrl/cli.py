@@ -31,9 +31,13 @@ class _Help(argparse.HelpFormatter):
         d = action.default
         if (
             "%(default)" in text
-            or d in (None, False, argparse.SUPPRESS)
+            or d is None
+            or d is False
+            or d is argparse.SUPPRESS
+            or d == []
+            or d == ""
             or not action.option_strings
-        ):
+        ):  # identity, not ==: 0 and 0.0 are defaults worth showing (0.0 == False)
             return text
         return f"{text} (default: %(default)s)".lstrip()
 

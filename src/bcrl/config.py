@@ -108,7 +108,9 @@ class TrainConfig:
     gae_lambda: float = _option(0.95, "lambda of the advantage estimates", ("ppo",))
     clip_eps: float = _option(0.2, "half-width of the clipped probability ratio", ("ppo",))
     epochs: int = _option(4, "passes over each episode, each in curriculum order", ("ppo",))
-    max_grad_norm: float | None = _option(None, "clip each network's gradient to this global norm")
+    max_grad_norm: float | None = _option(
+        None, "clip each network's gradient to this global norm (default: no clipping)"
+    )
     buffer_episodes: int = _option(100, "replay memory size, in whole episodes", REPLAY)
     warmup_episodes: int = _option(10, "episodes collected before the first update", REPLAY)
     replay_ratio: int = _option(

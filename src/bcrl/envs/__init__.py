@@ -248,8 +248,31 @@ def _registered_gymnasium_id(env_id: str) -> str:
             "register your env with gymnasium.register() in your own code and pass its id"
         )
     if env_id not in gym.registry:
-        raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
+        raise ConfigError(
+            f"unknown env {env_id!r}{_hint(env_id, list(gym.registry))}; {_SUPPORTED}"
+        )
     return env_id
+
+
+def _hint(env_id: str, known: list[str]) -> str:
+    """' (Gymnasium has Taxi-v3's newer version Taxi-v4)', ' (did you mean CartPole-v1?)',
+    or '': what Gymnasium's own error would have said, or the closest registered id."""
+    import difflib
+
+    base, _, version = env_id.rpartition("-v")
+    if base and version.isascii() and version.isdigit():
+        versions = sorted(
+            int(k.rpartition("-v")[2])
+            for k in known
+            if k.rpartition("-v")[0] == base and k.rpartition("-v")[2].isdigit()
+        )
+        if versions:
+            return f" (Gymnasium has {base} as version {', '.join(f'v{v}' for v in versions)})"
+    lower = {k.lower(): k for k in known}
+    if env_id.lower() in lower:
+        return f" (did you mean {lower[env_id.lower()]}?)"
+    close = difflib.get_close_matches(env_id, known, n=1, cutoff=0.8)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def _user_env(env_id: str) -> bool:

@@ -138,7 +138,15 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         v = getattr(spec, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ConfigError(f"{meta_path}: env {name} must be an integer >= {low}, got {v!r}")
-    envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
+    try:
+        envs.resolve(spec.id)  # only ids bcrl's registry knows: loading never imports a module
+    except ConfigError as e:
+        if not str(e).startswith("unknown env"):
+            raise
+        raise ConfigError(
+            f"{path} was trained on {spec.id!r}, which this session has not registered (your "
+            "own env? register it first, with bcrl.register_env or gymnasium.register)"
+        ) from None
     # a Q network has the shape of a categorical policy's (one output per action)
     net = policy_network(cfg, policies.for_env(spec, cfg.algo))
     template = init_mlp(jax.random.PRNGKey(0), net, spec.obs_dim)
