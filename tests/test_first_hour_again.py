@@ -129,3 +129,19 @@ def test_an_agent_of_an_env_this_session_does_not_know_says_so(tmp_path, capsys)
     (a / "agent.json").write_text(json.dumps(store.sealed(meta)))
     assert main(["evaluate", str(a), "--episodes", "1"]) == 2
     assert "which this session has not registered (your own env?" in capsys.readouterr().err
+
+
+def test_the_compare_figure_names_its_rate_and_budget(tmp_path, monkeypatch):
+    from bcrl.tools import plots
+
+    drawn = {}
+    real = plots.plot_learning_curves
+
+    def spy(runs, path, title="", threshold=None):
+        drawn["title"] = title
+        return real(runs, path, title, threshold)
+
+    monkeypatch.setattr(plots, "plot_learning_curves", spy)
+    args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--hidden", "8"]
+    assert main([*args, "--seeds", "0-1", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert "lr 0.0001" in drawn["title"] and "3 episodes, 2 seeds" in drawn["title"]

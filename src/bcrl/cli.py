@@ -384,7 +384,10 @@ def cmd_compare(args) -> int:
     plot_learning_curves(
         {o: r.metrics for o, r in results.items()},
         png,
-        title=f"{spec.id} {args.algo}",
+        title=(
+            f"{spec.id} {args.algo}, {args.granularity}, lr {first.lr:g}, "
+            f"{_count(first.episodes, 'episode')}, {_count(len(first.seeds), 'seed')}"
+        ),
         threshold=thr,
     )
     print(f"wrote {png}")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl.analysis.stats import iqm
+from bcrl.analysis.stats import iqm, iqm_band
 from bcrl.metrics import WINDOW, moving_average, window_for
 
 
@@ -53,13 +53,18 @@ def plot_learning_curves(
                 *drawn[label],
                 label=f"{label}: IQM of {c.shape[0]} seed{'s' if c.shape[0] != 1 else ''}",
             )
-            lo, hi = np.nanpercentile(c, [25, 75], axis=0)
-            ax.fill_between(x, lo, hi, alpha=0.2, label=f"{label}: 25th-75th percentile")
+            if c.shape[0] > 1:  # the interval the printed table gives, not a percentile band
+                _, lo, hi = iqm_band(c)
+                ax.fill_between(x, lo, hi, alpha=0.2, label=f"{label}: 95% bootstrap CI of the IQM")
     if threshold is not None:
         ax.axhline(threshold, color="k", ls="--", lw=1, label=f"solved ({threshold:g})")
-    ax.set_xlabel("episode")
+    ax.set_xlabel(
+        f"episode (curves start at episode {window}: the moving average needs a full window)"
+        if window > 1
+        else "episode"
+    )
     ax.set_ylabel(f"{window}-episode moving average return")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -95,7 +100,7 @@ def plot_eval_curves(
         ax.fill_between(x, lo, hi, alpha=0.2)
     ax.set_xlabel("training episodes")
     ax.set_ylabel(f"mean evaluation return ({mode} policy)")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
