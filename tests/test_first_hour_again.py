@@ -145,3 +145,20 @@ def test_the_compare_figure_names_its_rate_and_budget(tmp_path, monkeypatch):
     args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--hidden", "8"]
     assert main([*args, "--seeds", "0-1", "--out", str(tmp_path), "--no-progress"]) == 0
     assert "lr 0.0001" in drawn["title"] and "3 episodes, 2 seeds" in drawn["title"]
+
+
+def test_compare_at_a_rate_per_order(tmp_path, capsys):
+    import json
+
+    args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
+    rates = ["--lr", "forward=3e-5,backward=1e-4", "--seeds", "0-1", "--no-progress"]
+    assert main([*args, *rates, "--out", str(tmp_path / "c")]) == 0
+    assert "lr: forward 3e-05, backward 0.0001" in capsys.readouterr().out
+    for order, lr in (("forward", 3e-5), ("backward", 1e-4)):
+        saved = json.loads((tmp_path / "c" / order / "config.json").read_text())
+        assert saved["config"]["lr"] == lr
+    # every order needs its rate; the refusal comes before any folder
+    bad = ["--lr", "forward=3e-5", "--out", str(tmp_path / "d")]
+    assert main([*args, *bad]) == 2
+    assert "give one rate for each of forward, backward" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

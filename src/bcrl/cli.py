@@ -79,6 +79,22 @@ def _float(text: str) -> float:
 _OWN_FORM = ("hidden", "seeds", "order")
 
 
+def _rates(text: str) -> float | dict[str, float]:
+    """compare's --lr / --value-lr: one rate for every order ('1e-4'), or one per order
+    ('forward=3e-5,backward=1e-4'), for comparing at rates known from a tuning."""
+    if "=" not in text:
+        return _float(text)
+    rates = {}
+    for part in text.split(","):
+        order, sep, value = part.partition("=")
+        if not sep or not order.strip():
+            raise argparse.ArgumentTypeError(
+                f"write ORDER=RATE,... (e.g. forward=3e-5), got {text!r}"
+            )
+        rates[order.strip()] = _float(value)
+    return rates
+
+
 def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> None:
     """One option per TrainConfig field, with the field's default and help (prefixed by the
     algorithms it applies to where it does not apply to all)."""
@@ -105,6 +121,13 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
             p.add_argument(flag, default=f.default, help=text)
         elif isinstance(f.default, int) or f.name == "seed_batch":
             p.add_argument(flag, type=int, default=f.default, help=text)
+        elif f.name in ("lr", "value_lr") and not with_order:  # compare: a rate per order
+            p.add_argument(
+                flag,
+                type=_rates,
+                default=f.default,
+                help=f"{text}; or one per order: forward=3e-5,backward=1e-4",
+            )
         else:  # numbers, and the optional ones (value_lr, max_grad_norm)
             p.add_argument(flag, type=_float, default=f.default, help=text)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -356,7 +379,23 @@ def cmd_compare(args) -> int:
     if not orders:
         raise ConfigError(f"--orders names no order, got {args.orders!r}; e.g. forward,backward")
     _check_out_dir(args.out)
-    configs = {o: _config(args, order=o) for o in orders}  # validates every order first
+    per_order = {name: getattr(args, name) for name in ("lr", "value_lr")}
+    for name, rates in per_order.items():
+        if isinstance(rates, dict) and set(rates) != set(orders):
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(
+                f"{flag} names the orders {', '.join(rates)}; give one rate for each of "
+                f"{', '.join(orders)} (or one rate for all)"
+            )
+
+    def rate(name: str, order: str):
+        v = per_order[name]
+        return v[order] if isinstance(v, dict) else v
+
+    # validates every order first
+    configs = {
+        o: _config(args, order=o, lr=rate("lr", o), value_lr=rate("value_lr", o)) for o in orders
+    }
     results = {}
     for o, cfg in configs.items():
         results[o] = _run(cfg, not args.no_progress, label=o)
@@ -366,9 +405,12 @@ def cmd_compare(args) -> int:
     spec = next(iter(results.values())).spec
     thr = spec.solve_threshold
     first = next(iter(configs.values()))
+    lrs = ", ".join(f"{o} {c.lr:g}" for o, c in configs.items())
+    same = len({c.lr for c in configs.values()}) == 1
     print(
-        f"\n{spec.id} {args.algo}, granularity={args.granularity}, lr={args.lr:g}, "
-        f"{_count(first.episodes, 'episode')} x {_count(len(first.seeds), 'seed')}"
+        f"\n{spec.id} {args.algo}, granularity={args.granularity}, "
+        + (f"lr={first.lr:g}" if same else f"lr: {lrs}")
+        + f", {_count(first.episodes, 'episode')} x {_count(len(first.seeds), 'seed')}"
     )
     if thr is not None:
         print(f"episodes until the 100-episode average reached {thr:g}, per seed:")
@@ -385,8 +427,9 @@ def cmd_compare(args) -> int:
         {o: r.metrics for o, r in results.items()},
         png,
         title=(
-            f"{spec.id} {args.algo}, {args.granularity}, lr {first.lr:g}, "
-            f"{_count(first.episodes, 'episode')}, {_count(len(first.seeds), 'seed')}"
+            f"{spec.id} {args.algo}, {args.granularity}, "
+            + (f"lr {first.lr:g}, " if same else f"lr {lrs}, ")
+            + f"{_count(first.episodes, 'episode')}, {_count(len(first.seeds), 'seed')}"
         ),
         threshold=thr,
     )
