@@ -162,3 +162,40 @@ def test_compare_at_a_rate_per_order(tmp_path, capsys):
     assert main([*args, *bad]) == 2
     assert "give one rate for each of forward, backward" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("env", ["gymnax:CartPole-v1", "CartPole-v1"])
+def test_resume_with_more_episodes_trains_on_a_finished_run(env, tmp_path, capsys):
+    import pandas as pd
+
+    base = ["train", "--env", env, "--hidden", "8", "--seeds", "0-1", "--no-progress"]
+    short, long_ = tmp_path / "short", tmp_path / "long"
+    ck = ["--checkpoint-every", "10"]
+    assert main([*base, "--episodes", "30", *ck, "--out", str(short)]) == 0
+    first = pd.read_parquet(short / "metrics.parquet")
+    assert main([*base, "--episodes", "50", *ck, "--out", str(short), "--resume"]) == 0
+    assert "resuming at episode 30 of 50" in capsys.readouterr().out
+    more = pd.read_parquet(short / "metrics.parquet")
+    assert len(more) == 2 * 50
+    cols = [c for c in first.columns if c != "wall_time_s"]
+    head = more[more.episode < 30].reset_index(drop=True)
+    pd.testing.assert_frame_equal(head[cols], first[cols])  # the 30-episode run, unchanged
+    # and the whole run is the one an uninterrupted 50-episode run gives
+    assert main([*base, "--episodes", "50", "--out", str(long_)]) == 0
+    whole = pd.read_parquet(long_ / "metrics.parquet")
+    pd.testing.assert_frame_equal(more[cols], whole[cols])
+
+
+def test_a_checkpointed_command_rerun_without_resume_refuses_to_discard(tmp_path, capsys):
+    base = ["train", "--env", "gymnax:CartPole-v1", "--hidden", "8", "--episodes", "20"]
+    args = [*base, "--checkpoint-every", "10", "--out", str(tmp_path / "o"), "--no-progress"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "has checkpoints at episode 20: add --resume" in err and "--restart" in err
+    assert main([*args, "--restart"]) == 0
+    # a shorter budget cannot continue a longer run; another config is named
+    shorter = [a if a != "20" else "10" for a in args]
+    assert main([*shorter, "--resume"]) == 2
+    assert "shorter budget" in capsys.readouterr().err

@@ -41,7 +41,8 @@ def _interrupted(cfg, folder, at):
 
 @pytest.mark.parametrize(
     "change, field",
-    [(["--lr", "3e-4"], "lr"), (["--hidden", "16"], "hidden"), (["--episodes", "8"], "episodes")],
+    # another budget is not another config: the same run, trained shorter or longer (#25)
+    [(["--lr", "3e-4"], "lr"), (["--hidden", "16"], "hidden"), (["--gamma", "0.9"], "gamma")],
 )
 def test_resume_with_another_config_is_refused_naming_the_field(tmp_path, capsys, change, field):
     cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=12, lr=1e-4)

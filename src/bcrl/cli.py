@@ -235,8 +235,10 @@ def cmd_train(args) -> int:
         raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
     from bcrl.io.checkpoint import Checkpointer
 
-    ckpt = (
-        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every, strict=True)
+    if args.resume and args.restart:
+        raise ConfigError("give --resume or --restart, not both")
+    ckpt = (  # kept after the run: --resume --episodes N trains on from them
+        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every, strict=True, keep=True)
         if args.checkpoint_every
         else None
     )
@@ -274,9 +276,21 @@ def cmd_train(args) -> int:
 
 
 def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
+    saved = _checkpointed_episode(Path(args.out) / "checkpoints")
+    if saved is not None and not args.resume:
+        if not args.restart:
+            raise ConfigError(
+                f"{args.out} has checkpoints at episode {saved}: add --resume to go on from "
+                "them, or --restart to discard them"
+            )
+        import shutil
+
+        shutil.rmtree(Path(args.out) / "checkpoints")
     if args.resume and _finished_run(Path(args.out), cfg):
         print(f"{args.out} holds a finished run of this config; nothing to resume")
         return 0
+    if args.resume and saved is not None:
+        print(f"resuming at episode {saved} of {cfg.episodes}")
     snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
     log = None
     if args.tensorboard:
@@ -335,25 +349,44 @@ def _finished_run(out: Path, cfg: TrainConfig) -> bool:
     from bcrl.io.checkpoint import differing_fields
 
     path = out / "config.json"
-    if (
-        not path.is_file()
-        or (out / "checkpoints").is_dir()
-        and any((out / "checkpoints").iterdir())
-    ):
-        return False
+    if not path.is_file():
+        return False  # killed before it finished: its checkpoints resume it
     from bcrl.io import store
 
     try:
         old = TrainConfig.from_dict(store.read_json(path)["config"])
     except (OSError, ValueError, KeyError, TypeError, ConfigError):
         return False
-    if old.result_fields() != cfg.result_fields():
-        fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
+    fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
+    if fields == ["episodes"] and cfg.episodes > old.episodes:
+        if _checkpointed_episode(out / "checkpoints") is None:
+            raise ConfigError(
+                f"{out} holds a finished {old.episodes}-episode run without its final "
+                "checkpoint (trained without --checkpoint-every, or before bcrl kept it): it "
+                "cannot be trained on; train into another --out"
+            )
+        return False  # trained longer: from its final checkpoint
+    if fields:
         raise ConfigError(
-            f"{out} holds a finished run of another config (differs in {', '.join(fields)}); "
-            "choose another --out"
+            f"{out} holds a finished run of another config (differs in {', '.join(fields)}"
+            + ("; a shorter budget cannot continue a longer run" if fields == ["episodes"] else "")
+            + "); choose another --out"
         )
     return old.seeds == cfg.seeds
+
+
+def _checkpointed_episode(folder: Path) -> int | None:
+    """The episode the checkpoints in FOLDER reached (the least over their seed batches), or
+    None where there are none. Read only to say so: loading verifies them."""
+    import json
+
+    done = []
+    for meta in folder.glob("seeds_*/meta.json"):
+        try:
+            done.append(int(json.loads(meta.read_text())["episodes_done"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            done.append(0)
+    return min(done) if done else None
 
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
@@ -717,7 +750,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--resume",
         action="store_true",
-        help="continue from OUT/checkpoints; the metrics equal an uninterrupted run",
+        help="continue from OUT/checkpoints; the metrics equal an uninterrupted run; with a "
+        "larger --episodes, a finished run trains on",
+    )
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="discard OUT/checkpoints and train from the start",
     )
     p.set_defaults(func=cmd_train)
 

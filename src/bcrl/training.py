@@ -175,8 +175,8 @@ def train(
         )
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
-    if checkpoint:  # kept until every batch is done: a resumed call retrains none twice
-        for seeds in groups:
+    if checkpoint and not checkpoint.keep:  # kept until every batch is done: a resumed
+        for seeds in groups:  # call retrains none twice
             checkpoint.clear(seeds)
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
@@ -299,8 +299,9 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
         if hooks.checkpoint:
             done = sum(len(w) for _, _, w in rows)
             wall = float(rows[-1][2][-1]) if rows else 0.0
+            extra = episodes.extra() if callable(episodes.extra) else episodes.extra
             hooks.checkpoint.save(
-                seeds, done, state, rows, wall, hooks.columns, None, True, hooks.eval_rows()
+                seeds, done, state, rows, wall, hooks.columns, extra, True, hooks.eval_rows()
             )
     return _first_seeds(state, len(seeds)), rows
 

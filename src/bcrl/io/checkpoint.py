@@ -30,8 +30,11 @@ class Checkpointer:
     another config (strict: a ConfigError naming the fields; else a warning) and discards a
     damaged one with a warning, so the batch restarts from scratch."""
 
-    def __init__(self, directory: str | Path, every: int, strict: bool = False):
+    def __init__(self, directory: str | Path, every: int, strict: bool = False, keep: bool = False):
+        """keep: the finished batches' checkpoints stay after training (a train folder's, so
+        that `--resume --episodes N` with a larger N trains on from them)."""
         self.directory, self.every, self.strict = Path(directory), int(every), strict
+        self.keep = keep
         self.identity: dict | None = None
         self.budget: int | None = None
 
@@ -108,8 +111,13 @@ class Checkpointer:
         except (OSError, ValueError, KeyError, TypeError) as e:
             return self._discard(seeds, f"meta.json unreadable ({type(e).__name__})")
         theirs = meta.get("config")
-        if theirs is not None and self.identity is not None and theirs != self.identity:
-            fields = differing_fields(theirs, self.identity)
+        # another budget is the same run, trained longer (continuing needs nothing else)
+        if (
+            isinstance(theirs, dict)
+            and self.identity is not None
+            and _but_budget(theirs) != _but_budget(self.identity)
+        ):
+            fields = differing_fields(_but_budget(theirs), _but_budget(self.identity))
             msg = (
                 f"the checkpoint in {d} is of another config (differs in "
                 + ", ".join(
@@ -145,7 +153,8 @@ class Checkpointer:
             return self._discard(seeds, f"unreadable ({type(e).__name__}: {e})")
         cols = Block(columns, [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns])
         state = jax.tree.map(jax.numpy.asarray, state)
-        finished = bool(meta.get("finished", False))
+        # finished at its own budget; with a larger one now, it trains on from there
+        finished = bool(meta.get("finished", False)) and (self.budget is None or n >= self.budget)
         evals = meta.get("evals", [])
         if not isinstance(evals, list) or not all(
             isinstance(r, dict) and isinstance(r.get("episode"), int) and r["episode"] <= n
@@ -197,8 +206,13 @@ def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
         or not all(isinstance(c, str) for c in cols)
     ):
         return "meta.json's columns are damaged"
-    if meta.get("finished") and budget is not None and n != budget:
-        return f"meta.json says finished at episode {n} of {budget}"
+    saved_budget = (meta.get("config") or {}).get("episodes", budget)
+    if meta.get("finished") and n != saved_budget:
+        return f"meta.json says finished at episode {n} of {saved_budget}"
     if not isinstance(meta.get("wall_s"), int | float) or not isinstance(meta.get("extra"), dict):
         return "meta.json's fields have the wrong types"
     return None
+
+
+def _but_budget(identity: dict) -> dict:
+    return {k: v for k, v in identity.items() if k != "episodes"}
