@@ -199,3 +199,16 @@ def test_a_checkpointed_command_rerun_without_resume_refuses_to_discard(tmp_path
     shorter = [a if a != "20" else "10" for a in args]
     assert main([*shorter, "--resume"]) == 2
     assert "shorter budget" in capsys.readouterr().err
+
+
+def test_the_readme_test_command_runs_what_ci_runs():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = root.joinpath("README.md").read_text()
+    line = next(x for x in readme.splitlines() if "pip install -e '.[test,bench]'" in x)
+    steps = [s.strip() for s in line.split("&&")][3:]  # after the venv and the install
+    ci = root.joinpath(".ci/run").read_text()
+    body = ci.split("ruff_and_tests() {")[1].split("}")[0]
+    ci_steps = [s.strip() for s in body.strip().splitlines()]
+    assert [s.replace(" -p no:cacheprovider", "") for s in ci_steps] == steps
