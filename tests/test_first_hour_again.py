@@ -212,3 +212,12 @@ def test_the_readme_test_command_runs_what_ci_runs():
     body = ci.split("ruff_and_tests() {")[1].split("}")[0]
     ci_steps = [s.strip() for s in body.strip().splitlines()]
     assert [s.replace(" -p no:cacheprovider", "") for s in ci_steps] == steps
+
+
+def test_bcrl_ships_its_types_and_lists_its_lazy_api():
+    from pathlib import Path
+
+    import bcrl
+
+    assert {"train", "load", "reproduce", "report", "sweep"} <= set(dir(bcrl))
+    assert (Path(bcrl.__file__).parent / "py.typed").is_file()

@@ -63,6 +63,11 @@ if not any(isinstance(f, _MovedModules) for f in sys.meta_path):
     sys.meta_path.append(_MovedModules())
 
 
+def __dir__() -> list[str]:
+    """The lazily loaded API too (dir(bcrl) hid train, load, reproduce)."""
+    return sorted(set(globals()) | set(_LAZY))
+
+
 def __getattr__(name: str):
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
