@@ -61,22 +61,27 @@ def lines(results: dict) -> list[str]:
     )
     labels = list(results)
     if len(labels) >= 2 and n >= 2:
-        base = "forward" if "forward" in per else labels[0]
-        others = [label for label in labels if label != base]
+        # backward against each other order, as in the reports; else each against the first
+        subject = "backward" if "backward" in per else None
+        pairs = (
+            [(subject, o) for o in labels if o != subject]
+            if subject
+            else [(label, labels[0]) for label in labels[1:]]
+        )
 
-        def diff(label, k):
+        def diff(a, b, k):
             return compare.difference(
-                np.array([x[k] for x in per[label]]), np.array([x[k] for x in per[base]])
+                np.array([x[k] for x in per[a]]), np.array([x[k] for x in per[b]])
             )
 
-        means = [diff(label, 1) for label in others]
+        means = [diff(a, b, 1) for a, b in pairs]
         words = compare.holm(means)
-        for label, d_mean, word in zip(others, means, words, strict=True):
-            d_final = diff(label, 2)
+        for (a, b), d_mean, word in zip(pairs, means, words, strict=True):
             out.append(
-                f"{label} - {base}: mean return {_fmt(d_mean.ci())}, final return "
-                f"{_fmt(d_final.ci())}: {compare.verdict(d_mean, word, label)}"
+                f"{a} - {b}: mean return {_fmt(d_mean.ci())}, final return "
+                f"{_fmt(diff(a, b, 2).ci())}: {compare.verdict(d_mean, word, a)}"
             )
+        others = pairs
         family = f", Holm-adjusted over the {len(others)}" if len(others) > 1 else ""
         out.append(
             f"Differences: IQM(a) - IQM(b) [95% BCa CI]; verdict on the mean return{family} "
