@@ -221,3 +221,25 @@ def test_bcrl_ships_its_types_and_lists_its_lazy_api():
 
     assert {"train", "load", "reproduce", "report", "sweep"} <= set(dir(bcrl))
     assert (Path(bcrl.__file__).parent / "py.typed").is_file()
+
+
+def test_the_readme_evaluate_line_gives_no_old_meaning_notice(tmp_path, capsys):
+    args = ["train", "--env", "CartPole-v1", "--episodes", "1", "--hidden", "8", "--no-progress"]
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main([*args, "--out", str(tmp_path / "r1"), "--save", str(one)]) == 0
+    assert main([*args, "--seeds", "0-1", "--out", str(tmp_path / "r2"), "--save", str(two)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(one), "--episodes", "1", "--seed", "0"]) == 0
+    assert "notice" not in capsys.readouterr().err  # one saved seed: nothing to mix up
+    assert main(["evaluate", str(two), "--episodes", "1", "--seed", "1"]) == 0
+    assert "use --agent-seed" in capsys.readouterr().err  # seed 1 was saved: say which is which
+
+
+def test_train_names_every_file_it_wrote(tmp_path, capsys):
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
+    out = tmp_path / "o"
+    assert main([*args, "--eval-every", "1", "--out", str(out), "--no-progress"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert (
+        line == f"wrote {out / 'metrics.parquet'}, {out / 'eval.parquet'} and {out / 'config.json'}"
+    )

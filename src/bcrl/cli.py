@@ -340,7 +340,9 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
         elif extra:
             print(f"  seed {seed}:{extra}")
     print("\n".join(summary.lines({cfg.order: result})))
-    print(f"wrote {Path(args.out) / 'metrics.parquet'} and {Path(args.out) / 'config.json'}")
+    files = ["metrics.parquet"] + (["eval.parquet"] if cfg.eval_every else []) + ["config.json"]
+    wrote = [str(Path(args.out) / f) for f in files]
+    print(f"wrote {', '.join(wrote[:-1])} and {wrote[-1]}")
     return 0
 
 
@@ -904,12 +906,24 @@ def _agent_seeds(args) -> tuple[int | None, int]:
         if args.seed is not None and args.agent_seed is None:
             return args.seed, args.eval_seed  # the old pair: --seed was the trained seed
         return args.agent_seed, args.eval_seed
-    if args.seed is not None and args.agent_seed is None:
+    if args.seed is not None and args.agent_seed is None and args.seed in _saved_seeds(args.path):
+        # only where the old meaning (a trained seed's policy) could have been meant
         _notice(
             f"--seed {args.seed} seeds the episodes' RNG; to pick a trained seed's policy, "
             "use --agent-seed (--seed did that before)"
         )
     return args.agent_seed, 0 if args.seed is None else args.seed
+
+
+def _saved_seeds(folder) -> list[int]:
+    """The seeds a saved agent holds, read only to decide on a notice (load verifies them)."""
+    import json
+
+    try:
+        seeds = json.loads((Path(folder) / "agent.json").read_text()).get("seeds", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return seeds if isinstance(seeds, list) and len(seeds) > 1 else []
 
 
 def main(argv: list[str] | None = None) -> int:

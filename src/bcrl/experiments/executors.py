@@ -140,6 +140,11 @@ class Ray:
         started = not ray.is_initialized()
         if started:
             check_reachable(self.address)
+            import warnings
+
+            # JAX warns at every os.fork of a process that imported it; Ray's forks exec its
+            # own workers at once (they start fresh), so the deadlock warned of cannot occur
+            warnings.filterwarnings("ignore", "os.fork\\(\\) was called", RuntimeWarning)
             ray.init(
                 address=self.address,
                 num_cpus=None if self.address else self.workers,
