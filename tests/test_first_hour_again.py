@@ -243,3 +243,70 @@ def test_train_names_every_file_it_wrote(tmp_path, capsys):
     assert (
         line == f"wrote {out / 'metrics.parquet'}, {out / 'eval.parquet'} and {out / 'config.json'}"
     )
+
+
+def test_init_from_starts_a_new_run_from_a_saved_agents_policies(tmp_path, capsys):
+    import json
+
+    import jax
+    import numpy as np
+    import pandas as pd
+
+    from bcrl.io import agent
+
+    base = ["train", "--env", "gymnax:CartPole-v1", "--hidden", "8", "--seeds", "0-1"]
+    a = tmp_path / "a"
+    assert (
+        main(
+            [
+                *base,
+                "--episodes",
+                "40",
+                "--out",
+                str(tmp_path / "r"),
+                "--save",
+                str(a),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    # lr 1e-38: the policy does not move, so the new run acts as the saved agent does
+    frozen = ["--lr", "1e-38", "--value-lr", "1e-38", "--episodes", "1"]
+    out = tmp_path / "from"
+    assert main([*base, *frozen, "--init-from", str(a), "--out", str(out), "--no-progress"]) == 0
+    cfg = json.loads((out / "config.json").read_text())["config"]
+    assert cfg["init_from"] == str(a)
+    import bcrl
+    from bcrl.training import train
+
+    run = bcrl.TrainConfig(
+        env="gymnax:CartPole-v1",
+        hidden=(8,),
+        seeds=(0, 1),
+        lr=1e-38,
+        value_lr=1e-38,
+        episodes=1,
+        init_from=str(a),
+    )
+    state = train(run).state.params["policy"]
+    for i, seed in enumerate((0, 1)):  # each seed starts from its own saved policy
+        saved = agent.load(a, seed=seed).params
+        for got, want in zip(
+            jax.tree.leaves(jax.tree.map(lambda x, i=i: np.asarray(x[i]), state)),
+            jax.tree.leaves(saved),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(got, want)
+    assert len(pd.read_parquet(out / "metrics.parquet")) == 2
+    # refused in one line: a network that does not fit, a seed the agent lacks, DQN
+    for bad, why in (
+        (["--hidden", "16"], "cannot start hidden [16]"),
+        (["--seeds", "0-2"], "seed 2 was not saved"),
+        (["--algo", "dqn", "--order", "forward"], "is not one of"),
+    ):
+        assert (
+            main([*base, *frozen, *bad, "--init-from", str(a), "--out", str(tmp_path / "x")]) == 2
+        )
+        assert why in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -117,7 +117,7 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
             )
         elif isinstance(f.default, bool):
             p.add_argument(flag, action="store_true", help=text)
-        elif isinstance(f.default, str):
+        elif isinstance(f.default, str) or f.name == "init_from":
             p.add_argument(flag, default=f.default, help=text)
         elif isinstance(f.default, int) or f.name == "seed_batch":
             p.add_argument(flag, type=int, default=f.default, help=text)
@@ -251,6 +251,10 @@ def cmd_train(args) -> int:
     spec = envs.resolve(cfg.env)
     make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
     check_memory(cfg, spec)
+    if cfg.init_from is not None:  # the saved agent fits this config, for every seed
+        from bcrl.training import saved_policies
+
+        saved_policies(cfg, spec, cfg.seeds)
     for folder in (args.out, args.save, args.tensorboard):
         if folder:
             _check_out_dir(folder)

@@ -167,6 +167,12 @@ class TrainConfig:
     eval_episodes: int = _option(
         10, "episodes per evaluation, with the sampled and the deterministic policy each"
     )
+    init_from: str | None = _option(
+        None,
+        "start each seed's policy from a saved agent's (a `train --save` folder, the same "
+        "seeds, network and env); the rest of the state starts fresh",
+        ("reinforce", "reinforce-baseline", "a2c", "ppo"),
+    )
 
     @classmethod
     def help(cls, name: str) -> str:
@@ -293,6 +299,8 @@ class TrainConfig:
             raise ConfigError(f"seeds must be integers in [0, {MAX_SEED}], got {self.seeds!r}")
         if len(set(self.seeds)) != len(self.seeds):
             raise ConfigError(f"seeds must not repeat, got {self.seeds!r}")
+        if self.init_from is not None and not (isinstance(self.init_from, str) and self.init_from):
+            raise ConfigError(f"init-from must be a saved agent's folder, got {self.init_from!r}")
         self._validate_algo_options()
 
     def _validate_algo_options(self) -> None:
@@ -442,6 +450,7 @@ ADDED_FIELDS = (
     "diagnostics",
     "tau",
     "kernel",
+    "init_from",
 )
 
 

@@ -273,6 +273,32 @@ def check_memory(cfg: TrainConfig, spec: envs.EnvSpec) -> None:
         )
 
 
+def saved_policies(cfg: TrainConfig, spec, seeds):
+    """The acting network's weights of each seed of the agent in `cfg.init_from`, stacked in
+    the order of `seeds` (a verified load); ConfigError where they cannot start this config."""
+    from bcrl.io import agent
+
+    if cfg.algo not in TrainConfig.applies("init_from"):
+        raise ConfigError(
+            f"--init-from starts a policy network: algo {cfg.algo} is not one of "
+            f"{', '.join(TrainConfig.applies('init_from'))}"
+        )
+    assert cfg.init_from is not None
+    loaded = [agent.load(cfg.init_from, seed=int(s)) for s in seeds]
+    src = loaded[0]
+    same = (src.config.hidden, src.config.activation, src.env.actions_shape(), src.env.obs_dim)
+    want = (cfg.hidden, cfg.activation, spec.actions_shape(), spec.obs_dim)
+    if same != want or src.config.algo not in TrainConfig.applies("init_from"):
+        theirs = f"{src.config.algo} policy of hidden {list(src.config.hidden)}"
+        raise ConfigError(
+            f"{cfg.init_from} holds a {theirs}, {src.config.activation}, for {src.env.id}; it "
+            f"cannot start hidden {list(cfg.hidden)}, {cfg.activation}, on {spec.id}"
+        )
+    return jax.tree.map(
+        lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *[p.params for p in loaded]
+    )
+
+
 def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     """One vmapped batch of seeds. XLA picks other kernels for a batch of one (rounding differs
     in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
@@ -280,6 +306,9 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     batch = seeds if len(seeds) > 1 else seeds * 2
     init_keys, run_keys = _seed_keys(jnp.asarray(batch))
     state = _init_states(algo, init_keys)
+    if cfg.init_from is not None:  # a saved agent's policies, per seed; the rest fresh
+        params = {**state.params, algo.acting: saved_policies(cfg, spec, batch)}
+        state = state._replace(params=params)
     start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, hooks.columns)
