@@ -101,3 +101,56 @@ def test_the_metric_columns_have_one_definition():
     listed = listed.split(")")[0]
     for c in (*columns[:-1], "seed", "episode", "env_steps", "wall_time_s"):
         assert f"`{c}`" in listed, c
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """module -> the bcrl modules it imports anywhere (function-level imports included), each
+    `from package import module` resolved to the module."""
+    trees = dict(_modules())
+    graph: dict[str, set[str]] = {name: set() for name in trees}
+    for name, tree in trees.items():
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bcrl"):
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    graph[name].add(sub if sub in trees else node.module)
+            elif isinstance(node, ast.Import):
+                graph[name] |= {a.name for a in node.names if a.name.startswith("bcrl.")}
+    return {
+        n: {t for t in ts if t in trees and t != n and not n.startswith(t + ".")}
+        for n, ts in graph.items()
+    }
+
+
+def test_no_import_circles_even_through_function_level_imports():
+    """A circle between modules (two once existed: report -> tuning_report -> store_runs ->
+    report, and executors <-> runner) works only while one side imports inside a function."""
+    graph = _import_graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles = []
+
+    def visit(v):  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                circles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not circles, circles

@@ -136,6 +136,11 @@ def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
     return f"{subject} {'better' if way > 0 else 'worse'} ({strength})"
 
 
+def fmt_ci(point: float, lo: float, hi: float, digits: int = 0) -> str:
+    """'point [lo, hi]': how every report prints an estimate with its interval."""
+    return f"{point:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
 def interval_text(d: Difference, digits: int) -> str:
     """'point [lo, hi]' of the BCa interval, and the percentile one where they disagree."""
     text = f"{d.point:.{digits}f} [{d.bca[0]:.{digits}f}, {d.bca[1]:.{digits}f}]"

@@ -21,8 +21,7 @@ from bcrl.io import store
 __all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
 
 
-def _fmt(p, lo, hi, digits=0):
-    return f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+_fmt = compare.fmt_ci
 
 
 def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:

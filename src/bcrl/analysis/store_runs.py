@@ -118,7 +118,8 @@ def sweep_report(root: Path, title: str, dest: Path | None = None) -> Path:
     varies, by the rule of the other reports."""
     from bcrl.analysis import stats
     from bcrl.analysis.data import PanelRun
-    from bcrl.analysis.report import _fmt
+
+    _fmt = compare.fmt_ci
     from bcrl.tools.plots import plot_learning_curves
 
     runs = configs_in(root)

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import os
 import signal
-import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Protocol
 
 from bcrl.config import TrainConfig
@@ -28,21 +26,6 @@ ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
 class Executor(Protocol):
     def run(self, tasks: Sequence[Task], work: Callable, done: Done, failed: Failed) -> None: ...
-
-
-class TrainTask:
-    """The work of a task, picklable for other processes: train `seeds` of `cfg` into the
-    store at `root` (`runner.run_config`), returning the seconds it took."""
-
-    def __init__(self, root: Path, seed_batch: int | None):
-        self.root, self.seed_batch = Path(root).resolve(), seed_batch
-
-    def __call__(self, cfg: TrainConfig, seeds: list[int], progress=None) -> float:
-        from bcrl.experiments.runner import run_config
-
-        t = time.perf_counter()
-        run_config(self.root, cfg, seeds, progress, self.seed_batch)
-        return time.perf_counter() - t
 
 
 class Serial:

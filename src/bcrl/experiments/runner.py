@@ -129,6 +129,19 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
 
 
+class TrainTask:
+    """The work of a task, picklable for other processes: train `seeds` of `cfg` into the
+    store at `root` (`runner.run_config`), returning the seconds it took."""
+
+    def __init__(self, root: Path, seed_batch: int | None):
+        self.root, self.seed_batch = Path(root).resolve(), seed_batch
+
+    def __call__(self, cfg: TrainConfig, seeds: list[int], progress=None) -> float:
+        t = time.perf_counter()
+        run_config(self.root, cfg, seeds, progress, self.seed_batch)
+        return time.perf_counter() - t
+
+
 def _seed_batches(todo, seed_batch: int | None) -> list[tuple[TrainConfig, list[int]]]:
     """(config, missing seeds) -> (config, one batch of them): the batches `run_config` would
     train one after the other, so a resumed batch finds its checkpoint."""
@@ -269,5 +282,5 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         )
         log(f"[{i}/{len(tasks)}] {key}: FAILED ({failures[key]})")
 
-    executor.run(tasks, executors.TrainTask(root, seed_batch), finished, failed)
+    executor.run(tasks, TrainTask(root, seed_batch), finished, failed)
     return {"runs": done, "failures": failures}
