@@ -210,3 +210,14 @@ def test_a_ray_address_that_does_not_answer_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no Ray cluster answers at 127.0.0.1:1" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_export_and_render_to_a_folder_are_one_line(tmp_path, capsys):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "st" / "runs").mkdir(parents=True)
+    assert main(["export", str(tmp_path / "st"), "--out", str(tmp_path / "adir")]) == 2
+    assert main(["render", str(tmp_path), "--out", str(tmp_path / "adir")]) == 2
+    (tmp_path / "x.gif").mkdir()
+    assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and all(e.startswith("bcrl: error: ") for e in err), err
