@@ -91,7 +91,11 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, env, episod
     )
     pd.testing.assert_frame_equal(resumed, whole.metrics.drop(columns="wall_time_s"))
     pd.testing.assert_frame_equal(pd.read_parquet(out / "eval.parquet"), whole.evaluations)
-    assert not list((out / "checkpoints").glob("*/*"))  # cleared after success
+    # after success only the final checkpoint stays, to train on from (--resume --episodes N)
+    (meta,) = (out / "checkpoints").glob("*/meta.json")
+    final = store.read_json(meta)
+    assert final["finished"] and final["episodes_done"] == len(whole.metrics) // 2
+    assert len(list(meta.parent.iterdir())) == 3  # meta.json, state_N, rows_N
 
 
 def test_resume_needs_a_checkpoint_interval(tmp_path, capsys):

@@ -98,6 +98,7 @@ class Checkpointer:
         for old in d.glob("*_*.*"):
             if old.stem.rsplit("_", 1)[-1] != str(episodes_done):
                 old.unlink(missing_ok=True)
+        store.remove_stale_temp_files(d)  # a writer killed mid-save left its temp file
 
     def load(self, seeds, template_state, columns):
         """(episodes_done, state, rows, wall_s, extra, finished, evals), or None when there is
