@@ -4,6 +4,7 @@ a task whose worker process dies is retried and completes."""
 import os
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -52,10 +53,14 @@ def test_ray_backend_gives_the_local_metrics_and_survives_a_dying_worker(tmp_pat
     killed: list[bool] = []
     killer = threading.Thread(target=lambda: killed.append(_kill_a_busy_worker(time.time() + 120)))
     killer.start()
-    summary = runner.reproduce(
-        [exp], tmp_path / "ray", seeds, log=lambda s: None, backend="ray", workers=2
-    )
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        summary = runner.reproduce(
+            [exp], tmp_path / "ray", seeds, log=lambda s: None, backend="ray", workers=2
+        )
     killer.join()
+    # JAX's 'os.fork() was called' warnings are noise under Ray (it execs its workers): #25
+    assert not [w for w in seen if "os.fork" in str(w.message)]
     assert killed == [True]  # one worker died mid-task ...
     assert summary["failures"] == {} and summary["runs"] == 4  # ... and Ray retried it
     for cfg in exp.configs():
