@@ -78,7 +78,9 @@ def test_evaluate_takes_agent_seed_and_the_old_names_with_a_notice(capsys):
     assert parse("--seed", "1", "--eval-seed", "7") == (1, 7)  # the old pair, as before
     assert "--eval-seed is now --seed" in capsys.readouterr().err
     assert parse("--seed", "1") == (None, 1)
-    assert "use --agent-seed" in capsys.readouterr().err
+    # no multi-seed agent in 'd' saved seed 1: nothing to mix up, so no notice (#25); the
+    # notice where it applies: test_first_hour_again
+    assert "use --agent-seed" not in capsys.readouterr().err
 
 
 def test_a_summary_without_a_threshold_prints_no_none(tmp_path, capsys):
