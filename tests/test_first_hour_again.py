@@ -310,3 +310,30 @@ def test_init_from_starts_a_new_run_from_a_saved_agents_policies(tmp_path, capsy
         )
         assert why in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_gymnasium_env_instance_trains_copied_per_seed():
+    import gymnasium as gym
+
+    import bcrl
+
+    env = gym.wrappers.TimeLimit(gym.make("CartPole-v1").unwrapped, max_episode_steps=50)
+    cfg = bcrl.TrainConfig(env="MyInstanceCartPole-v0", hidden=(8,), episodes=3, seeds=(0, 1))
+    result = bcrl.train(cfg, env=env, progress=False)
+    assert len(result.metrics) == 6 and result.metrics["length"].max() <= 50
+    again = bcrl.train(cfg, env=env, progress=False)  # the same instance: the same env
+    assert again.metrics["return"].tolist() == result.metrics["return"].tolist()
+
+
+def test_an_env_instance_that_cannot_be_copied_is_one_line():
+    import threading
+
+    import gymnasium as gym
+
+    import bcrl
+    from bcrl.errors import ConfigError
+
+    env = gym.make("CartPole-v1")
+    env.unwrapped.lock = threading.Lock()  # not deep-copyable
+    with pytest.raises(ConfigError, match="cannot be copied per seed"):
+        bcrl.train(bcrl.TrainConfig(env="MyLockedCartPole-v0", episodes=1), env=env)

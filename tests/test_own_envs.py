@@ -93,7 +93,7 @@ def test_an_env_registered_directly_in_gymnasium_is_checked_before_training(tmp_
 def test_bad_custom_envs_name_what_is_wrong():
     with pytest.raises(ConfigError, match="needs a gymnax Environment instance"):
         envs.register("gymnax:Bad", Corridor)
-    with pytest.raises(ConfigError, match="callable returning a Gymnasium env"):
+    with pytest.raises(ConfigError, match="a Gymnasium env, or a callable returning one"):
         envs.register("Bad-v0", 42)
 
     def broken():

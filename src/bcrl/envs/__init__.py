@@ -120,6 +120,35 @@ _CUSTOM_GYMNAX: dict[str, tuple] = {}
 _CUSTOM_GYMNASIUM: dict[str, object] = {}  # id -> the factory registered under it
 
 
+_COPIED: dict[int, object] = {}  # id(instance) -> its factory: registering it again is the same env
+
+
+def _factory_of(env_id: str, env):
+    """A Gymnasium env instance (wrapped or not), as users hold one, becomes a factory of deep
+    copies (one per seed, so seeds share no state); one that cannot be copied is an error."""
+    import copy
+
+    import gymnasium as gym
+
+    if not isinstance(env, gym.Env):
+        return env
+    if id(env) in _COPIED:
+        return _COPIED[id(env)]
+    try:
+        copy.deepcopy(env)
+    except Exception as e:  # noqa: BLE001 - whatever stops a copy: one line, not a traceback
+        raise ConfigError(
+            f"env {env_id!r}: this {type(env).__name__} instance cannot be copied per seed "
+            f"({type(e).__name__}: {e}); pass a function that makes one instead"
+        ) from None
+
+    def make():
+        return copy.deepcopy(env)
+
+    _COPIED[id(env)] = make
+    return make
+
+
 def register(
     env_id: str,
     env,
@@ -155,10 +184,11 @@ def register(
         _taken_by_gymnax(name, old)
         _CUSTOM_GYMNAX[name] = (env, params, threshold)
     else:
+        env = _factory_of(env_id, env)
         if not callable(env):
             raise ConfigError(
-                f"env {env_id!r}: give a gymnax Environment (under a gymnax: id) or a callable "
-                f"returning a Gymnasium env, got {type(env).__name__}"
+                f"env {env_id!r}: give a gymnax Environment (under a gymnax: id), a Gymnasium "
+                f"env, or a callable returning one, got {type(env).__name__}"
             )
         _register_gymnasium(env_id, env, max_episode_steps, threshold)
     resolve.cache_clear()
