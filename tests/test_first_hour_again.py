@@ -337,3 +337,37 @@ def test_an_env_instance_that_cannot_be_copied_is_one_line():
     env.unwrapped.lock = threading.Lock()  # not deep-copyable
     with pytest.raises(ConfigError, match="cannot be copied per seed"):
         bcrl.train(bcrl.TrainConfig(env="MyLockedCartPole-v0", episodes=1), env=env)
+
+
+def test_where_compares_numbers_as_numbers(tmp_path, capsys):
+    spec = tmp_path / "sw.toml"
+    spec.write_text(
+        'name = "s"\nseeds = [0]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 2\n'
+        "hidden = [8]\n[grid]\nlr = [1e-4, 3e-4]\n"
+    )
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
+    for where in ("lr=1e-4", "lr=0.0001", "lr=1.0e-04"):
+        assert main(["plot", str(out), "--where", where, "--out", str(tmp_path / "c.png")]) == 0
+    assert main(["plot", str(out), "--where", "lr=1e-5", "--out", str(tmp_path / "c.png")]) == 2
+
+
+def test_navix_is_named_in_help_and_in_renders_refusal(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "navix:NAME" in capsys.readouterr().out
+    import types
+
+    from bcrl.errors import ConfigError
+    from bcrl.tools import render
+
+    spec = types.SimpleNamespace(backend="gymnax")
+    render_module = render
+    orig = (render_module.playing_spec, render_module.check_compatible)
+    render_module.playing_spec = lambda env_id: spec
+    render_module.check_compatible = lambda *a: None
+    try:
+        with pytest.raises(ConfigError, match="exists only in navix"):
+            render.render(None, "navix:Navix-Empty-5x5-v0", "a.gif", 1, False, 0, 10)
+    finally:
+        render_module.playing_spec, render_module.check_compatible = orig

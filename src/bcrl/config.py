@@ -62,7 +62,9 @@ class TrainConfig:
     """
 
     env: str = _option(
-        "CartPole-v1", "Gymnasium id (CartPole-v1, LunarLander-v3, ...) or gymnax:NAME"
+        "CartPole-v1",
+        "Gymnasium id (CartPole-v1, LunarLander-v3, ...), gymnax:NAME (gymnax:CartPole-v1) or "
+        "navix:NAME (navix:Navix-Empty-5x5-v0)",
     )
     algo: str = _option(
         "reinforce-baseline",

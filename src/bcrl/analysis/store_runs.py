@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -63,11 +64,23 @@ def parse_where(items) -> dict[str, str]:
     return out
 
 
+def _matches(value, text: str) -> bool:
+    """A config value against --where's text: numbers as numbers (lr=1e-4 is lr=0.0001)."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        try:
+            return math.isclose(float(value), float(text), rel_tol=1e-9, abs_tol=0.0)
+        except ValueError:
+            return False
+    return (
+        str(_value(value)).lower() == text.lower()
+        if isinstance(value, bool)
+        else (str(_value(value)) == text)
+    )
+
+
 def select(runs: dict, where: dict[str, str]) -> dict:
     kept = {
-        c: r
-        for c, r in runs.items()
-        if all(str(_value(getattr(c, k))) == v for k, v in where.items())
+        c: r for c, r in runs.items() if all(_matches(getattr(c, k), v) for k, v in where.items())
     }
     if not kept:
         raise ConfigError(

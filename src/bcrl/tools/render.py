@@ -47,8 +47,9 @@ def render(
     spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
     if spec.backend == "gymnax":
+        where = "navix" if env_id.startswith("navix:") else "gymnax"
         raise ConfigError(
-            f"env {env_id!r} exists only in gymnax, which draws no frames here; "
+            f"env {env_id!r} exists only in {where}, which draws no frames here; "
             "`bcrl evaluate` plays it"
         )
     import imageio.v2 as imageio
