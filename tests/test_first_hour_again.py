@@ -371,3 +371,19 @@ def test_navix_is_named_in_help_and_in_renders_refusal(capsys):
             render.render(None, "navix:Navix-Empty-5x5-v0", "a.gif", 1, False, 0, 10)
     finally:
         render_module.playing_spec, render_module.check_compatible = orig
+
+
+def test_plot_draws_a_short_run_beside_a_long_one_and_says_so(tmp_path, capsys):
+    import numpy as np
+    import pandas as pd
+
+    from bcrl.tools.plots import plot_learning_curves
+
+    def run(n):
+        return pd.DataFrame(
+            {"seed": np.repeat([0, 1], n), "episode": np.tile(np.arange(n), 2), "return": 1.0}
+        )
+
+    drawn = plot_learning_curves({"short": run(60), "long": run(200)}, tmp_path / "c.png")
+    assert np.isfinite(drawn["short"][1]).any()  # drew nothing before: the window was 100
+    assert "short is shorter than 100 episodes" in capsys.readouterr().err

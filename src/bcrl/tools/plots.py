@@ -4,6 +4,7 @@ with the range between the 25th and 75th percentile as a band."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -46,12 +47,20 @@ def plot_learning_curves(
         longest = max(int(m.groupby("seed").size().max()) for m in runs.values())
         window = window_for(longest)
         for label, metrics in runs.items():
-            c = curves_by_episode(metrics, window)
+            # a run shorter than the common window gets its own (it drew no curve at all)
+            own = min(window, window_for(int(metrics.groupby("seed").size().max())))
+            if own < window:
+                print(
+                    f"bcrl: notice: {label} is shorter than {window} episodes; its curve is a "
+                    f"{own}-episode moving average",
+                    file=sys.stderr,
+                )
+            c = curves_by_episode(metrics, own)
             x = np.arange(1, c.shape[1] + 1)
             drawn[label] = (x, iqm_by_column(c))
+            seeds = f"IQM of {c.shape[0]} seed{'s' if c.shape[0] != 1 else ''}"
             ax.plot(
-                *drawn[label],
-                label=f"{label}: IQM of {c.shape[0]} seed{'s' if c.shape[0] != 1 else ''}",
+                *drawn[label], label=f"{label}: {seeds}" + (f", MA{own}" if own < window else "")
             )
             if c.shape[0] > 1:  # the interval the printed table gives, not a percentile band
                 _, lo, hi = iqm_band(c)
