@@ -101,3 +101,10 @@ def test_bad_custom_envs_name_what_is_wrong():
 
     with pytest.raises(ConfigError, match=r"creating it failed \(RuntimeError: no display\)"):
         envs.register("Broken-v0", broken)
+
+
+def test_your_env_without_an_env_name_is_named_after_itself():
+    """The config's default env (CartPole-v1) is Gymnasium's: `env=` with no name refused with
+    'already registered in Gymnasium; pick another id' (#23). Now it is named after the env."""
+    result = bcrl.train(bcrl.TrainConfig(episodes=2, hidden=(8,)), env=Corridor, progress=False)
+    assert result.config.env == "Corridor-v0" and len(result.metrics) == 2

@@ -151,6 +151,7 @@ def train(
     gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
     Gymnasium env)."""
     if env is not None:
+        cfg = _named_for(cfg, env)
         envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
     _enable_compile_cache()
     spec = envs.resolve(cfg.env)
@@ -271,6 +272,19 @@ def check_memory(cfg: TrainConfig, spec: envs.EnvSpec) -> None:
             f" seeds per batch need about {need / 2**30:.1f} GiB for parameters and optimizer "
             f"state alone; {have / 2**30:.1f} GiB is available"
         )
+
+
+def _named_for(cfg: TrainConfig, env) -> TrainConfig:
+    """Your own env with the config's default env id (CartPole-v1, Gymnasium's own) is named
+    after itself: `bcrl.train(TrainConfig(), env=Corridor)` trains under 'Corridor-v0' (gymnax
+    envs under 'gymnax:NAME'), instead of refusing a taken id."""
+    if cfg.env != TrainConfig().env:
+        return cfg
+    one = env[0] if isinstance(env, tuple) else env
+    if hasattr(one, "step_env"):  # a gymnax Environment
+        return cfg.replace(env=f"gymnax:{type(one).__name__}")
+    name = getattr(one, "__name__", None) or type(getattr(one, "unwrapped", one)).__name__
+    return cfg.replace(env=f"{name}-v0")
 
 
 def saved_policies(cfg: TrainConfig, spec, seeds):
