@@ -106,5 +106,10 @@ def test_bad_custom_envs_name_what_is_wrong():
 def test_your_env_without_an_env_name_is_named_after_itself():
     """The config's default env (CartPole-v1) is Gymnasium's: `env=` with no name refused with
     'already registered in Gymnasium; pick another id' (#23). Now it is named after the env."""
-    result = bcrl.train(bcrl.TrainConfig(episodes=2, hidden=(8,)), env=Corridor, progress=False)
-    assert result.config.env == "Corridor-v0" and len(result.metrics) == 2
+
+    class UnnamedHallway(Corridor):  # a name no other test registers
+        pass
+
+    cfg = bcrl.TrainConfig(episodes=2, hidden=(8,))
+    result = bcrl.train(cfg, env=UnnamedHallway, progress=False)
+    assert result.config.env == "UnnamedHallway-v0" and len(result.metrics) == 2
