@@ -26,14 +26,20 @@ def test_reproduce_on_a_store_of_two_experiments_writes_the_report_bcrl_report_w
     assert "other" in after_reproduce
 
 
-def test_a_two_seed_sweep_report_gives_intervals_but_no_verdict(tmp_path):
+def _swept(tmp_path, seeds: str, episodes: int, grid: str):
+    """A tiny gymnax CartPole sweep over `grid`, trained into tmp_path/o."""
     spec = tmp_path / "sw.toml"
     spec.write_text(
-        'name = "s"\nseeds = [0, 1]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 3\n'
-        'hidden = [8]\n[grid]\norder = ["forward", "backward"]\n'
+        f'name = "s"\nseeds = {seeds}\n[base]\nenv = "gymnax:CartPole-v1"\n'
+        f"episodes = {episodes}\nhidden = [8]\n[grid]\n{grid}\n"
     )
     out = tmp_path / "o"
     assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_a_two_seed_sweep_report_gives_intervals_but_no_verdict(tmp_path):
+    out = _swept(tmp_path, "[0, 1]", 3, 'order = ["forward", "backward"]')
     assert main(["report", str(out)]) == 0
     row = next(r for r in (out / "report.md").read_text().splitlines() if "backward vs" in r)
     assert "**2 seeds: too few for a verdict**" in row
@@ -67,12 +73,7 @@ def test_bcrl_train_shows_progress_when_asked_or_watched(progress, shown, capsys
 
 
 def test_messages_say_what_they_mean(tmp_path, capsys):
-    spec = tmp_path / "sw.toml"
-    spec.write_text(
-        'name = "s"\nseeds = [0]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 1\n'
-        'hidden = [8]\n[grid]\norder = ["forward", "backward-then-forward:250"]\n'
-    )
-    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    _swept(tmp_path, "[0]", 1, 'order = ["forward", "backward-then-forward:250"]')
     err = capsys.readouterr().err
     assert "bcrl sweep: 2 configs" in err and "bcrl reproduce" not in err
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "1", "--hidden", "8"]
@@ -340,13 +341,7 @@ def test_an_env_instance_that_cannot_be_copied_is_one_line():
 
 
 def test_where_compares_numbers_as_numbers(tmp_path, capsys):
-    spec = tmp_path / "sw.toml"
-    spec.write_text(
-        'name = "s"\nseeds = [0]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 2\n'
-        "hidden = [8]\n[grid]\nlr = [1e-4, 3e-4]\n"
-    )
-    out = tmp_path / "o"
-    assert main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 0
+    out = _swept(tmp_path, "[0]", 2, "lr = [1e-4, 3e-4]")
     for where in ("lr=1e-4", "lr=0.0001", "lr=1.0e-04"):
         assert main(["plot", str(out), "--where", where, "--out", str(tmp_path / "c.png")]) == 0
     assert main(["plot", str(out), "--where", "lr=1e-5", "--out", str(tmp_path / "c.png")]) == 2

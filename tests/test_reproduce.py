@@ -257,7 +257,8 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_config():
 
     import pandas as pd
 
-    from bcrl.analysis.report import PanelRun, comparison_lines, comparisons
+    from bcrl.analysis.comparisons import comparison_lines, comparisons
+    from bcrl.analysis.report import PanelRun
     from bcrl.config import TrainConfig
 
     def run(mean, order, hidden, seeds=10):
@@ -455,7 +456,8 @@ def test_an_env_without_a_threshold_reports_no_solve_times():
 
     import pandas as pd
 
-    from bcrl.analysis.report import PanelRun, comparison_lines, comparisons, panel_table
+    from bcrl.analysis.comparisons import comparison_lines, comparisons
+    from bcrl.analysis.report import PanelRun, panel_table
     from bcrl.config import TrainConfig
 
     def run(mean, order):
