@@ -252,9 +252,9 @@ def cmd_train(args) -> int:
     make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
     check_memory(cfg, spec)
     if cfg.init_from is not None:  # the saved agent fits this config, for every seed
-        from bcrl.training import saved_policies
+        from bcrl.io.agent import starting_policies
 
-        saved_policies(cfg, spec, cfg.seeds)
+        starting_policies(cfg, spec, cfg.seeds)
     for folder in (args.out, args.save, args.tensorboard):
         if folder:
             _check_out_dir(folder)

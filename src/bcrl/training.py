@@ -34,7 +34,7 @@ from bcrl.algos import TrainState, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import agent, store
 from bcrl.io.checkpoint import Checkpointer
 from bcrl.io.provenance import versions
 from bcrl.metrics import Block, metric_columns, solved_episode
@@ -102,8 +102,6 @@ class TrainResult:
     def save_agent(self, out: str | Path) -> None:
         """Each seed's final policy, as `bcrl train --save` writes it (`bcrl.load`,
         `bcrl evaluate` and `bcrl render` read it)."""
-        from bcrl.io import agent
-
         agent.save(out, self.config, self.spec, self.acting_params)
 
 
@@ -151,7 +149,8 @@ def train(
     gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
     Gymnasium env)."""
     if env is not None:
-        cfg = _named_for(cfg, env)
+        if cfg.env == TrainConfig().env:  # the default id is Gymnasium's: name it after yours
+            cfg = cfg.replace(env=envs.own_id(env))
         envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
     _enable_compile_cache()
     spec = envs.resolve(cfg.env)
@@ -274,45 +273,6 @@ def check_memory(cfg: TrainConfig, spec: envs.EnvSpec) -> None:
         )
 
 
-def _named_for(cfg: TrainConfig, env) -> TrainConfig:
-    """Your own env with the config's default env id (CartPole-v1, Gymnasium's own) is named
-    after itself: `bcrl.train(TrainConfig(), env=Corridor)` trains under 'Corridor-v0' (gymnax
-    envs under 'gymnax:NAME'), instead of refusing a taken id."""
-    if cfg.env != TrainConfig().env:
-        return cfg
-    one = env[0] if isinstance(env, tuple) else env
-    if hasattr(one, "step_env"):  # a gymnax Environment
-        return cfg.replace(env=f"gymnax:{type(one).__name__}")
-    name = getattr(one, "__name__", None) or type(getattr(one, "unwrapped", one)).__name__
-    return cfg.replace(env=f"{name}-v0")
-
-
-def saved_policies(cfg: TrainConfig, spec, seeds):
-    """The acting network's weights of each seed of the agent in `cfg.init_from`, stacked in
-    the order of `seeds` (a verified load); ConfigError where they cannot start this config."""
-    from bcrl.io import agent
-
-    if cfg.algo not in TrainConfig.applies("init_from"):
-        raise ConfigError(
-            f"--init-from starts a policy network: algo {cfg.algo} is not one of "
-            f"{', '.join(TrainConfig.applies('init_from'))}"
-        )
-    assert cfg.init_from is not None
-    loaded = [agent.load(cfg.init_from, seed=int(s)) for s in seeds]
-    src = loaded[0]
-    same = (src.config.hidden, src.config.activation, src.env.actions_shape(), src.env.obs_dim)
-    want = (cfg.hidden, cfg.activation, spec.actions_shape(), spec.obs_dim)
-    if same != want or src.config.algo not in TrainConfig.applies("init_from"):
-        theirs = f"{src.config.algo} policy of hidden {list(src.config.hidden)}"
-        raise ConfigError(
-            f"{cfg.init_from} holds a {theirs}, {src.config.activation}, for {src.env.id}; it "
-            f"cannot start hidden {list(cfg.hidden)}, {cfg.activation}, on {spec.id}"
-        )
-    return jax.tree.map(
-        lambda *x: jnp.stack([jnp.asarray(v) for v in x]), *[p.params for p in loaded]
-    )
-
-
 def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     """One vmapped batch of seeds. XLA picks other kernels for a batch of one (rounding differs
     in the last bit), so a lone seed runs beside a discarded copy of itself: its numbers then
@@ -321,7 +281,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     init_keys, run_keys = _seed_keys(jnp.asarray(batch))
     state = _init_states(algo, init_keys)
     if cfg.init_from is not None:  # a saved agent's policies, per seed; the rest fresh
-        params = {**state.params, algo.acting: saved_policies(cfg, spec, batch)}
+        params = {**state.params, algo.acting: agent.starting_policies(cfg, spec, batch)}
         state = state._replace(params=params)
     start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:

@@ -149,6 +149,16 @@ def _factory_of(env_id: str, env):
     return make
 
 
+def own_id(env) -> str:
+    """An id for your own env, named after it: 'Corridor-v0' for a Gymnasium env (class,
+    factory or instance), 'gymnax:NAME' for a gymnax Environment (or (env, params))."""
+    one = env[0] if isinstance(env, tuple) else env
+    if hasattr(one, "step_env"):
+        return f"{GYMNAX_PREFIX}{type(one).__name__}"
+    name = getattr(one, "__name__", None) or type(getattr(one, "unwrapped", one)).__name__
+    return f"{name}-v0"
+
+
 def register(
     env_id: str,
     env,

@@ -217,3 +217,27 @@ def _read_meta(meta_path: Path) -> dict:
     if not isinstance(meta.get("weights", {}), dict):
         raise ConfigError(f"{meta_path}: weights must map seeds to SHA-256 hashes")
     return meta
+
+
+def starting_policies(cfg: TrainConfig, spec, seeds):
+    """The acting network's weights of each seed of the agent in `cfg.init_from`, stacked in
+    the order of `seeds` (a verified load); ConfigError where they cannot start this config."""
+    if cfg.algo not in TrainConfig.applies("init_from"):
+        raise ConfigError(
+            f"--init-from starts a policy network: algo {cfg.algo} is not one of "
+            f"{', '.join(TrainConfig.applies('init_from'))}"
+        )
+    assert cfg.init_from is not None
+    loaded = [load(cfg.init_from, seed=int(s)) for s in seeds]
+    src = loaded[0]
+    same = (src.config.hidden, src.config.activation, src.env.actions_shape(), src.env.obs_dim)
+    want = (cfg.hidden, cfg.activation, spec.actions_shape(), spec.obs_dim)
+    if same != want or src.config.algo not in TrainConfig.applies("init_from"):
+        theirs = f"{src.config.algo} policy of hidden {list(src.config.hidden)}"
+        raise ConfigError(
+            f"{cfg.init_from} holds a {theirs}, {src.config.activation}, for {src.env.id}; it "
+            f"cannot start hidden {list(cfg.hidden)}, {cfg.activation}, on {spec.id}"
+        )
+    return jax.tree.map(
+        lambda *x: jax.numpy.stack([jax.numpy.asarray(v) for v in x]), *[p.params for p in loaded]
+    )
