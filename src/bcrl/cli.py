@@ -1,11 +1,13 @@
 """`bcrl` command line: parsing and printing only; the work is in the Python API.
 
 One job: turning argv into calls of the Python API and results into lines. It is one module
-(~810 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
+(~950 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
 shared option helpers and the error contract (one line, exit 2, before any work), and must
 import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
 shared parser over files that each need all of it. The work itself (training, reproduce,
-report, sweep, export) lives in `bcrl.training`, `bcrl.experiments.api` and `bcrl.analysis`."""
+report, sweep, export) lives in `bcrl.training`, `bcrl.experiments.api`, `bcrl.io` and
+`bcrl.analysis`. Not yet thin: `train`'s orchestration (locks, loggers, resume, agents) and
+`compare`'s loop still sit here; moving them into the API is issue #21's first item (open)."""
 
 from __future__ import annotations
 
@@ -280,7 +282,9 @@ def cmd_train(args) -> int:
 
 
 def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
-    saved = _checkpointed_episode(Path(args.out) / "checkpoints")
+    from bcrl.io.checkpoint import checkpointed_episode, finished_run
+
+    saved = checkpointed_episode(Path(args.out) / "checkpoints")
     if saved is not None and not args.resume:
         if not args.restart:
             raise ConfigError(
@@ -290,7 +294,7 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
         import shutil
 
         shutil.rmtree(Path(args.out) / "checkpoints")
-    if args.resume and _finished_run(Path(args.out), cfg):
+    if args.resume and finished_run(Path(args.out), cfg):
         print(f"{args.out} holds a finished run of this config; nothing to resume")
         return 0
     if args.resume and saved is not None:
@@ -348,51 +352,6 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     wrote = [str(Path(args.out) / f) for f in files]
     print(f"wrote {', '.join(wrote[:-1])} and {wrote[-1]}")
     return 0
-
-
-def _finished_run(out: Path, cfg: TrainConfig) -> bool:
-    """Whether OUT holds the finished run of this config (a different one: ConfigError)."""
-    from bcrl.io.checkpoint import differing_fields
-
-    path = out / "config.json"
-    if not path.is_file():
-        return False  # killed before it finished: its checkpoints resume it
-    from bcrl.io import store
-
-    try:
-        old = TrainConfig.from_dict(store.read_json(path)["config"])
-    except (OSError, ValueError, KeyError, TypeError, ConfigError):
-        return False
-    fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
-    if fields == ["episodes"] and cfg.episodes > old.episodes:
-        if _checkpointed_episode(out / "checkpoints") is None:
-            raise ConfigError(
-                f"{out} holds a finished {old.episodes}-episode run without its final "
-                "checkpoint (trained without --checkpoint-every, or before bcrl kept it): it "
-                "cannot be trained on; train into another --out"
-            )
-        return False  # trained longer: from its final checkpoint
-    if fields:
-        raise ConfigError(
-            f"{out} holds a finished run of another config (differs in {', '.join(fields)}"
-            + ("; a shorter budget cannot continue a longer run" if fields == ["episodes"] else "")
-            + "); choose another --out"
-        )
-    return old.seeds == cfg.seeds
-
-
-def _checkpointed_episode(folder: Path) -> int | None:
-    """The episode the checkpoints in FOLDER reached (the least over their seed batches), or
-    None where there are none. Read only to say so: loading verifies them."""
-    import json
-
-    done = []
-    for meta in folder.glob("seeds_*/meta.json"):
-        try:
-            done.append(int(json.loads(meta.read_text())["episodes_done"]))
-        except (OSError, ValueError, KeyError, TypeError):
-            done.append(0)
-    return min(done) if done else None
 
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):

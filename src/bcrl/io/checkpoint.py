@@ -15,6 +15,7 @@ import jax
 import numpy as np
 from flax import serialization
 
+from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.io import store
 from bcrl.metrics import Block
@@ -217,3 +218,47 @@ def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
 
 def _but_budget(identity: dict) -> dict:
     return {k: v for k, v in identity.items() if k != "episodes"}
+
+
+# ---- a `bcrl train --out` folder: its finished run and its kept checkpoints ----------------
+
+
+def finished_run(out: Path, cfg: TrainConfig) -> bool:
+    """Whether OUT holds the finished run of this config (a different one: ConfigError)."""
+    path = out / "config.json"
+    if not path.is_file():
+        return False  # killed before it finished: its checkpoints resume it
+    try:
+        old = TrainConfig.from_dict(store.read_json(path)["config"])
+    except (OSError, ValueError, KeyError, TypeError, ConfigError):
+        return False
+    fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
+    if fields == ["episodes"] and cfg.episodes > old.episodes:
+        if checkpointed_episode(out / "checkpoints") is None:
+            raise ConfigError(
+                f"{out} holds a finished {old.episodes}-episode run without its final "
+                "checkpoint (trained without --checkpoint-every, or before bcrl kept it): it "
+                "cannot be trained on; train into another --out"
+            )
+        return False  # trained longer: from its final checkpoint
+    if fields:
+        raise ConfigError(
+            f"{out} holds a finished run of another config (differs in {', '.join(fields)}"
+            + ("; a shorter budget cannot continue a longer run" if fields == ["episodes"] else "")
+            + "); choose another --out"
+        )
+    return old.seeds == cfg.seeds
+
+
+def checkpointed_episode(folder: Path) -> int | None:
+    """The episode the checkpoints in FOLDER reached (the least over their seed batches), or
+    None where there are none. Read only to say so: loading verifies them."""
+    import json
+
+    done = []
+    for meta in folder.glob("seeds_*/meta.json"):
+        try:
+            done.append(int(json.loads(meta.read_text())["episodes_done"]))
+        except (OSError, ValueError, KeyError, TypeError):
+            done.append(0)
+    return min(done) if done else None
