@@ -122,4 +122,10 @@ def test_compare_prints_both_orders_side_by_side_and_saves_a_plot(tmp_path, caps
     out = capsys.readouterr().out
     assert "forward" in out and "backward" in out and "not solved" in out
     assert (tmp_path / "compare.png").stat().st_size > 10_000
-    assert (tmp_path / "forward" / "metrics.parquet").is_file()
+    # the folder is a run store: the report and export read it like any other
+    assert (tmp_path / "report.md").is_file()
+    assert main(["export", str(tmp_path), "--out", str(tmp_path / "x.csv")]) == 0
+    import pandas as pd
+
+    rows = pd.read_csv(tmp_path / "x.csv")
+    assert set(rows.order) == {"forward", "backward"} and set(rows.seed) == {0, 1}

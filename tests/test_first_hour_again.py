@@ -132,20 +132,14 @@ def test_an_agent_of_an_env_this_session_does_not_know_says_so(tmp_path, capsys)
     assert "which this session has not registered (your own env?" in capsys.readouterr().err
 
 
-def test_the_compare_figure_names_its_rate_and_budget(tmp_path, monkeypatch):
-    from bcrl.tools import plots
+def test_the_compare_figure_names_its_rate_and_budget(tmp_path):
+    import tomllib
 
-    drawn = {}
-    real = plots.plot_learning_curves
-
-    def spy(runs, path, title="", threshold=None):
-        drawn["title"] = title
-        return real(runs, path, title, threshold)
-
-    monkeypatch.setattr(plots, "plot_learning_curves", spy)
     args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--hidden", "8"]
     assert main([*args, "--seeds", "0-1", "--out", str(tmp_path), "--no-progress"]) == 0
-    assert "lr 0.0001" in drawn["title"] and "3 episodes, 2 seeds" in drawn["title"]
+    spec = tomllib.loads((tmp_path / "specs" / "compare.toml").read_text())
+    assert "lr 0.0001" in spec["title"] and "3 episodes" in spec["title"]  # the figure's title
+    assert (tmp_path / "compare.png").is_file()
 
 
 def test_compare_at_a_rate_per_order(tmp_path, capsys):
@@ -156,8 +150,8 @@ def test_compare_at_a_rate_per_order(tmp_path, capsys):
     assert main([*args, *rates, "--out", str(tmp_path / "c")]) == 0
     assert "lr: forward 3e-05, backward 0.0001" in capsys.readouterr().out
     for order, lr in (("forward", 3e-5), ("backward", 1e-4)):
-        saved = json.loads((tmp_path / "c" / order / "config.json").read_text())
-        assert saved["config"]["lr"] == lr
+        (saved,) = (tmp_path / "c" / "runs").glob(f"*-{order}-step-*/seed_0/run.json")
+        assert json.loads(saved.read_text())["config"]["lr"] == lr
     # every order needs its rate; the refusal comes before any folder
     bad = ["--lr", "forward=3e-5", "--out", str(tmp_path / "d")]
     assert main([*args, *bad]) == 2

@@ -32,6 +32,7 @@ RANK = {
     "bcrl.experiments": 7,
     "bcrl.analysis": 8,
     "bcrl.experiments.api": 9,  # the Python API of reproduce/report/sweep: above the reports
+    "bcrl.experiments.comparison": 9,  # bcrl.compare: a spec through the runner and the report
     "bcrl.cli": 10,
     "bcrl.__main__": 11,
 }

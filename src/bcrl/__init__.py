@@ -22,6 +22,7 @@ _LAZY = {
     "TrainResult": "bcrl.training",
     "train": "bcrl.experiments.api",  # training.train, with a progress bar when watched
     "register_env": "bcrl.envs",
+    "compare": "bcrl.experiments.comparison",
     "reproduce": "bcrl.experiments.api",
     "report": "bcrl.experiments.api",
     "sweep": "bcrl.experiments.api",
@@ -79,6 +80,7 @@ __all__ = [
     "Policy",
     "TrainConfig",
     "TrainResult",
+    "compare",
     "load",
     "register_env",
     "report",

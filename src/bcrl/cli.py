@@ -113,7 +113,8 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
         if f.name == "hidden":
             p.add_argument(flag, default=",".join(map(str, TrainConfig().hidden)), help=text)
         elif f.name == "seeds":
-            p.add_argument(flag, default="0", help=text)
+            # compare: None, so --tune can default to 0-9
+            p.add_argument(flag, default="0" if with_order else None, help=text)
             p.add_argument(
                 "--num-seeds", type=int, default=None, help="N seeds, 0 .. N-1 (instead of --seeds)"
             )
@@ -156,7 +157,7 @@ def _config(args, **override) -> TrainConfig:
 def _train_seeds(args) -> tuple[int, ...]:
     if args.num_seeds is None:
         return parse_seeds(args.seeds)
-    if args.seeds != "0":
+    if args.seeds not in ("0", None):
         raise ConfigError("give --seeds or --num-seeds, not both")
     return _num_seeds(args.num_seeds)
 
@@ -370,69 +371,52 @@ def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
 
 
 def cmd_compare(args) -> int:
-    """Train the same config once per order and print episodes-to-solve side by side."""
-    from bcrl.tools.plots import plot_learning_curves
+    """The orders side by side, at the given rates or each at its own tuned rate (--tune)."""
+    from bcrl.experiments import comparison
 
-    orders = [o.strip() for o in args.orders.split(",") if o.strip()]
-    if not orders:
+    orders = None if args.orders is None else args.orders.split(",")
+    if orders is not None and not any(o.strip() for o in orders):
         raise ConfigError(f"--orders names no order, got {args.orders!r}; e.g. forward,backward")
-    _check_out_dir(args.out)
-    per_order = {name: getattr(args, name) for name in ("lr", "value_lr")}
-    for name, rates in per_order.items():
-        if isinstance(rates, dict) and set(rates) != set(orders):
-            flag = "--" + name.replace("_", "-")
-            raise ConfigError(
-                f"{flag} names the orders {', '.join(rates)}; give one rate for each of "
-                f"{', '.join(orders)} (or one rate for all)"
-            )
-
-    def rate(name: str, order: str):
-        v = per_order[name]
-        return v[order] if isinstance(v, dict) else v
-
-    # validates every order first
-    configs = {
-        o: _config(args, order=o, lr=rate("lr", o), value_lr=rate("value_lr", o)) for o in orders
-    }
-    results = {}
-    for o, cfg in configs.items():
-        results[o] = _run(cfg, not args.no_progress, label=o)
-        results[o].save(Path(args.out) / o.replace(":", "_"))
-    from bcrl.analysis import summary
-
-    spec = next(iter(results.values())).spec
-    thr = spec.solve_threshold
-    first = next(iter(configs.values()))
-    lrs = ", ".join(f"{o} {c.lr:g}" for o, c in configs.items())
-    same = len({c.lr for c in configs.values()}) == 1
-    print(
-        f"\n{spec.id} {args.algo}, granularity={args.granularity}, "
-        + (f"lr={first.lr:g}" if same else f"lr: {lrs}")
-        + f", {_count(first.episodes, 'episode')} x {_count(len(first.seeds), 'seed')}"
+    if args.seeds is None and args.num_seeds is None:
+        args.seeds = "0-9" if args.tune else "0"
+    cfg = _config(
+        args,
+        order="forward",
+        lr=TrainConfig().lr if isinstance(args.lr, dict) else args.lr,
+        value_lr=None if isinstance(args.value_lr, dict) else args.value_lr,
     )
-    if thr is not None:
-        print(f"episodes until the 100-episode average reached {thr:g}, per seed:")
-        w = max(22, *(len(o) + 2 for o in orders))  # long order names keep the columns
-        print("seed  " + "".join(f"{o:>{w}}" for o in orders))
-        for seed in first.seeds:
-            cells = [_solved_text(results[o].solved()[seed], thr) for o in orders]
-            print(f"{seed:<6}" + "".join(f"{c:>{w}}" for c in cells))
-    print()
-    print("\n".join(summary.lines(results)))
-    print("wall: " + ", ".join(f"{o} {results[o].wall_time_s:.0f} s" for o in orders))
-    png = Path(args.out) / "compare.png"
-    plot_learning_curves(
-        {o: r.metrics for o, r in results.items()},
-        png,
-        title=(
-            f"{spec.id} {args.algo}, {args.granularity}, "
-            + (f"lr {first.lr:g}, " if same else f"lr {lrs}, ")
-            + f"{_count(first.episodes, 'episode')}, {_count(len(first.seeds), 'seed')}"
-        ),
-        threshold=thr,
+    tune_lrs = None
+    if args.tune_lrs is not None:
+        tune_lrs = [_positive_rate("--tune-lrs", x) for x in args.tune_lrs.split(",")]
+    result = comparison.compare(
+        cfg,
+        args.out,
+        orders,
+        lr=args.lr,
+        value_lr=args.value_lr if isinstance(args.value_lr, dict) else None,
+        tune=args.tune,
+        tune_lrs=tune_lrs,
+        tune_seeds=parse_seeds(args.tune_seeds),
+        tune_extend=args.tune_extend,
+        reference=False if args.no_reference else (True if args.reference_lr else None),
+        reference_lr=args.reference_lr,
+        workers=args.workers,
+        make_progress=None if args.no_progress else _progress_bar,
     )
-    print(f"wrote {png}")
-    return 0
+    print("\n".join(result.lines))
+    figures = sorted(p.name for p in result.report.parent.glob("compare*.png"))
+    print(f"wrote {result.report} and {', '.join(figures)}")
+    return 1 if result.failures else 0
+
+
+def _positive_rate(flag: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v == float("inf"):
+        raise ConfigError(f"{flag} takes positive rates, comma-separated; got {text!r}")
+    return v
 
 
 def _num_seeds(n: int) -> tuple[int, ...]:
@@ -760,12 +744,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("compare", help="train once per order, print episodes-to-solve side by side")
+    p = sub.add_parser(
+        "compare", help="the orders side by side, at given rates or each at its own tuned rate"
+    )
     _add_train_options(p, with_order=False)
     p.add_argument(
-        "--orders", default="forward,backward", help="the orders to compare, comma-separated"
+        "--orders",
+        default=None,
+        help="the orders to compare, comma-separated (default: forward,backward; with --tune "
+        "forward,backward,random)",
     )
-    p.add_argument("--out", required=True, help="a folder; each order's run goes in OUT/ORDER")
+    p.add_argument(
+        "--tune",
+        action="store_true",
+        help="tune every arm's rate on its own (tuning seeds, grid, extension at an edge, as "
+        "the reports' [tune] tables), then evaluate each at its chosen rate on --seeds "
+        "(default with --tune: 0-9)",
+    )
+    p.add_argument(
+        "--tune-lrs",
+        default=None,
+        help="--tune's grid, comma-separated (default: the 1-3-10 grid around --lr: "
+        "3e-5,1e-4,3e-4)",
+    )
+    p.add_argument("--tune-seeds", default="100-104", help="--tune's seeds, never --seeds")
+    p.add_argument(
+        "--tune-extend",
+        type=int,
+        default=3,
+        help="--tune: grid steps an arm may add where its best rate is at an edge",
+    )
+    p.add_argument(
+        "--reference-lr",
+        type=_float,
+        default=None,
+        help="also compare with the standard update (one optimizer step per episode) at this "
+        "rate (--tune: tuned, for reinforce and reinforce-baseline, unless --no-reference)",
+    )
+    p.add_argument(
+        "--no-reference", action="store_true", help="--tune: leave the standard update out"
+    )
+    p.add_argument(
+        "--workers", type=int, default=1, help="seed batches trained at once (2 uses both cores)"
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        help="the comparison's run store (resumable; report.md and compare.png in it)",
+    )
     p.set_defaults(func=cmd_compare, order=defaults.order)
 
     p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")

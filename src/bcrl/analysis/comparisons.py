@@ -174,3 +174,30 @@ def headline_lines(rows: list[Comparison], words: list[str], tuned: set[str]) ->
         ),
         "",
     ]
+
+
+def verdict_frame(rows: list[Comparison], words: list[str]):
+    """The family's comparisons as data: one row each, with both intervals, the p-value,
+    P(backward > other), the verdict and the near-tie note (what `comparison_lines` prints)."""
+    import pandas as pd
+
+    return pd.DataFrame(
+        [
+            {
+                "panel": r.panel,
+                "backward": r.label,
+                "other": r.other,
+                "difference": r.diff.point,
+                "bca_lo": r.diff.bca[0],
+                "bca_hi": r.diff.bca[1],
+                "percentile_lo": r.diff.percentile[0],
+                "percentile_hi": r.diff.percentile[1],
+                "p_value": r.diff.p_value,
+                "p_improvement": r.diff.improvement[0],
+                "seeds": r.diff.n,
+                "verdict": compare.verdict(r.diff, w),
+                "near_tie": r.fragile().removeprefix("; "),
+            }
+            for r, w in zip(rows, words, strict=True)
+        ]
+    )

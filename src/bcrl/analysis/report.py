@@ -174,7 +174,7 @@ def write_report(
                 data,
                 exp,
                 panel,
-                with_reference=exp.name in tunings,
+                with_reference=exp.name in tunings or panel.compared_reference,
                 runner_up=tuning.runner_ups(tunings[exp.name]) if exp.name in tunings else None,
             )
         profiles = out_dir / f"{exp.name}-profiles.png"

@@ -52,41 +52,118 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
     ]
     if png is not None:
         out += [f"![{exp.name} tuning]({png.name})", ""]
+    frame = tuning_frame(exp, tunings)
     for panel in exp.panels:
-        rows = _arm_rows(panel, tunings)
-        rates = sorted({r for _, a in rows for r in a.rates})
+        table = frame[frame.panel == panel.id]
+        rates = sorted(set(table.lr))
         # returns within [-1, 1] (navix, DeepSea) need decimals to tell rates apart
-        small = all(np.all(np.abs(v) <= 1) for _, a in rows for v in a.scores.values())
-        digits = 3 if small else 0
+        digits = _digits(table)
         out += [
             f"**{panel.title}**",
             "",
             "| arm | " + " | ".join(f"lr {r:g}" for r in rates) + " | chosen |",
             "|---|" + "---|" * (len(rates) + 1),
         ]
-        for label, a in rows:
-            cells = []
-            for r in rates:
-                if r not in a.scores:
-                    cells.append("-")
-                    continue
-                p, lo, hi = stats.iqm_ci(a.scores[r])
-                mark = " (diverged)" if a.diverged[r] else ""
-                cell = f"{p:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]{mark}"
-                cells.append(f"**{cell}**" if r == a.chosen else cell)
-            edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
-            tie = tuning.runner_up_tie(a)
-            chosen = (
-                "tuning"
-                if a.chosen is None
-                else f"{a.chosen:g}"
-                + (" **edge**" if edge else "")
-                + (f" near-tie with {tie:g}" if tie is not None else "")
-            )
-            out.append(f"| {label} | " + " | ".join(cells) + f" | {chosen} |")
+        for label, arm in table.groupby("arm", sort=False):
+            cells = [_cell(arm[arm.lr == r], digits, "**") for r in rates]
+            out.append(f"| {label} | " + " | ".join(cells) + f" | {_chosen(arm, '**')} |")
         out.append("")
     if t.episodes is not None and root is not None:
         out += ranking_check_lines(root, exp, t.episodes)
+    return out
+
+
+def tuning_frame(exp, tunings: dict):
+    """One row per panel, arm and rate tried: the rate's score (IQM over the tuning seeds
+    [95% CI]; NaN while its runs are missing), whether a tuning seed diverged, and the arm's
+    choice (chosen rate, still at an edge of the grid, near-tie runner-up)."""
+    import pandas as pd
+
+    rows = []
+    for panel in exp.panels:
+        arms = _arm_rows(panel, tunings)
+        for label, a in arms:
+            edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
+            tie = tuning.runner_up_tie(a)
+            for r in sorted({r for _, b in arms for r in b.rates}):
+                p, lo, hi = stats.iqm_ci(a.scores[r]) if r in a.scores else (np.nan,) * 3
+                rows.append(
+                    {
+                        "panel": panel.id,
+                        "arm": label,
+                        "lr": r,
+                        "tried": r in a.rates,
+                        "score": p,
+                        "score_lo": lo,
+                        "score_hi": hi,
+                        "diverged": bool(a.diverged.get(r, False)),
+                        # every tuning seed's score within [-1, 1] (navix, DeepSea)
+                        "within_unit": bool(np.all(np.abs(a.scores.get(r, 0.0)) <= 1)),
+                        "chosen": r == a.chosen,
+                        "chosen_lr": a.chosen,
+                        "edge": bool(edge),
+                        "near_tie_with": tie,
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def _digits(table) -> int:
+    return 3 if bool(table.within_unit.all()) else 0
+
+
+def _cell(row, digits: int, bold: str) -> str:
+    if row.empty or not row.tried.iloc[0] or np.isnan(row.score.iloc[0]):
+        return "-"
+    r = row.iloc[0]
+    mark = " (diverged)" if r.diverged else ""
+    cell = f"{r.score:.{digits}f} [{r.score_lo:.{digits}f}, {r.score_hi:.{digits}f}]{mark}"
+    return f"{bold}{cell}{bold}" if r.chosen else cell
+
+
+def _chosen(arm, bold: str) -> str:
+    r = arm.iloc[0]
+    if r.chosen_lr is None or (isinstance(r.chosen_lr, float) and np.isnan(r.chosen_lr)):
+        return "tuning"
+    tie = r.near_tie_with
+    has_tie = tie is not None and not (isinstance(tie, float) and np.isnan(tie))
+    return (
+        f"{r.chosen_lr:g}"
+        + (f" {bold}edge{bold}" if r.edge else "")
+        + (f" near-tie with {tie:g}" if has_tie else "")
+    )
+
+
+def tuning_text(exp, frame) -> list[str]:
+    """The tuning table as plain text (what `bcrl compare --tune` prints)."""
+    t = exp.tune
+    out = [
+        f"tuning: each arm at every rate on tuning seeds {', '.join(map(str, t.seeds))}; "
+        f"score {t.score}, IQM over the tuning seeds [95% CI]; * chosen",
+    ]
+    for pid in dict.fromkeys(frame.panel):
+        table = frame[frame.panel == pid]
+        rates = sorted(set(table.lr))
+        digits = _digits(table)
+        cells = {
+            label: [
+                _cell(arm[arm.lr == r], digits, "")
+                + ("*" if (arm[arm.lr == r].chosen).any() else "")
+                for r in rates
+            ]
+            for label, arm in table.groupby("arm", sort=False)
+        }
+        w = max(len(f"lr {r:g}") for r in rates)
+        w = max(w, *(len(c) for row in cells.values() for c in row)) + 2
+        lw = max(len(k) for k in cells) + 2
+        out.append(f"{'arm':<{lw}}" + "".join(f"{f'lr {r:g}':>{w}}" for r in rates) + "  chosen")
+        for label, arm in table.groupby("arm", sort=False):
+            out.append(
+                f"{label:<{lw}}"
+                + "".join(f"{c:>{w}}" for c in cells[label])
+                + "  "
+                + _chosen(arm, "")
+            )
     return out
 
 

@@ -251,6 +251,10 @@ def reproduce(
     return total
 
 
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 def _execute(todo, root, log, make_progress, workers, seed_batch, backend, address) -> dict:
     """Train (config, missing seeds) tasks; a config that raises is recorded, the rest go on."""
     total = sum(len(s) for _, s in todo)
@@ -258,7 +262,7 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"
         + (f" with {workers} workers" if workers > 1 else "")
     )
-    done = 0
+    done, t0 = 0, time.perf_counter()
     failures: dict[str, str] = {}
     executor = executors.make(backend, workers, address, make_progress)
     # parallel executors take one task per seed batch, the serial one a config at a time
@@ -270,7 +274,11 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         if key not in failures:  # another batch of the config may have failed
             (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
         done += len(missing)
-        log(f"[{i}/{len(tasks)}] {key} x{len(missing)}: {seconds:.1f}s")
+        left = ""
+        if done < total:  # the runs so far, at their mean pace over the elapsed time
+            eta = (time.perf_counter() - t0) / done * (total - done)
+            left = f"; about {_duration(eta)} left for this step's {total - done} runs"
+        log(f"[{i}/{len(tasks)}] {key} x{len(missing)}: {seconds:.1f}s{left}")
 
     def failed(i, cfg, error: BaseException):
         # Recorded beside the runs but not as run.json: a later call retries it.

@@ -63,6 +63,9 @@ class Panel:
     title: str
     runs: tuple[Run, ...]
     reference: tuple[Run, ...]  # one per learning rate; empty when the panel has none
+    # the reference is one arm (tuned, or at the one rate the spec gives), so backward is
+    # compared with it; at REFERENCE_LRS it is only drawn
+    compared_reference: bool = False
 
 
 @dataclass(frozen=True)
@@ -158,13 +161,16 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
             runs.append(Run(r.get("label", f"run {len(runs)}"), _config(where, fields)))
         reference = []
         if "reference" in p:
-            check_fields(f"{where} reference", p["reference"], _REF_FIELDS)
+            ref = dict(p["reference"])
+            check_fields(f"{where} reference", ref, _REF_FIELDS | ({"lr"} if not tune else set()))
             lrs = QUICK["reference_lrs"] if quick else REFERENCE_LRS
+            if "lr" in ref:  # the one rate the spec gives it
+                lrs = (ref.pop("lr"),)
             for lr in tune.lrs[:1] if tune else lrs:  # a tuned reference is one arm
                 fields = {
                     "episodes": episodes,
                     **base,
-                    **p["reference"],
+                    **ref,
                     "granularity": "episode",
                     "order": "forward",
                     "lr": lr,
@@ -175,7 +181,10 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
                 reference.append(Run(f"one step per episode, lr {lr:g}", _config(where, fields)))
         if tune:  # each arm starts at the grid's first rate; tuning.resolve picks its own
             runs = [Run(r.label, with_lr(r.config, tune.lrs[0])) for r in runs]
-        panels.append(Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference)))
+        one_arm = bool(reference) and (tune is not None or "lr" in p["reference"])
+        panels.append(
+            Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference), one_arm)
+        )
     tunes, switches_from, section = _roles(doc, source, tune, panels)
     return Experiment(
         doc["name"],
