@@ -180,3 +180,58 @@ def test_a_tuned_compare_killed_midway_resumes_to_the_uninterrupted_store(tmp_pa
         for d in (killed, whole)
     ]  # the same report but for the seconds the runs took
     assert reports[0] == reports[1]
+
+
+def test_a_step_budget_ends_each_seed_with_the_episode_that_reaches_it():
+    cfg = TINY.replace(episodes=40, lr=1e-3, episodes_per_call=7)
+    whole = bcrl.train(cfg, progress=False).metrics
+    cut = bcrl.train(cfg.replace(total_steps=300), progress=False).metrics
+    for seed in cfg.seeds:
+        w, c = whole[whole.seed == seed], cut[cut.seed == seed]
+        steps = c.env_steps.to_numpy()
+        assert steps[-1] >= 300 and (len(steps) == 1 or steps[-2] < 300)
+        # the same episodes as the run without a step budget, up to the one that reaches it
+        pd.testing.assert_frame_equal(
+            c.drop(columns="wall_time_s").reset_index(drop=True),
+            w.drop(columns="wall_time_s").iloc[: len(c)].reset_index(drop=True),
+        )
+    assert bcrl.TrainConfig().key_fields() == bcrl.TrainConfig(total_steps=None).key_fields()
+    assert "total_steps" not in bcrl.TrainConfig().key_fields()  # stored runs keep their keys
+
+
+@pytest.mark.parametrize("bad", ["0", "-5", "1.5", "x"])
+def test_a_bad_step_budget_is_refused_before_any_folder(bad, tmp_path, capsys):
+    args = ["train", "--env", "gymnax:CartPole-v1", "--total-steps", bad]
+    try:
+        rc = main([*args, "--out", str(tmp_path / "o")])
+    except SystemExit as e:  # argparse's own refusal of a non-integer
+        rc = e.code
+    assert rc == 2
+    assert "total-steps" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_your_own_gymnasium_env_instance_is_compared_as_it_is(tmp_path):
+    import gymnasium as gym
+
+    class Hallway(gym.Env):
+        """Three steps to the end; reward 1 per step."""
+
+        observation_space = gym.spaces.Box(-1.0, 1.0, (2,))
+        action_space = gym.spaces.Discrete(2)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.t = 0
+            return self.observation_space.sample() * 0, {}
+
+        def step(self, action):
+            self.t += 1
+            return self.observation_space.sample() * 0, 1.0, self.t >= 3, False, {}
+
+    env = gym.wrappers.TimeLimit(Hallway(), 10)
+    got = bcrl.compare(bcrl.TrainConfig(hidden=(8,), episodes=3, seeds=(0, 1)), tmp_path, env=env)
+    assert got.arms.arm.tolist() == ["forward", "backward"]
+    assert "Hallway-v0" in (tmp_path / "specs" / "compare.toml").read_text()
+    with pytest.raises(bcrl.ConfigError, match="workers > 1"):
+        bcrl.compare(bcrl.TrainConfig(episodes=3), tmp_path / "x", env=env, workers=2)

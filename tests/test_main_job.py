@@ -1,16 +1,14 @@
 """The README's main job prints what the reproduction store's runs give (#20): its configs and
-seeds are those of fig2-tuned's panel (b) at the chosen rates, so the printed block is
-re-derived here from the stored runs through the same summary code, without training."""
+seeds are those of fig2-tuned's panel (b) at the chosen rates (the standard update at its
+chosen 1e-3), so the printed block is re-derived here from the stored runs through the code
+`bcrl compare` prints with (`comparison.plan` and `comparison.read`), without training."""
 
 import re
-import types
 from pathlib import Path
 
-import pandas as pd
-
-from bcrl.analysis import summary
-from bcrl.config import TrainConfig
-from bcrl.io import store
+from bcrl.cli import _rates
+from bcrl.config import TrainConfig, parse_seeds
+from bcrl.experiments import comparison
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,35 +20,35 @@ def _main_job():
     return command, block.rstrip("\n").splitlines()
 
 
-def test_the_readme_main_job_block_is_what_its_runs_print():
-    command, block = _main_job()
+def _printed(command: str) -> list[str]:
     args = command.split("bcrl compare ", 1)[1].split()
     opt = dict(zip(args[::2], args[1::2], strict=True))
-    rates = dict(part.split("=") for part in opt["--lr"].split(","))
-    lo, hi = map(int, opt["--seeds"].split("-"))
-    results = {}
-    for order in opt["--orders"].split(","):
-        cfg = TrainConfig(
-            env=opt["--env"],
-            algo=opt["--algo"],
-            order=order,
-            lr=float(rates[order]),
-            episodes=int(opt["--episodes"]),
-        )
-        frames = []
-        for seed in range(lo, hi + 1):
-            got = store.read_run(ROOT / "docs/reproduction", cfg, seed)
-            assert got is not None, f"the store lacks {order} seed {seed}"
-            frames.append(got[1].assign(seed=seed))
-        results[order] = types.SimpleNamespace(
-            metrics=pd.concat(frames),
-            spec=types.SimpleNamespace(solve_threshold=475.0),
-            config=cfg,
-        )
-    assert summary.lines(results) == block
+    cfg = TrainConfig(
+        env=opt["--env"],
+        algo=opt["--algo"],
+        episodes=int(opt["--episodes"]),
+        seeds=parse_seeds(opt["--seeds"]),
+    )
+    exp, _ = comparison.plan(
+        cfg,
+        opt["--orders"].split(","),
+        lr=_rates(opt["--lr"]),
+        reference_lr=float(opt["--reference-lr"]),
+    )
+    got = comparison.read(ROOT / "docs/reproduction", exp, list(cfg.seeds))
+    lines = [x for x in got.lines if not x.startswith("wall: ")]
+    while lines and not lines[0]:  # the blank line after the progress lines
+        lines.pop(0)
+    return lines
 
 
-def test_the_block_is_found_and_has_a_verdict():
+def test_the_readme_main_job_block_is_what_its_runs_print():
+    command, block = _main_job()
+    assert _printed(command) == block
+
+
+def test_the_block_is_found_and_has_the_three_way_verdicts():
     _, block = _main_job()
-    assert block[0].lstrip().startswith("solved (MA100")
-    assert any(re.search(r"backward - forward: .*\(clear\)", line) for line in block)
+    assert any(line.lstrip().startswith("solved (MA100") for line in block)
+    for other in ("forward", "random", "one step per episode"):
+        assert any(re.search(rf"backward - {other}: .*: ", line) for line in block), other

@@ -122,7 +122,7 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
             p.add_argument(flag, action="store_true", help=text)
         elif isinstance(f.default, str) or f.name == "init_from":
             p.add_argument(flag, default=f.default, help=text)
-        elif isinstance(f.default, int) or f.name == "seed_batch":
+        elif isinstance(f.default, int) or f.name in ("seed_batch", "total_steps"):
             p.add_argument(flag, type=int, default=f.default, help=text)
         elif f.name in ("lr", "value_lr") and not with_order:  # compare: a rate per order
             p.add_argument(

@@ -19,6 +19,7 @@ from bcrl.errors import ConfigError
 MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
 MAX_SEEDS = 100_000  # in one command
 MAX_EPISODES = 10**8
+MAX_TOTAL_STEPS = 10**12
 MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu", "sac")
 VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
@@ -95,6 +96,12 @@ class TrainConfig:
     hidden: tuple[int, ...] = _option((128, 128), "hidden layer sizes, e.g. 128,128 or 256,256,256")
     activation: str = _option("relu", "relu | tanh")
     episodes: int = _option(500, "episodes per seed")
+    # Samples, not episodes, are what SB3's and rejax's budgets count (total_timesteps).
+    total_steps: int | None = _option(
+        None,
+        "a budget in environment steps: each seed's run ends with the episode that reaches N "
+        "steps (--episodes stays the upper bound on episodes)",
+    )
     seeds: tuple[int, ...] = _option((0,), "which seeds: a range, list or one seed (0-9, 0,4,7, 3)")
     # fewer host round-trips; progress updates between calls
     episodes_per_call: int = _option(50, "gymnax: episodes per compiled call")
@@ -288,6 +295,15 @@ class TrainConfig:
                 f"episodes must be at most {MAX_EPISODES:,} (one run would take years), "
                 f"got {self.episodes:,}"
             )
+        if self.total_steps is not None and (
+            not isinstance(self.total_steps, int)
+            or isinstance(self.total_steps, bool)
+            or not 1 <= self.total_steps <= MAX_TOTAL_STEPS
+        ):
+            raise ConfigError(
+                f"total-steps must be an integer in [1, {MAX_TOTAL_STEPS:,}], got "
+                f"{self.total_steps!r}"
+            )
         if self.seed_batch is not None and (
             not isinstance(self.seed_batch, int)
             or isinstance(self.seed_batch, bool)
@@ -453,6 +469,7 @@ ADDED_FIELDS = (
     "tau",
     "kernel",
     "init_from",
+    "total_steps",
 )
 
 

@@ -181,7 +181,8 @@ def train(
     states, rows = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [
-        _to_frame(seeds, r, metric_columns(cfg)) for seeds, r in zip(groups, rows, strict=True)
+        _to_frame(seeds, r, metric_columns(cfg), cfg.total_steps)
+        for seeds, r in zip(groups, rows, strict=True)
     ]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
@@ -408,8 +409,9 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     done, state, rows = start.episodes_done, start.state, list(start.rows)
     t0 -= start.wall_s
     returns_so_far = [out["return"] for _, out, _ in rows]
+    steps = sum((out["length"][:n_real].sum(1) for _, out, _ in rows), np.zeros(n_real))
     try:
-        while done < cfg.episodes:
+        while done < cfg.episodes and not (cfg.total_steps and np.all(steps >= cfg.total_steps)):
             n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
             state, out = episodes.run(state, done, n)
             wall = time.perf_counter() - t0
@@ -417,6 +419,7 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
             done += n
             hooks.after(done - n, done, out, state, rows, wall, episodes.extra)
             returns_so_far.append(out["return"])
+            steps = steps + out["length"][:n_real].sum(1)
             if progress:
                 ma = _mean_moving_average(np.concatenate(returns_so_far, 1))
                 progress(done, cfg.episodes, ma)
@@ -496,14 +499,19 @@ def _mean_moving_average(returns: np.ndarray) -> float:
     return float(returns[:, -w:].mean())
 
 
-def _to_frame(seeds, rows, columns) -> tuple[pd.DataFrame, dict[int, str]]:
+def _to_frame(seeds, rows, columns, total_steps=None) -> tuple[pd.DataFrame, dict[int, str]]:
     first = np.concatenate([np.arange(start, start + len(wall)) for start, _, wall in rows])
     wall = np.concatenate([w for _, _, w in rows])
     cols = Block.concat(out for _, out, _ in rows)
     frames, status = [], {}
     for j, seed in enumerate(seeds):
         diverged = cols["diverged"][j].astype(bool)
-        end = int(np.argmax(diverged)) + 1 if diverged.any() else len(first)
+        steps = np.cumsum(cols["length"][j].astype(np.int64))
+        if total_steps is not None and steps[-1] >= total_steps:
+            # the step budget: the episode that reaches it is the last (the batch trained
+            # on until its every seed had; what came after is not this seed's run)
+            diverged = diverged[: int(np.argmax(steps >= total_steps)) + 1]
+        end = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
         status[seed] = "diverged" if diverged.any() else "done"
         length = cols["length"][j][:end].astype(np.int64)
         frames.append(

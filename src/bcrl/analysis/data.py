@@ -72,7 +72,15 @@ class PanelRun:
 
     @property
     def diverged(self) -> np.ndarray:
-        return np.array([len(m) < self.config.episodes for m in self.metrics])
+        """Per seed: the run ended before its budget (episodes, or env steps where set)."""
+        budget = self.config.total_steps
+        return np.array(
+            [
+                len(m) < self.config.episodes
+                and (budget is None or int(m["env_steps"].iloc[-1]) < budget)
+                for m in self.metrics
+            ]
+        )
 
 
 class StoreData:

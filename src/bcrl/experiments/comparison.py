@@ -163,6 +163,7 @@ def compare(
     workers: int = 1,
     make_progress: Callable | None = None,
     log: Callable[[str], None] | None = None,
+    env=None,
 ) -> CompareResult:
     """Train `orders` of `cfg` (its env, algorithm, budget and options; its order and rates
     are replaced per arm) on `cfg.seeds` into the store `out`, and read the comparison back.
@@ -172,13 +173,80 @@ def compare(
     its own over `tune_lrs` (default: the 1-3-10 grid around cfg.lr, extended at an edge up
     to `tune_extend` times) on `tune_seeds` (disjoint from cfg.seeds), then evaluated at its
     chosen rate. `reference`: add the one-step-per-episode arm (default: with `tune`, for
-    REINFORCE with or without baseline; without `tune` it needs `reference_lr`). Bad input
-    raises ConfigError before any file is written."""
-    from bcrl.experiments import api, runner, spec
+    REINFORCE with or without baseline; without `tune` it needs `reference_lr`). `env`: your
+    own env, as `bcrl.train` takes it (a Gymnasium Env instance, a factory, a gymnax
+    Environment), registered under cfg.env (or a name derived from it). Bad input raises
+    ConfigError before any file is written."""
+    from bcrl.experiments import api, runner
     from bcrl.io import store
 
-    orders = _check_orders(orders or (TUNED_ORDERS if tune else PLAIN_ORDERS))
+    if env is not None:
+        from bcrl import envs
+
+        if workers != 1:
+            raise ConfigError(
+                "your own env object lives in this process, and workers > 1 train in others: "
+                "use workers=1, or register it in a module the workers import"
+            )
+        env_id = envs.own_id(env) if cfg.env == TrainConfig().env else cfg.env
+        envs.register(env_id, *(env if isinstance(env, tuple) else (env,)))
+        cfg = cfg.replace(env=env_id)
+
+    exp, text = plan(
+        cfg,
+        orders,
+        lr=lr,
+        value_lr=value_lr,
+        tune=tune,
+        tune_lrs=tune_lrs,
+        tune_seeds=tune_seeds,
+        tune_extend=tune_extend,
+        reference=reference,
+        reference_lr=reference_lr,
+    )
     out = Path(out)
+    seeds = list(cfg.seeds)
+    api._check_parallelism(workers, cfg.seed_batch)
+    api.check_out_dir(out)
+    if out.is_dir():
+        _claim(out, text)
+    say = log or api._log_as("bcrl compare")
+    with store.StoreLock(out):
+        _claim(out, text)
+        runner.write_manifest(out, [NAME], seeds, quick=False)
+        store.write_text(out / api.SPECS / f"{NAME}.toml", text)
+        say(_plan_line(out, exp, seeds))
+        summary = runner.reproduce(
+            [exp],
+            out,
+            seeds,
+            log=say,
+            make_progress=make_progress,
+            workers=workers,
+            seed_batch=cfg.seed_batch,
+            lock=False,
+        )
+    api.report(out)
+    return read(out, exp, seeds, summary)
+
+
+def plan(
+    cfg: TrainConfig,
+    orders: Sequence[str] | None = None,
+    *,
+    lr: float | Mapping[str, float] | None = None,
+    value_lr: float | Mapping[str, float] | None = None,
+    tune: bool = False,
+    tune_lrs: Sequence[float] | None = None,
+    tune_seeds: Sequence[int] = tuning.DEFAULT_SEEDS,
+    tune_extend: int = EXTEND,
+    reference: bool | None = None,
+    reference_lr: float | None = None,
+):
+    """The comparison `compare` trains, checked: (the Experiment, its spec's TOML text)."""
+    from bcrl.experiments import spec
+
+    orders = _check_orders(orders or (TUNED_ORDERS if tune else PLAIN_ORDERS))
     tune_table = None
     if tune:
         if isinstance(lr, Mapping) or isinstance(value_lr, Mapping):
@@ -217,31 +285,9 @@ def compare(
 
     text = tomli_w.dumps(doc)
     exp = spec.parse(tomllib.loads(text), f"{NAME}.toml")  # every arm's config checked here
-    seeds = list(cfg.seeds)
     if exp.tune is not None:
-        exp.tune.check_disjoint(seeds)
-    api._check_parallelism(workers, cfg.seed_batch)
-    api.check_out_dir(out)
-    if out.is_dir():
-        _claim(out, text)
-    say = log or api._log_as("bcrl compare")
-    with store.StoreLock(out):
-        _claim(out, text)
-        runner.write_manifest(out, [NAME], seeds, quick=False)
-        store.write_text(out / api.SPECS / f"{NAME}.toml", text)
-        say(_plan_line(out, exp, seeds))
-        summary = runner.reproduce(
-            [exp],
-            out,
-            seeds,
-            log=say,
-            make_progress=make_progress,
-            workers=workers,
-            seed_batch=cfg.seed_batch,
-            lock=False,
-        )
-    report = api.report(out)
-    return _read_back(out, exp, seeds, report, summary)
+        exp.tune.check_disjoint(cfg.seeds)
+    return exp, text
 
 
 def _plan_line(out: Path, exp, seeds) -> str:
@@ -267,11 +313,16 @@ def _plan_line(out: Path, exp, seeds) -> str:
     )
 
 
-def _read_back(out: Path, exp, seeds, report: Path, summary: dict) -> CompareResult:
+def read(out: Path, exp, seeds, summary: dict | None = None) -> CompareResult:
+    """The comparison `exp` (from `plan`) as its store `out` holds it, on `seeds`; `summary`:
+    the runner's, for the runs trained and the failures."""
     from bcrl.analysis import compare as rule
     from bcrl.analysis import comparisons, tuning_report
     from bcrl.analysis.data import StoreData
 
+    out = Path(out)
+    report = out / "report.md"
+    summary = summary or {"runs": 0, "failures": {}}
     tunings = tuning.tune_experiment(out, exp) if exp.tune is not None else None
     resolved = tuning.resolve(exp, tunings) if tunings is not None else exp
     lines: list[str] = []
