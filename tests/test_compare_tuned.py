@@ -235,3 +235,21 @@ def test_your_own_gymnasium_env_instance_is_compared_as_it_is(tmp_path):
     assert "Hallway-v0" in (tmp_path / "specs" / "compare.toml").read_text()
     with pytest.raises(bcrl.ConfigError, match="workers > 1"):
         bcrl.compare(bcrl.TrainConfig(episodes=3), tmp_path / "x", env=env, workers=2)
+
+
+def test_with_a_step_budget_train_prints_steps_to_solve(tmp_path, capsys):
+    args = ["train", "--env", "gymnax:CartPole-v1", "--hidden", "8", "--episodes", "50"]
+    assert main([*args, "--total-steps", "400", "--out", str(tmp_path / "o"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "env-steps-to-solve" in out and "counts at the budget (400 env steps)" in out
+
+
+def test_specs_and_sweeps_take_a_step_budget():
+    from bcrl.experiments import spec
+
+    doc = {"name": "s", "env": "gymnax:CartPole-v1", "defaults": {"total_steps": 5000},
+           "panels": [{"id": "a", "runs": [{"order": "backward"}]}]}  # fmt: skip
+    (run,) = spec.parse(doc, "s.toml").panels[0].runs
+    assert run.config.total_steps == 5000
+    with pytest.raises(bcrl.ConfigError, match="total-steps must be an integer"):
+        spec.parse({**doc, "defaults": {"total_steps": 0}}, "s.toml")

@@ -10,12 +10,18 @@ from bcrl.metrics import WINDOW, solved_episode
 
 
 def _scores(result):
-    """Per seed: episodes-to-solve (None: not solved), mean return, final-window return."""
+    """Per seed: episodes-to-solve (None: not solved), or with a step budget the env steps
+    until then; mean return; final-window return."""
     thr = result.spec.solve_threshold
+    by_steps = getattr(result.config, "total_steps", None) is not None
     out = []
     for _, g in result.metrics.groupby("seed"):
-        r = g.sort_values("episode")["return"].to_numpy()
-        out.append((solved_episode(r, thr), r.mean(), r[-min(WINDOW, len(r)) :].mean()))
+        g = g.sort_values("episode")
+        r = g["return"].to_numpy()
+        solved = solved_episode(r, thr)
+        if by_steps and solved is not None:  # the steps taken by the solving episode's end
+            solved = int(g["env_steps"].to_numpy()[solved - 1])
+        out.append((solved, r.mean(), r[-min(WINDOW, len(r)) :].mean()))
     return out
 
 
@@ -34,11 +40,13 @@ def lines(results: dict) -> list[str]:
 
     first = next(iter(results.values()))
     thr, n_ep = first.spec.solve_threshold, first.config.episodes
+    steps = getattr(first.config, "total_steps", None)
+    budget, unit = (n_ep, "episodes") if steps is None else (steps, "env steps")
     final_w = min(WINDOW, n_ep)
     w = max(12, *(len(label) + 1 for label in results))  # long order names keep the columns
     cols = ["mean return", f"final {final_w}-ep return"]
     if thr is not None:
-        cols = [f"solved (MA{WINDOW} >= {thr:g})", "episodes-to-solve", *cols]
+        cols = [f"solved (MA{WINDOW} >= {thr:g})", f"{unit.replace(' ', '-')}-to-solve", *cols]
     out = [f"{'':<{w}} " + " ".join(f"{c:<26}" for c in cols).rstrip()]
     per = {}
     for label, res in results.items():
@@ -47,14 +55,14 @@ def lines(results: dict) -> list[str]:
         cells = [_ci([m for _, m, _ in s]), _ci([f for _, _, f in s])]
         if thr is not None:
             solved = [e for e, _, _ in s if e is not None]
-            to_solve = [e if e is not None else n_ep for e, _, _ in s]  # unsolved: the budget
+            to_solve = [e if e is not None else budget for e, _, _ in s]  # unsolved: the budget
             cells = [f"{len(solved)}/{len(s)} seeds", _ci(to_solve), *cells]
         out.append(f"{label:<{w}} " + " ".join(f"{c:<26}" for c in cells).rstrip())
     n = min(len(v) for v in per.values())
     out.append(
         f"IQM over {n} seed{'s' if n != 1 else ''} [95% bootstrap CI]"
         + (
-            f"; an unsolved seed counts at the budget ({n_ep} episodes)."
+            f"; an unsolved seed counts at the budget ({budget} {unit})."
             if thr is not None
             else "."
         )
