@@ -422,7 +422,7 @@ def test_tuning_scores_of_returns_below_one_keep_their_digits():
         )
 
     runs = [types.SimpleNamespace(label="backward", config="b")]
-    panel = types.SimpleNamespace(title="(a)", runs=runs, reference=[])
+    panel = types.SimpleNamespace(id="a", title="(a)", runs=runs, reference=[])
     t = types.SimpleNamespace(lrs=[1e-4, 3e-4], seeds=[100, 101, 102], score="", extend=0)
     t.episodes = None
     exp = types.SimpleNamespace(name="x", tune=t, panels=[panel])
