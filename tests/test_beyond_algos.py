@@ -171,8 +171,10 @@ def test_bad_options_fail_with_a_clear_message(kw, match):
 def test_options_added_later_do_not_rename_stored_runs():
     from bcrl.io import store
 
-    cfg = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce", episodes=3000, lr=1e-4)
-    # the key the first reproduction runs were stored under
+    cfg = TrainConfig(
+        env="gymnax:CartPole-v1", algo="reinforce", episodes=3000, lr=1e-4, kernel="jax"
+    )
+    # the key the first reproduction runs were stored under (on the JAX path, then the default)
     assert store.config_key(cfg) == "cartpole-reinforce-backward-step-lr0.0001-b335365f42"
     assert store.config_key(cfg.replace(n_steps=3)) != store.config_key(cfg)
 

@@ -66,6 +66,18 @@ def max_diff(a, b):
         ("reinforce-baseline", "backward", {"normalize_returns": True, "value_lr": 3e-4}),
         ("reinforce", "backward", {"discount_policy_gradient": True}),
         ("reinforce", "forward", {}),
+        ("reinforce-baseline", "backward", {"activation": "tanh"}),
+        ("reinforce-baseline", "forward", {"optimizer": "sgd", "lr": 1e-3}),
+        ("reinforce", "backward", {"optimizer": "sgd", "activation": "tanh", "lr": 1e-3}),
+        ("reinforce-baseline", "backward", {"hidden": (64,)}),
+        ("reinforce-baseline", "random", {"hidden": (32, 48, 16)}),
+        ("reinforce", "forward", {"hidden": (24, 40, 8), "activation": "tanh"}),
+        ("reinforce-baseline", "backward", {"baseline": "frozen"}),
+        ("reinforce-baseline", "forward", {"baseline": "frozen", "hidden": (64,)}),
+        ("reinforce-baseline", "backward", {"gradient_at": "episode-start"}),
+        ("reinforce", "forward", {"gradient_at": "episode-start"}),
+        ("reinforce-baseline", "backward", {"max_grad_norm": 0.5}),
+        ("reinforce-baseline", "forward", {"max_grad_norm": 0.5, "optimizer": "sgd", "lr": 1e-2}),
     ],
 )
 @pytest.mark.parametrize("T", [200, 37])
@@ -73,7 +85,9 @@ def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
     cfg = TrainConfig(env="gymnax:CartPole-v1", algo=algo, order=order, **extra)
     (ref, ref_info), (got, got_info) = both(cfg, episode(T))
     init = make_algorithm(cfg, SPEC).init(jax.random.PRNGKey(0)).params
-    assert max_diff(ref.params, init) > 10 * cfg.lr  # it trained
+    # it trained (clipped SGD steps are at most lr * max_grad_norm long)
+    clipped_sgd = cfg.optimizer == "sgd" and cfg.max_grad_norm is not None
+    assert max_diff(ref.params, init) > 10 * cfg.lr * (0.01 if clipped_sgd else 1)
     # measured at most 7e-7 here (parameters of order 1); see the next test for the rare steps
     # where rounding decides a ReLU or an Adam sign
     assert max_diff(ref.params, got.params) < 5e-6
@@ -112,11 +126,8 @@ def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
 @pytest.mark.parametrize(
     "kw, message",
     [
-        (dict(hidden=(64,)), "hidden \\[64\\] \\(it needs two hidden layers\\)"),
-        (dict(activation="tanh"), "activation 'tanh'"),
-        (dict(optimizer="sgd"), "optimizer 'sgd'"),
+        (dict(hidden=(8, 8, 8, 8)), "hidden \\[8, 8, 8, 8\\] \\(it takes 1-3 hidden layers\\)"),
         (dict(granularity="chunk:4"), "granularity 'chunk:4'"),
-        (dict(baseline="frozen"), "baseline 'frozen'"),
         (dict(diagnostics=True), "diagnostics"),
     ],
 )
@@ -127,7 +138,7 @@ def test_fused_refuses_what_it_does_not_support(kw, message):
 
 
 def test_kernel_values_are_checked():
-    with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: jax, fused"):
+    with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: auto, jax, fused"):
         TrainConfig(kernel="cuda")
     with pytest.raises(ConfigError, match="applies to reinforce and reinforce-baseline only"):
         TrainConfig(algo="ppo", kernel="fused")
@@ -137,7 +148,7 @@ def test_whole_fused_runs_follow_the_same_episodes_with_their_own_store_key():
     import bcrl
     from bcrl.io import store
 
-    cfg = TrainConfig(env="gymnax:CartPole-v1", episodes=6, seeds=(0, 1), lr=1e-3)
+    cfg = TrainConfig(env="gymnax:CartPole-v1", episodes=6, seeds=(0, 1), lr=1e-3, kernel="jax")
     ref = bcrl.train(cfg).metrics
     got = bcrl.train(cfg.replace(kernel="fused")).metrics
     # the same actions while the parameters agree to rounding: identical episodes at first
@@ -154,7 +165,7 @@ def test_the_cli_trains_with_the_fused_kernel(tmp_path):
 
     args = "train --env gymnax:CartPole-v1 --kernel fused --episodes 3 --hidden 16,16"
     assert main([*args.split(), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
-    assert main([*args.split(), "--hidden", "16", "--out", str(tmp_path / "bad")]) == 2
+    assert main([*args.split(), "--granularity", "chunk:2", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
 
 
@@ -164,3 +175,88 @@ def test_the_library_is_rebuilt_when_its_compiler_flags_change(monkeypatch):
     before = fused._library_path()
     monkeypatch.setattr(fused, "FLAGS", (*fused.FLAGS, "-funroll-loops"))
     assert fused._library_path() != before
+
+
+def test_auto_is_the_default_and_takes_the_fused_kernel_where_it_applies(tmp_path, capsys):
+    from bcrl.cli import main
+
+    assert TrainConfig().kernel == "auto"
+    algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1"), SPEC)
+    assert (algo.kernel, algo.kernel_why) == ("fused", None)
+    algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1", granularity="chunk:4"), SPEC)
+    assert algo.kernel == "jax"
+    assert algo.kernel_why == "the fused kernel does not cover granularity 'chunk:4'"
+    assert make_algorithm(TrainConfig(env="gymnax:CartPole-v1", kernel="jax"), SPEC).kernel == "jax"
+    # bcrl train says which, on its summary line (a refusal stays one line: nothing before it)
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert ", kernel fused" in capsys.readouterr().out
+    assert main([*args, "--granularity", "chunk:2", "--out", str(tmp_path / "b")]) == 0
+    assert ", kernel jax (the fused kernel does not cover granularity 'chunk:2')" in (
+        capsys.readouterr().out
+    )
+
+
+def test_auto_without_a_compiler_is_the_jax_path_and_says_why(monkeypatch):
+    def no_compiler():
+        raise ConfigError("--kernel fused needs a C++ compiler (g++ or $CXX); none found")
+
+    monkeypatch.setattr(fused, "ensure_built", no_compiler)
+    algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1"), SPEC)
+    assert algo.kernel == "jax"
+    assert algo.kernel_why == "the fused kernel needs a C++ compiler (g++ or $CXX); none found"
+    with pytest.raises(ConfigError, match="needs a C\\+\\+ compiler"):
+        make_algorithm(TrainConfig(env="gymnax:CartPole-v1", kernel="fused"), SPEC)
+
+
+def test_stored_runs_keep_their_keys_under_the_new_default():
+    from bcrl.io import store
+
+    jax_path = TrainConfig(env="gymnax:CartPole-v1", kernel="jax")
+    record = {k: v for k, v in jax_path.to_dict().items() if k != "kernel"}  # before kernels
+    assert store.config_key(TrainConfig.from_dict(record)) == store.config_key(jax_path)
+    auto = TrainConfig(env="gymnax:CartPole-v1")
+    assert store.config_key(auto) != store.config_key(jax_path)  # numerics differ: own key
+    # an algorithm with the JAX path only: the kernel cannot change its runs, nor its key
+    a2c = TrainConfig(env="gymnax:CartPole-v1", algo="a2c")
+    assert store.config_key(a2c) == store.config_key(a2c.replace(kernel="jax"))
+
+
+def test_every_committed_spec_pins_the_jax_path():
+    from bcrl.experiments import spec
+
+    for name in spec.FIGURES + spec.TUNED + spec.MECHANISM + spec.BEYOND:
+        exp = spec.load(name)
+        assert {c.kernel for c in exp.arms()} == {"jax"}, name
+
+
+# stored JAX-path runs of the configurations the fused kernel now covers (mechanism switches,
+# other depths): their first episodes, trained again on the kernel, are the stored ones
+REPLAYED = [
+    ("mechanism", "cartpole-reinforce-baseline-backward-step-lr0.0001-2cae0075b5"),  # 1x128
+    ("mechanism", "cartpole-reinforce-baseline-backward-step-lr0.0001-31b2581a7a"),  # at start
+    ("mechanism", "cartpole-reinforce-baseline-backward-step-lr0.0001-9679ae1592"),  # frozen
+    ("reproduction", "cartpole-reinforce-baseline-backward-step-lr0.0001-ac43ce7518"),  # 3x256
+]
+
+
+@pytest.mark.parametrize("store, folder", REPLAYED, ids=lambda x: x[-10:])
+def test_the_kernel_replays_the_first_episodes_of_stored_jax_runs(store, folder):
+    import json
+    from pathlib import Path
+
+    import pandas as pd
+
+    import bcrl
+
+    run = Path(__file__).resolve().parents[1] / "docs" / store / "runs" / folder / "seed_0"
+    cfg = TrainConfig.from_dict(json.loads((run / "run.json").read_text())["config"])
+    assert cfg.kernel == "jax"
+    stored = pd.read_parquet(run / "metrics.parquet").iloc[:3]
+    fresh = bcrl.train(cfg.replace(kernel="fused", seeds=(0,), episodes=3, eval_every=0))
+    got = fresh.metrics
+    np.testing.assert_array_equal(got["length"].to_numpy(), stored["length"].to_numpy())
+    columns = [c for c in ("policy_loss", "value_loss", "policy_grad_norm") if c in stored]
+    assert "value_loss" in columns  # the older stores kept no gradient norms
+    for column in columns:
+        np.testing.assert_allclose(got[column], stored[column], rtol=1e-3, err_msg=column)

@@ -113,7 +113,9 @@ def test_switches_are_checked():
 
 def test_store_keys_omit_added_fields_at_their_default():
     """The frozen list: adding an option must never rename a stored run."""
-    cfg = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce", order="backward", episodes=3000)
+    cfg = TrainConfig(
+        env="gymnax:CartPole-v1", algo="reinforce", order="backward", episodes=3000, kernel="jax"
+    )
     assert store.config_key(cfg) == "cartpole-reinforce-backward-step-lr0.0001-b335365f42"
     assert {"baseline", "gradient_at"} <= set(ADDED_FIELDS)
     assert store.config_key(cfg.replace(algo="reinforce-baseline", baseline="frozen")) != (

@@ -337,7 +337,7 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     print(
         f"{cfg.env} {cfg.algo} order={cfg.order} granularity={cfg.granularity}: "
         f"{_count(cfg.episodes, 'episode')} x {_count(len(cfg.seeds), 'seed')} in "
-        f"{result.wall_time_s:.1f}s"
+        f"{result.wall_time_s:.1f}s, kernel {result.kernel}"
     )
     if thr is not None:
         print(f"first episode with 100-episode average >= {thr:g}:")

@@ -28,7 +28,7 @@ OPTIMIZERS = ("adam", "sgd")
 ACTIVATIONS = ("relu", "tanh")  # bcrl.core.networks implements each
 BASELINES = ("live", "frozen")
 GRADIENT_AT = ("current", "episode-start")
-KERNELS = ("jax", "fused")
+KERNELS = ("auto", "jax", "fused")
 
 
 REINFORCE = ("reinforce", "reinforce-baseline")
@@ -161,10 +161,11 @@ class TrainConfig:
     )
 
     kernel: str = _option(
-        "jax",
-        "jax (the reference) | fused (each episode's per-step updates in one C++ call: "
-        "2 ReLU hidden layers, Adam, granularity step, discrete actions; compiled on first use "
-        "with g++; agrees with jax to float32 rounding)",
+        "auto",
+        "auto (fused where it applies, else jax; it says which) | jax (the reference) | fused "
+        "(each episode's per-step updates in one C++ call: discrete actions, granularity step, "
+        "1-3 hidden layers, any optimizer, activation, baseline and gradient-at; compiled on "
+        "first use with g++; agrees with jax to float32 rounding)",
         REINFORCE,
     )
 
@@ -214,14 +215,6 @@ class TrainConfig:
     def value_rate(self) -> float:
         """The value network's learning rate: value_lr, or lr where it is not set."""
         return self.lr if self.value_lr is None else self.value_lr
-
-    @property
-    def critic_lr(self) -> float:
-        """The old name of `value_rate` (a second name for value_lr's concept)."""
-        import warnings
-
-        warnings.warn("TrainConfig.critic_lr is now TrainConfig.value_rate", DeprecationWarning, 2)
-        return self.value_rate
 
     def _validate_types(self) -> None:
         """Each field has its default's type: a TOML or API value like ["no"] for a boolean,
@@ -367,7 +360,7 @@ class TrainConfig:
             if v not in allowed:
                 option = name.replace("_", "-")
                 raise ConfigError(f"unknown {option} {v!r}; allowed: {', '.join(allowed)}")
-        if self.kernel != "jax" and not reinforce:
+        if self.kernel == "fused" and not reinforce:
             raise ConfigError(
                 f"kernel {self.kernel!r} applies to reinforce and reinforce-baseline only"
             )
@@ -421,23 +414,26 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainConfig:
-        """`from_mapping` without a location (config.json, agents)."""
-        return cls.from_mapping(d)
+        """`from_mapping` without a location, for records (run.json, config.json, agents): a
+        field a record predates holds the value it had then (KEY_DEFAULTS)."""
+        return cls.from_mapping({**KEY_DEFAULTS, **d} if isinstance(d, dict) else d)
 
     def key_fields(self) -> dict:
         """The fields that name a run in a store: result_fields, without the options added
         after the first runs were stored while they hold their defaults (so adding an option
         never renames the runs already on disk)."""
         d = self.result_fields().to_dict()
-        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        defaults = {f.name: f.default for f in dataclasses.fields(self)} | KEY_DEFAULTS
         for name in ADDED_FIELDS:
             if d[name] == defaults[name]:
                 del d[name]
         return d
 
     def result_fields(self) -> TrainConfig:
-        """The config with the fields that cannot change results set to their defaults."""
-        return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None)
+        """The config with the fields that cannot change results set to their defaults (the
+        kernel too, for the algorithms that have only the JAX path)."""
+        kernel = self.kernel if self.algo in REINFORCE else "jax"
+        return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None, kernel=kernel)
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
@@ -471,6 +467,11 @@ ADDED_FIELDS = (
     "init_from",
     "total_steps",
 )
+
+
+# The value a field held before its default changed, which stored runs were trained with: a
+# store key omits the field at this value, and a record without the field read it so.
+KEY_DEFAULTS = {"kernel": "jax"}
 
 
 def check_fields(where: str, d, allowed) -> None:

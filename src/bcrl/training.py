@@ -65,6 +65,7 @@ class TrainResult:
     status: dict[int, str] = field(default_factory=dict)  # seed -> "done" | "diverged"
     # evaluation during training (cfg.eval_every > 0): bcrl.periodic_eval.COLUMNS rows
     evaluations: pd.DataFrame | None = None
+    kernel: str = "jax"  # what ran the updates: "fused", "jax", or "jax (why auto fell back)"
 
     def solved(self) -> dict[int, int | None]:
         """Seed -> episodes until the 100-episode moving average reached the threshold."""
@@ -190,7 +191,15 @@ def train(
     if cfg.eval_every:
         ends = metrics.groupby("seed")["episode"].max().add(1).to_dict()
         evals = pd.concat([e.frame(ends) for e in evaluations], ignore_index=True)
-    return TrainResult(cfg, spec, metrics, state, time.perf_counter() - t0, status, evals)
+    return TrainResult(
+        cfg, spec, metrics, state, time.perf_counter() - t0, status, evals, kernel_text(algo)
+    )
+
+
+def kernel_text(algo) -> str:
+    """'fused', 'jax', or 'jax (why)' where --kernel auto fell back to the JAX path."""
+    kernel, why = getattr(algo, "kernel", "jax"), getattr(algo, "kernel_why", None)
+    return kernel if why is None else f"{kernel} ({why})"
 
 
 def _evaluator(cfg, spec, algo):

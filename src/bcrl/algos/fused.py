@@ -1,9 +1,11 @@
 """`--kernel fused`: a whole episode of per-step REINFORCE (with baseline) as one call into C++
 (`fused_episode.cc`, an XLA FFI custom call inside the compiled program), for the common case:
-categorical policy, 2 ReLU hidden layers, Adam, one optimizer step per step (granularity step),
-live baseline, gradients at the current parameters. Same math as `Reinforce.update`; results
+categorical policy, 1-3 ReLU or tanh hidden layers, Adam or SGD (clipped or not), one
+optimizer step per step (granularity step), the live or the frozen baseline, gradients at the
+current parameters or at the episode's start. Same math as `Reinforce.update`; results
 agree with it to float32 rounding (about 1e-6 after a 500-step sweep; not bit for bit, so
-fused runs get their own store keys). The JAX path stays the reference and the default.
+fused runs get their own store keys). The JAX path stays the reference; `--kernel auto`, the
+default, takes the kernel wherever it applies (`choose`).
 
 The kernel is compiled on first use with the system's C++ compiler ($CXX, else g++) against
 the headers jaxlib ships (`jax.ffi.include_dir()`), into bcrl's cache folder (beside the
@@ -23,6 +25,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from bcrl.errors import ConfigError
 
@@ -37,19 +40,35 @@ def unsupported(cfg, algo) -> str | None:
     checks = [
         (cfg.algo in ("reinforce", "reinforce-baseline"), f"algo {cfg.algo!r}"),
         (algo.dist.discrete, "continuous actions"),
-        (len(cfg.hidden) == 2, f"hidden {list(cfg.hidden)} (it needs two hidden layers)"),
-        (cfg.activation == "relu", f"activation {cfg.activation!r}"),
-        (cfg.optimizer == "adam", f"optimizer {cfg.optimizer!r}"),
+        (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
         (cfg.granularity == "step", f"granularity {cfg.granularity!r}"),
-        (cfg.baseline == "live", f"baseline {cfg.baseline!r}"),
-        (cfg.gradient_at == "current", f"gradient-at {cfg.gradient_at!r}"),
         (not cfg.diagnostics, "diagnostics"),
-        (cfg.max_grad_norm is None, "max-grad-norm"),
     ]
     for ok, what in checks:
         if not ok:
             return what
     return None
+
+
+def choose(cfg, algo) -> tuple[str, str | None]:
+    """The kernel `cfg` trains with, and why not the fused one where `auto` fell back: `jax`
+    and `fused` as asked (fused refuses what it does not cover), `auto` the fused kernel where
+    it applies and builds, else the JAX path."""
+    if cfg.kernel == "jax":
+        return "jax", None
+    reason = unsupported(cfg, algo)
+    if cfg.kernel == "fused":
+        if reason is not None:
+            raise ConfigError(f"--kernel fused does not support {reason}; use --kernel jax")
+        ensure_built()
+        return "fused", None
+    if reason is not None:
+        return "jax", f"the fused kernel does not cover {reason}"
+    try:
+        ensure_built()
+    except ConfigError as e:  # no compiler, or it failed: the JAX path
+        return "jax", "the fused kernel " + str(e).removeprefix("--kernel fused ")
+    return "fused", None
 
 
 def _library_path() -> Path:
@@ -104,58 +123,91 @@ def _unflat(flat, like):
     )
 
 
-def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length):
+def _adam(state):
+    """The ScaleByAdamState inside an optax state (adam, or clipping chained before it); None
+    for SGD, whose state holds nothing."""
+    if isinstance(state, optax.ScaleByAdamState):
+        return state
+    if type(state) is tuple:
+        for part in state:
+            if (found := _adam(part)) is not None:
+                return found
+    return None
+
+
+def _with_adam(state, new):
+    """`state` with its ScaleByAdamState replaced by `new`."""
+    if isinstance(state, optax.ScaleByAdamState):
+        return new
+    if type(state) is tuple:
+        return tuple(_with_adam(part, new) for part in state)
+    return state
+
+
+def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length, frozen_v=None):
     """The episode's per-step updates in `order` (time indices, the first `length` real):
     returns (params, opt_state, (policy loss, value loss, policy grad norm, value grad norm)
-    summed over the steps). opt_state entries are optax.adam's (ScaleByAdamState, EmptyState)."""
+    summed over the steps). `frozen_v`: V(s_t) of the episode's start (--baseline frozen)."""
     cfg = algo.cfg
     with_value = "value" in params
-    adam_pi = opt_state["policy"][0]
+    empty = jnp.zeros(0, jnp.float32)
+    adam_pi = _adam(opt_state["policy"])
     pol = params["policy"]
+    policy_args = (
+        _flat(pol),
+        *((_flat(adam_pi.mu), _flat(adam_pi.nu)) if adam_pi else (empty,) * 2),
+    )
+    adam_v = _adam(opt_state["value"]) if with_value else None
     if with_value:
-        adam_v, val = opt_state["value"][0], params["value"]
-        value_args = (_flat(val), _flat(adam_v.mu), _flat(adam_v.nu))
-        value_count = adam_v.count
+        val = params["value"]
+        value_args = (
+            _flat(val),
+            *((_flat(adam_v.mu), _flat(adam_v.nu)) if adam_v else (empty,) * 2),
+        )
     else:
-        value_args = (jnp.zeros(0, jnp.float32),) * 3
-        value_count = jnp.int32(0)
+        value_args = (empty,) * 3
+    steps_taken = [a.count if a is not None else jnp.int32(0) for a in (adam_pi, adam_v)]
+    frozen = frozen_v is not None
     args = (
         obs, actions, returns, weights, order, jnp.reshape(length, (1,)),
-        _flat(pol), _flat(adam_pi.mu), _flat(adam_pi.nu), *value_args,
-        jnp.stack([adam_pi.count, value_count]).astype(jnp.int32),
+        frozen_v if frozen else jnp.zeros(returns.shape, jnp.float32),
+        *policy_args, *value_args, jnp.stack(steps_taken).astype(jnp.int32),
     )  # fmt: skip
-    shapes = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in args[6:]]
+    shapes = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in args[7:]]
     shapes.append(jax.ShapeDtypeStruct((4,), jnp.float32))
     call = jax.ffi.ffi_call(
         TARGET,
         shapes,
-        input_output_aliases={i: i - 6 for i in range(6, 13)},
+        input_output_aliases={i: i - 7 for i in range(7, 14)},
         vmap_method="sequential",  # seeds of a batch one after another
     )
-    h1, h2 = cfg.hidden
+    h1, h2, h3 = (*cfg.hidden, 0, 0)[:3]
     p, pm, pv, q, qm, qv, counts, stats = call(
         *args,
         h1=np.int64(h1),
         h2=np.int64(h2),
+        h3=np.int64(h3),
         n_actions=np.int64(algo.n_actions),
         with_value=np.int64(with_value),
+        activation=np.int64(("relu", "tanh").index(cfg.activation)),
+        adam=np.int64(cfg.optimizer == "adam"),
+        frozen=np.int64(frozen),
+        at_start=np.int64(cfg.gradient_at == "episode-start"),
         lr_pi=np.float32(cfg.lr),
         lr_v=np.float32(cfg.value_rate),
         b1=np.float32(0.9),
         b2=np.float32(0.999),
         eps=np.float32(1e-8),
+        max_norm=np.float32(cfg.max_grad_norm or 0.0),
     )
     new_params = {"policy": _unflat(p, pol)}
-    new_opt = {
-        "policy": (
-            adam_pi._replace(count=counts[0], mu=_unflat(pm, pol), nu=_unflat(pv, pol)),
-            *opt_state["policy"][1:],
-        )
-    }
+    new_opt = dict(opt_state)
+    if adam_pi is not None:
+        adam = adam_pi._replace(count=counts[0], mu=_unflat(pm, pol), nu=_unflat(pv, pol))
+        new_opt["policy"] = _with_adam(opt_state["policy"], adam)
     if with_value:
         new_params["value"] = _unflat(q, val)
-        new_opt["value"] = (
-            adam_v._replace(count=counts[1], mu=_unflat(qm, val), nu=_unflat(qv, val)),
-            *opt_state["value"][1:],
-        )
+        if adam_v is not None:
+            adam = adam_v._replace(count=counts[1], mu=_unflat(qm, val), nu=_unflat(qv, val))
+            new_opt["value"] = _with_adam(opt_state["value"], adam)
     return new_params, new_opt, stats

@@ -39,14 +39,10 @@ class Reinforce(ActorCritic):
 
     def __init__(self, cfg, spec) -> None:
         super().__init__(cfg, spec)
-        if cfg.kernel == "fused":
-            from bcrl.algos import fused
-            from bcrl.errors import ConfigError
+        from bcrl.algos import fused
 
-            reason = fused.unsupported(cfg, self)
-            if reason is not None:
-                raise ConfigError(f"--kernel fused does not support {reason}; use --kernel jax")
-            fused.ensure_built()
+        # "jax" or "fused", and why auto fell back to jax (None otherwise)
+        self.kernel, self.kernel_why = fused.choose(cfg, self)
 
     @property
     def uses_value(self) -> bool:
@@ -82,11 +78,11 @@ class Reinforce(ActorCritic):
         """Train on one episode: sequential optimizer steps over its chunks, in curriculum order."""
         g = self.returns(traj)
         w_t = discount_weights(self.max_len, self.cfg.gamma, self.cfg.discount_policy_gradient)
-        if self.cfg.kernel == "fused":
-            return self._fused_update(state, traj, episode, key, g, w_t)
         frozen_v = None
         if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
             frozen_v = self.v(state.params["value"], traj.obs)
+        if self.kernel == "fused":
+            return self._fused_update(state, traj, episode, key, g, w_t, frozen_v)
 
         def gather(idx, valid):
             w = jnp.where(valid, w_t[idx], 0.0)
@@ -105,13 +101,15 @@ class Reinforce(ActorCritic):
         credit = self._credit(state.params, new.params, traj, g)
         return new, info._replace(diagnostics=(*credit, *info.diagnostics))
 
-    def _fused_update(self, state, traj, episode, key, g, w_t):
+    def _fused_update(self, state, traj, episode, key, g, w_t, frozen_v=None):
         """The same sweep (granularity step) as one call into the fused kernel."""
         from bcrl.algos import fused
 
         order = curriculum.ordered_steps(self.order, traj.length, self.max_len, episode, key)
         args = (traj.obs, traj.actions, g, w_t, order, traj.length)
-        params, opt_state, sums = fused.sweep(self, state.params, state.opt_state, *args)
+        params, opt_state, sums = fused.sweep(
+            self, state.params, state.opt_state, *args, frozen_v=frozen_v
+        )
         stats = StepStats(*sums)
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
         return new, episode_info(stats, traj.length, new.diverged)

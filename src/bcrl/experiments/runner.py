@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,7 @@ def run_config(
     for i in range(0, len(seeds), k):
         batch = list(seeds[i : i + k])
         result = train(cfg.replace(seeds=tuple(batch)), progress, ckpt, resume=True)
+        _say_kernel(result.kernel)
         solved = result.solved()
         for seed in batch:
             m = result.metrics[result.metrics.seed == seed].reset_index(drop=True)
@@ -76,6 +78,12 @@ def run_config(
             store.write_run(root, cfg, seed, m, record, ev)
         status.update(result.status)
     return status
+
+
+@lru_cache(maxsize=64)
+def _say_kernel(text: str) -> None:
+    """Which kernel trained (--kernel auto chooses), once per process and answer."""
+    print(f"bcrl: kernel: {text}", file=sys.stderr)
 
 
 MANIFEST = "reproduce.json"
