@@ -129,7 +129,7 @@ def test_added_fields_stay_frozen():
     assert names - first_fields == set(ADDED_FIELDS)
 
 
-def test_names_say_what_they_hold_and_old_names_warn():
+def test_names_say_what_they_hold():
     import jax
 
     from bcrl import envs
@@ -142,9 +142,6 @@ def test_names_say_what_they_hold_and_old_names_warn():
     assert set(state.params) == {"q"} and dqn.acting == acting_network(dqn.cfg) == "q"
     assert dqn.minibatch_size == 4
     assert Granularity.parse("chunk:4").steps_per_update == 4
-    with pytest.warns(DeprecationWarning, match="steps_per_update"):
-        assert Granularity.parse("chunk:4").chunk_size == 4
-    obs = jax.numpy.zeros((1, 4))
-    with pytest.warns(DeprecationWarning, match="acting_output"):
-        old = dqn.logits(state.params["q"], obs)
-    assert (old == dqn.acting_output(state.params["q"], obs)).all()
+    # 0.2.0 retired the old names
+    assert not hasattr(Granularity.parse("chunk:4"), "chunk_size")
+    assert not hasattr(dqn, "logits") and not hasattr(TrainConfig(), "critic_lr")

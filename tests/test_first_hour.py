@@ -35,7 +35,7 @@ def test_every_option_has_help_and_shows_its_default():
 def test_version_and_bare_bcrl(capsys):
     assert main(["--version"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("bcrl 0.1.0 (commit ") and "jax 0.10.2" in out and "gymnax" in out
+    assert out.startswith("bcrl 0.2.0 (commit ") and "jax 0.10.2" in out and "gymnax" in out
     assert main([]) == 0
     out = capsys.readouterr().out
     for command in (

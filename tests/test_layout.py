@@ -71,12 +71,12 @@ def test_each_module_imports_only_from_its_layer_or_below():
     assert not upward, "\n".join(upward)
 
 
-@pytest.mark.parametrize("old,new", sorted(bcrl.MOVED.items()))
-def test_old_module_paths_still_import_as_the_same_module(old, new):
-    module = importlib.import_module(new)
-    sys.modules.pop(old, None)
-    with pytest.warns(DeprecationWarning, match=f"{old} is now {new}"):
-        assert importlib.import_module(old) is module
+def test_the_old_module_paths_are_gone():
+    """0.2.0 retired the compatibility layer: an old path is an ImportError, not a warning."""
+    for old in ("bcrl.order", "bcrl.store", "bcrl.rollout", "bcrl.plots"):
+        sys.modules.pop(old, None)
+        with pytest.raises(ImportError):
+            importlib.import_module(old)
 
 
 def test_new_paths_import_without_a_warning():

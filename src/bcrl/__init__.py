@@ -6,15 +6,11 @@
 """
 
 import importlib
-import importlib.abc
-import importlib.machinery
-import sys
-import warnings
 
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 # JAX-backed names load on first use, so `import bcrl` (and `bcrl --help`) stays fast.
 _LAZY = {
     "Policy": "bcrl.io.agent",
@@ -27,41 +23,6 @@ _LAZY = {
     "report": "bcrl.experiments.api",
     "sweep": "bcrl.experiments.api",
 }
-
-
-# Modules that moved into the layers (core, io, envs, tools): the old path still imports, as
-# the same module object, with a DeprecationWarning.
-MOVED = {
-    **{
-        f"bcrl.{m}": f"bcrl.core.{m}"
-        for m in ("order", "returns", "trajectory", "policies", "networks")
-    },
-    **{
-        f"bcrl.{m}": f"bcrl.io.{m}"
-        for m in ("store", "checkpoint", "agent", "provenance", "tensorboard")
-    },
-    "bcrl.rollout": "bcrl.envs.rollout",
-    **{f"bcrl.{m}": f"bcrl.tools.{m}" for m in ("evaluate", "render", "plots")},
-}
-
-
-class _MovedModules(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    def find_spec(self, fullname, path=None, target=None):
-        if fullname in MOVED:
-            return importlib.machinery.ModuleSpec(fullname, self)
-        return None
-
-    def create_module(self, spec):
-        new = MOVED[spec.name]
-        warnings.warn(f"{spec.name} is now {new}", DeprecationWarning, stacklevel=2)
-        return importlib.import_module(new)
-
-    def exec_module(self, module):
-        pass  # the module at its new path is already executed
-
-
-if not any(isinstance(f, _MovedModules) for f in sys.meta_path):
-    sys.meta_path.append(_MovedModules())
 
 
 def __dir__() -> list[str]:

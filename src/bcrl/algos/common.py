@@ -142,13 +142,6 @@ class Algorithm:
     def acting_output(self, acting_params, obs: jax.Array) -> jax.Array:
         raise NotImplementedError
 
-    def logits(self, acting_params, obs: jax.Array) -> jax.Array:
-        """The old name of `acting_output` (which is not always logits)."""
-        import warnings
-
-        warnings.warn("Algorithm.logits is now Algorithm.acting_output", DeprecationWarning, 2)
-        return self.acting_output(acting_params, obs)
-
     def acting_params(self, state) -> dict:
         return state.params[self.acting]
 

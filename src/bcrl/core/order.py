@@ -72,14 +72,6 @@ class Order:
     def __str__(self) -> str:
         return f"{self.kind}:{self.horizon}" if self.horizon else self.kind
 
-    @property
-    def switch_episode(self) -> int:
-        """The old name of `horizon` (it also named anneal's horizon, not only a switch)."""
-        import warnings
-
-        warnings.warn("Order.switch_episode is now Order.horizon", DeprecationWarning, 2)
-        return self.horizon
-
 
 @dataclass(frozen=True)
 class Granularity:
@@ -90,16 +82,6 @@ class Granularity:
     """
 
     steps_per_update: int | None  # None: the whole episode
-
-    @property
-    def chunk_size(self) -> int | None:
-        """The old name of `steps_per_update`."""
-        import warnings
-
-        warnings.warn(
-            "Granularity.chunk_size is now Granularity.steps_per_update", DeprecationWarning, 2
-        )
-        return self.steps_per_update
 
     @classmethod
     def parse(cls, text: str) -> Granularity:

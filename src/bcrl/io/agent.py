@@ -87,13 +87,6 @@ class Policy:
         batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
         return numpy_forward(batched, x, self.config.activation)[0]
 
-    def logits(self, obs) -> np.ndarray:
-        """The old name of `output` (which is not always logits)."""
-        import warnings
-
-        warnings.warn("Policy.logits is now Policy.output", DeprecationWarning, 2)
-        return self.output(obs)
-
     @cached_property
     def dist(self):
         return policies.for_env(self.env, self.config.algo)
