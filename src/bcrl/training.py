@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl import envs
-from bcrl.algos import TrainState, make_algorithm
+from bcrl.algos import TrainState, UpdateInfo, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
@@ -167,6 +167,7 @@ def train(
         offset = g * cfg.episodes
 
         def group_progress(done, total, ma, offset=offset):
+            assert progress is not None  # only passed on where there is one
             progress(offset + done, cfg.episodes * len(groups), ma)
 
         bar = group_progress if progress else None
@@ -494,8 +495,10 @@ class _GymnasiumEpisodes:
         eps = self.algo.epsilon(episode)
         traj = self.rollout.collect(policy, None if eps is None else float(eps))
         keys = _order_keys(self.run_keys, episode)
-        state, info = self.update(state, traj, jnp.int32(episode), keys)
-        out = [traj.rewards.sum(1), traj.length, *(np.asarray(x) for x in info.columns())]
+        state, info = cast(
+            tuple[TrainState, UpdateInfo], self.update(state, traj, jnp.int32(episode), keys)
+        )
+        out: list[Any] = [traj.rewards.sum(1), traj.length, *map(np.asarray, info.columns())]
         return state, Block(self.columns, [x[:, None] for x in out])
 
     def close(self) -> None:

@@ -113,6 +113,7 @@ class Algorithm:
     """
 
     acting = "policy"  # the network that acts (and that `--save` keeps)
+    optimizers: dict[str, optax.GradientTransformation]  # network name -> its optimizer
 
     def __init__(self, cfg: TrainConfig, spec):
         self.cfg = cfg
@@ -140,6 +141,12 @@ class Algorithm:
         return None  # sample from self.dist
 
     def acting_output(self, acting_params, obs: jax.Array) -> jax.Array:
+        raise NotImplementedError
+
+    def chunk_loss(self, params, *gathered) -> tuple[jax.Array, tuple]:
+        """A policy-gradient algorithm's loss of one optimizer step on a chunk of steps (what
+        `gather` gives), returning (loss, (policy loss, value loss)); `sequential_steps`
+        differentiates it."""
         raise NotImplementedError
 
     def acting_params(self, state) -> dict:

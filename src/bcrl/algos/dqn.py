@@ -24,7 +24,7 @@ is reported as policy_loss, its gradient norm as policy_grad_norm.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -106,7 +106,10 @@ class DQN(replay.ReplayAlgorithm):
         )
 
     def acting_output(self, q_params, obs):
-        return self.q.apply(q_params, obs)  # action values; acting is epsilon-greedy
+        return self._q(q_params, obs)  # action values; acting is epsilon-greedy
+
+    def _q(self, q_params, obs) -> jax.Array:
+        return cast(jax.Array, self.q.apply(q_params, obs))
 
     def epsilon(self, episode):
         c = self.cfg
@@ -114,7 +117,7 @@ class DQN(replay.ReplayAlgorithm):
         return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
 
     def td_loss(self, q_params, obs, actions, targets, valid):
-        q = jnp.take_along_axis(self.q.apply(q_params, obs), actions[:, None], axis=-1)[:, 0]
+        q = jnp.take_along_axis(self._q(q_params, obs), actions[:, None], axis=-1)[:, 0]
         return jnp.sum(jnp.where(valid, optax.huber_loss(q, targets), 0.0))
 
     def _step(self, carry, obs, actions, targets, valid):
@@ -130,13 +133,14 @@ class DQN(replay.ReplayAlgorithm):
         copy = steps % self.cfg.target_every == 0
         target = jax.tree.map(lambda p, t: jnp.where(copy, p, t), params["q"], state.target)
         state = state._replace(params=params, opt_state=opt_state, target=target, steps=steps)
-        return state, stats.add(StepStats(loss, 0.0, norms[0], 0.0))
+        zero = jnp.zeros((), jnp.float32)
+        return state, stats.add(StepStats(loss, zero, norms[0], zero))
 
     def _sweep(self, state, key, episode, ready):
         """dqn-ebu: EBU targets of one sampled episode, then its chunks in curriculum order."""
         k_pick, k_order = jax.random.split(key)
         ep = replay.pick(state.memory, state.stored, k_pick)
-        q_next = self.q.apply(state.target, next_states(ep))
+        q_next = self._q(state.target, next_states(ep))
         y = ebu_targets(q_next, ep, self.cfg.gamma, self.cfg.ebu_beta)
         sched = curriculum.schedule(
             self.order, self.granularity, ep.length, self.max_len, episode, k_order
@@ -154,7 +158,7 @@ class DQN(replay.ReplayAlgorithm):
 
         def step(u, carry):
             b = replay.uniform(carry[0].memory, jax.random.fold_in(key, u), self.minibatch_size)
-            q_next = self.q.apply(carry[0].target, b.next_obs).max(axis=-1)
+            q_next = self._q(carry[0].target, b.next_obs).max(axis=-1)
             y = b.rewards + self.cfg.gamma * jnp.where(b.alive, q_next, 0.0)
             return self._step(carry, b.obs, b.actions, y, jnp.ones(self.minibatch_size, bool))
 

@@ -352,7 +352,7 @@ class StoreLock:
 
     def __init__(self, root: Path):
         self.path = Path(root) / ".lock"
-        self.fd = None
+        self.fd: int | None = None
 
     def __enter__(self):
         import fcntl
@@ -377,6 +377,7 @@ class StoreLock:
     def __exit__(self, *exc):
         import fcntl
 
+        assert self.fd is not None  # entered
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)
         self.fd = None
