@@ -121,6 +121,24 @@ def test_a_best_rate_at_the_edge_extends_the_grid(tmp_path):
     assert t.rates == (1e-4, 3e-4, 1e-3) and t.chosen == 3e-4
 
 
+def test_extension_goes_one_way_up_to_extend_steps(tmp_path):
+    """#19 asks for at most `extend` extensions a side. Counting per arm is the same rule: a
+    grid only grows at the edge holding the best rate, and the best of the grown grid is
+    either the new rate (the same edge again) or the old one (now interior), so an arm never
+    turns to the other side."""
+    arm = TrainConfig(env="gymnax:CartPole-v1", episodes=3, hidden=(8,))
+    tune = tuning.Tune(lrs=(1e-4, 3e-4), seeds=(100,), extend=3)
+    for lr in (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2):
+        _fake_run(tmp_path, tuning.with_lr(arm, lr), 100, 1e4 * lr)  # higher is better
+    t = tuning.tune_arm(tmp_path, arm, tune)
+    assert t.rates == (1e-4, 3e-4, 1e-3, 3e-3, 1e-2) and t.chosen == 1e-2  # 3 steps, then edge
+    low = tmp_path / "low"
+    for lr in (1e-5, 3e-5, 1e-4, 3e-4):
+        _fake_run(low, tuning.with_lr(arm, lr), 100, -abs(lr - 3e-5))  # best 3e-5
+    t = tuning.tune_arm(low, arm, tune)
+    assert t.rates == (1e-5, 3e-5, 1e-4, 3e-4) and t.chosen == 3e-5  # down twice: interior
+
+
 def test_a_diverged_rate_is_not_chosen(tmp_path):
     arm = TrainConfig(env="gymnax:CartPole-v1", episodes=3, hidden=(8,))
     tune = tuning.Tune(lrs=(1e-4, 3e-4), seeds=(100,), extend=0)

@@ -11,7 +11,8 @@ Protocol (one definition, used by the runner and the report):
   3. the arm's rate is the argmax (ties: the smaller rate); when it is the largest or the
      smallest rate tried, the grid is extended one step on the 1-3-10 ladder in that
      direction, trained on the tuning seeds and the choice made again, at most
-     `extend` times per arm;
+     `extend` times per arm (which is per side: the best of a grown grid is the new rate or
+     the old, now interior, so an arm never turns to the other edge);
   4. the arm trains at its chosen rate on the evaluation seeds, which the tuning seeds never
      overlap;
   5. where the runner-up rate is not clearly apart from the chosen one on the tuning seeds
