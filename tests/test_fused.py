@@ -78,6 +78,11 @@ def max_diff(a, b):
         ("reinforce", "forward", {"gradient_at": "episode-start"}),
         ("reinforce-baseline", "backward", {"max_grad_norm": 0.5}),
         ("reinforce-baseline", "forward", {"max_grad_norm": 0.5, "optimizer": "sgd", "lr": 1e-2}),
+        ("reinforce-baseline", "backward", {"granularity": "chunk:4"}),
+        ("reinforce-baseline", "random", {"granularity": "chunk:16", "hidden": (64,)}),
+        ("reinforce", "forward", {"granularity": "chunk:7", "optimizer": "sgd", "lr": 1e-3}),
+        ("reinforce-baseline", "backward", {"granularity": "chunk:8", "baseline": "frozen"}),
+        ("reinforce-baseline", "forward", {"granularity": "chunk:500"}),
     ],
 )
 @pytest.mark.parametrize("T", [200, 37])
@@ -85,9 +90,11 @@ def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
     cfg = TrainConfig(env="gymnax:CartPole-v1", algo=algo, order=order, **extra)
     (ref, ref_info), (got, got_info) = both(cfg, episode(T))
     init = make_algorithm(cfg, SPEC).init(jax.random.PRNGKey(0)).params
-    # it trained (clipped SGD steps are at most lr * max_grad_norm long)
+    # it trained: Adam steps are about lr long (clipped SGD ones at most lr * max_grad_norm)
+    k = int(cfg.granularity.removeprefix("chunk:")) if cfg.granularity != "step" else 1
+    steps = -(-T // k)
     clipped_sgd = cfg.optimizer == "sgd" and cfg.max_grad_norm is not None
-    assert max_diff(ref.params, init) > 10 * cfg.lr * (0.01 if clipped_sgd else 1)
+    assert max_diff(ref.params, init) > min(steps, 20) * 0.5 * cfg.lr * (0.01 if clipped_sgd else 1)
     # measured at most 7e-7 here (parameters of order 1); see the next test for the rare steps
     # where rounding decides a ReLU or an Adam sign
     assert max_diff(ref.params, got.params) < 5e-6
@@ -95,7 +102,7 @@ def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
     for a, b in zip(jax.tree.leaves(ref.opt_state), jax.tree.leaves(got.opt_state), strict=True):
         a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
         assert np.max(np.abs(a - b)) <= 1e-4 * max(np.max(np.abs(a)), 1e-6)
-    assert int(got_info.updates) == int(ref_info.updates) == T
+    assert int(got_info.updates) == int(ref_info.updates) == steps
     for a, b in zip(ref_info.columns(), got_info.columns(), strict=True):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
 
@@ -127,7 +134,7 @@ def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
     "kw, message",
     [
         (dict(hidden=(8, 8, 8, 8)), "hidden \\[8, 8, 8, 8\\] \\(it takes 1-3 hidden layers\\)"),
-        (dict(granularity="chunk:4"), "granularity 'chunk:4'"),
+        (dict(granularity="episode"), "granularity 'episode'"),
         (dict(diagnostics=True), "diagnostics"),
     ],
 )
@@ -165,7 +172,7 @@ def test_the_cli_trains_with_the_fused_kernel(tmp_path):
 
     args = "train --env gymnax:CartPole-v1 --kernel fused --episodes 3 --hidden 16,16"
     assert main([*args.split(), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
-    assert main([*args.split(), "--granularity", "chunk:2", "--out", str(tmp_path / "bad")]) == 2
+    assert main([*args.split(), "--granularity", "episode", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
 
 
@@ -183,16 +190,18 @@ def test_auto_is_the_default_and_takes_the_fused_kernel_where_it_applies(tmp_pat
     assert TrainConfig().kernel == "auto"
     algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1"), SPEC)
     assert (algo.kernel, algo.kernel_why) == ("fused", None)
-    algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1", granularity="chunk:4"), SPEC)
+    algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1", hidden=(8, 8, 8, 8)), SPEC)
     assert algo.kernel == "jax"
-    assert algo.kernel_why == "the fused kernel does not cover granularity 'chunk:4'"
+    assert algo.kernel_why == (
+        "the fused kernel does not cover hidden [8, 8, 8, 8] (it takes 1-3 hidden layers)"
+    )
     assert make_algorithm(TrainConfig(env="gymnax:CartPole-v1", kernel="jax"), SPEC).kernel == "jax"
     # bcrl train says which, on its summary line (a refusal stays one line: nothing before it)
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--no-progress"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     assert ", kernel fused" in capsys.readouterr().out
-    assert main([*args, "--granularity", "chunk:2", "--out", str(tmp_path / "b")]) == 0
-    assert ", kernel jax (the fused kernel does not cover granularity 'chunk:2')" in (
+    assert main([*args, "--granularity", "episode", "--out", str(tmp_path / "b")]) == 0
+    assert ", kernel jax (the fused kernel does not cover granularity 'episode'" in (
         capsys.readouterr().out
     )
 

@@ -163,7 +163,8 @@ class TrainConfig:
     kernel: str = _option(
         "auto",
         "auto (fused where it applies, else jax; it says which) | jax (the reference) | fused "
-        "(each episode's per-step updates in one C++ call: discrete actions, granularity step, "
+        "(each episode's per-step updates in one C++ call: discrete actions, granularity step or "
+        "chunk:K, "
         "1-3 hidden layers, any optimizer, activation, baseline and gradient-at; compiled on "
         "first use with g++; agrees with jax to float32 rounding)",
         REINFORCE,

@@ -1,7 +1,7 @@
 """`--kernel fused`: a whole episode of per-step REINFORCE (with baseline) as one call into C++
 (`fused_episode.cc`, an XLA FFI custom call inside the compiled program), for the common case:
 categorical policy, 1-3 ReLU or tanh hidden layers, Adam or SGD (clipped or not), one
-optimizer step per step (granularity step), the live or the frozen baseline, gradients at the
+optimizer step per step or per chunk of K steps, the live or the frozen baseline, gradients at the
 current parameters or at the episode's start. Same math as `Reinforce.update`; results
 agree with it to float32 rounding (about 1e-6 after a 500-step sweep; not bit for bit, so
 fused runs get their own store keys). The JAX path stays the reference; `--kernel auto`, the
@@ -41,7 +41,7 @@ def unsupported(cfg, algo) -> str | None:
         (cfg.algo in ("reinforce", "reinforce-baseline"), f"algo {cfg.algo!r}"),
         (algo.dist.discrete, "continuous actions"),
         (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
-        (cfg.granularity == "step", f"granularity {cfg.granularity!r}"),
+        (cfg.granularity != "episode", "granularity 'episode' (one step: nothing to fuse)"),
         (not cfg.diagnostics, "diagnostics"),
     ]
     for ok, what in checks:
@@ -193,6 +193,7 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         adam=np.int64(cfg.optimizer == "adam"),
         frozen=np.int64(frozen),
         at_start=np.int64(cfg.gradient_at == "episode-start"),
+        chunk=np.int64(algo.granularity.steps_per_update or 1),
         lr_pi=np.float32(cfg.lr),
         lr_v=np.float32(cfg.value_rate),
         b1=np.float32(0.9),

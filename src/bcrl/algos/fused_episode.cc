@@ -3,13 +3,15 @@
 // t in the given order, the forward pass of the policy and value MLPs (1-3 ReLU or tanh hidden
 // layers) at the current parameters, the hand-written backward pass, and one Adam or SGD step
 // of each network (optionally clipped to a global norm), fused so that no gradient is ever
-// stored; also the ablations --baseline frozen and --gradient-at episode-start. The math is
+// stored; or one step per chunk of K steps (the chunk's gradient summed in one buffer); also
+// the ablations --baseline frozen and --gradient-at episode-start. The math is
 // bcrl.algos.reinforce's:
 //   delta_t = G_t - V(s_t) (G_t without a value net);  policy loss -w_t delta_t log pi(a_t|s_t);
 //   value loss 0.5 delta_t^2
 // and optax's (Adam's bias corrections applied as multiplications by their inverses).
 // Parameters are flat float32 vectors in jax.tree.leaves order of a Flax MLP: Dense_0 bias,
 // Dense_0 kernel (in x h1, row-major), Dense_1 bias, kernel, ...
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -151,6 +153,10 @@ struct Step {
       p[j] = p[j] + nlr * ((mj * r1) / (std::sqrt(vj * r2) + eps));
     }
   }
+  // a whole gradient, stored flat (chunks of K > 1 steps)
+  void apply_flat(float* p, float* m, float* v, const float* g, int64_t n) const {
+    row(p, m, v, g, 1.0f, n);
+  }
   void apply(const Layout& l, float* p, float* m, float* v, const float* x, const Pass& s) const {
     const size_t hidden = l.layers() - 1;
     for (size_t k = l.layers(); k-- > 0;) {
@@ -164,6 +170,22 @@ struct Step {
     }
   }
 };
+
+// acc += this step's gradient (the chunk's gradient is the sum of its steps', all taken at
+// the parameters the chunk began with)
+void accumulate(const Layout& l, float* acc, const float* x, const Pass& s) {
+  const size_t hidden = l.layers() - 1;
+  for (size_t k = 0; k < l.layers(); ++k) {
+    const float* in = k ? s.a[k - 1].data() : x;
+    const float* d = k == hidden ? s.dy.data() : s.dz[k].data();
+    const int64_t n_in = l.sizes[k], n_out = l.sizes[k + 1];
+    for (int64_t i = 0; i < n_in; ++i) {
+      float* row = acc + l.w[k] + i * n_out;
+      for (int64_t j = 0; j < n_out; ++j) row[j] += in[i] * d[j];
+    }
+    for (int64_t j = 0; j < n_out; ++j) acc[l.b[k] + j] += d[j];
+  }
+}
 
 Step step_at(bool adam, float lr, float b1, float b2, float eps, int32_t count, float max_norm,
              float sq_norm) {
@@ -194,6 +216,7 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
                        ffi::ResultBuffer<ffi::S32> counts_out, ffi::ResultBuffer<ffi::F32> stats,
                        int64_t h1, int64_t h2, int64_t h3, int64_t n_actions, int64_t with_value,
                        int64_t activation, int64_t adam, int64_t frozen, int64_t at_start,
+                       int64_t chunk,
                        float lr_pi, float lr_v, float b1, float b2, float eps, float max_norm) {
   const int64_t in = obs.dimensions()[1];
   std::vector<int64_t> hidden;
@@ -225,8 +248,8 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
   Pass sp(lp), sv(lv);
   double sums[4] = {0, 0, 0, 0};
   const int32_t n = length.typed_data()[0];
-  for (int32_t k = 0; k < n; ++k) {
-    const int32_t t = order.typed_data()[k];
+  // the gradient of step `t` at the parameters (gp, gq): deltas in sp, sv; the losses summed
+  auto gradients = [&](int32_t t, float* n_pi, float* n_v) {
     const float* x = obs.typed_data() + t * in;
     forward(lp, gp, x, sp, activation);
     if (with_value) forward(lv, gq, x, sv, activation);
@@ -243,16 +266,48 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
     const float coef = weights.typed_data()[t] * advantage;  // d(-coef logp)/dlogits
     for (int64_t a = 0; a < n_actions; ++a)                  //   = coef (p - 1_a)
       sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
-    const float n_pi = backward(lp, gp, x, sp, activation);
-    step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi).apply(lp, p, pm, pv, x, sp);
+    *n_pi = backward(lp, gp, x, sp, activation);
     sums[0] += -coef * logp;
-    sums[2] += std::sqrt(n_pi);
     if (with_value) {
       sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
-      const float n_v = backward(lv, gq, x, sv, activation);
-      step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v).apply(lv, q, qm, qv, x, sv);
+      *n_v = backward(lv, gq, x, sv, activation);
       sums[1] += 0.5f * delta * delta;
-      sums[3] += std::sqrt(n_v);
+    }
+    return x;
+  };
+  if (chunk <= 1) {  // one optimizer step per step, applied as the gradient is formed
+    for (int32_t k = 0; k < n; ++k) {
+      float n_pi = 0.0f, n_v = 0.0f;
+      const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
+      step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi).apply(lp, p, pm, pv, x, sp);
+      sums[2] += std::sqrt(n_pi);
+      if (with_value) {
+        step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v).apply(lv, q, qm, qv, x, sv);
+        sums[3] += std::sqrt(n_v);
+      }
+    }
+  } else {  // --granularity chunk:K: one step per K consecutive steps of the order
+    std::vector<float> acc_p(lp.size), acc_v(nv);
+    for (int32_t c0 = 0; c0 < n; c0 += static_cast<int32_t>(chunk)) {
+      std::fill(acc_p.begin(), acc_p.end(), 0.0f);
+      std::fill(acc_v.begin(), acc_v.end(), 0.0f);
+      const int32_t c1 = std::min<int32_t>(n, c0 + static_cast<int32_t>(chunk));
+      for (int32_t k = c0; k < c1; ++k) {
+        float n_pi = 0.0f, n_v = 0.0f;
+        const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
+        accumulate(lp, acc_p.data(), x, sp);
+        if (with_value) accumulate(lv, acc_v.data(), x, sv);
+      }
+      const float n_pi = sq(acc_p.data(), lp.size);
+      step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi)
+          .apply_flat(p, pm, pv, acc_p.data(), lp.size);
+      sums[2] += std::sqrt(n_pi);
+      if (with_value) {
+        const float n_v = sq(acc_v.data(), nv);
+        step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v)
+            .apply_flat(q, qm, qv, acc_v.data(), nv);
+        sums[3] += std::sqrt(n_v);
+      }
     }
   }
   counts_out->typed_data()[0] = count_pi;
@@ -296,6 +351,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Attr<int64_t>("adam")
                                   .Attr<int64_t>("frozen")
                                   .Attr<int64_t>("at_start")
+                                  .Attr<int64_t>("chunk")
                                   .Attr<float>("lr_pi")
                                   .Attr<float>("lr_v")
                                   .Attr<float>("b1")

@@ -112,7 +112,9 @@ class Reinforce(ActorCritic):
         )
         stats = StepStats(*sums)
         new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
-        return new, episode_info(stats, traj.length, new.diverged)
+        k = self.granularity.steps_per_update or 1
+        n_updates = (jnp.asarray(traj.length, jnp.int32) + k - 1) // k  # the schedule's chunks
+        return new, episode_info(stats, n_updates, new.diverged)
 
     def _credit(self, before, after, traj: Trajectory, g: jax.Array) -> tuple:
         """|G_0 - V(s_0)| before and after (NaN without a baseline) and the mean over the
