@@ -93,6 +93,7 @@ def training_shares(episodes: int) -> dict:
         env="LunarLander-v3",
         algo="reinforce-baseline",
         order="backward",
+        kernel="jax",  # the JAX path, as its documented figures
         normalize_returns=True,
         lr=3e-5,
         episodes=episodes,

@@ -39,7 +39,9 @@ def main(argv=None) -> int:
 
     out = {"load_before": os.getloadavg()[0], "cases": {}}
     for env, kw in CASES.items():
-        base = TrainConfig(env=env, algo="reinforce-baseline", seeds=(0, 1), lr=1e-3, **kw)
+        base = TrainConfig(
+            env=env, algo="reinforce-baseline", seeds=(0, 1), lr=1e-3, kernel="jax", **kw
+        )
         plain = _timed(base)
         evaluated = _timed(base.replace(eval_every=20, eval_episodes=10))
         out["cases"][env] = {

@@ -35,7 +35,9 @@ def main(argv=None) -> int:
         terminated=jnp.bool_(True),
         last_obs=jnp.zeros(4, jnp.float32),
     )
-    cfg = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce-baseline", order="backward")
+    cfg = TrainConfig(
+        env="gymnax:CartPole-v1", algo="reinforce-baseline", order="backward", kernel="jax"
+    )
     contenders, params = {}, {}
     for name in ("adam per leaf", "adam flattened"):
         algo = make_algorithm(cfg, spec)

@@ -49,7 +49,9 @@ def main(argv=None) -> int:
     agreement = {}
     contenders = {}
     for order in ("backward", "forward"):
-        cfg = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce-baseline", order=order)
+        cfg = TrainConfig(
+            env="gymnax:CartPole-v1", algo="reinforce-baseline", order=order, kernel="jax"
+        )
         algo = make_algorithm(cfg, spec)
         state = algo.init(jax.random.PRNGKey(0))
         jax_path = jax.jit(algo.update)

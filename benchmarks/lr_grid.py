@@ -43,6 +43,7 @@ def main(argv=None) -> int:
         env="gymnax:CartPole-v1",
         algo="reinforce-baseline",
         order="backward",
+        kernel="jax",  # the JAX path, as its documented figures
         episodes=args.episodes,
         seeds=SEEDS,
     )

@@ -58,7 +58,8 @@ def fixed_episode(T: int, obs_dim: int = 4, seed: int = 0):
 
 def bcrl_update_fn(n_seeds: int, T: int):
     """A jitted batched update of bcrl on a fixed T-step episode; returns (run, n_updates)."""
-    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", seeds=tuple(range(n_seeds)))
+    # the JAX path: docs/benchmarks.md's figures are its (auto would take the fused kernel)
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", seeds=tuple(range(n_seeds)), kernel="jax")
     algo = make_algorithm(cfg, envs.EnvSpec("bench", "gymnax", "bench", 4, 2, T, None))
     state = jax.vmap(algo.init)(jax.random.split(jax.random.PRNGKey(0), n_seeds))
     obs, act, rew = fixed_episode(T)
@@ -108,6 +109,7 @@ def bcrl_e2e(env_id: str, seeds: int, episodes: int):
         env=env_id,
         algo="reinforce-baseline",
         order="backward",
+        kernel="jax",  # the JAX path, as docs/benchmarks.md's figures
         episodes=episodes,
         seeds=tuple(range(seeds)),
         episodes_per_call=episodes,
@@ -147,7 +149,7 @@ def same_math_check(T: int) -> dict:
     g_bcrl = np.asarray(discounted_returns(jnp.asarray(rew), jnp.ones(T, bool), 0.99))
     g_torch = np.asarray(torch_returns(list(map(float, rew)), 0.99))
     spec = envs.EnvSpec("bench", "gymnax", "bench", 4, 2, T, None)
-    algo = make_algorithm(bcrl.TrainConfig(lr=1e-3), spec)
+    algo = make_algorithm(bcrl.TrainConfig(lr=1e-3, kernel="jax"), spec)
     state = algo.init(jax.random.PRNGKey(3))
     traj = Trajectory(
         jnp.asarray(obs),
@@ -181,7 +183,7 @@ def peak_memory_mib(seeds: int, episodes: int) -> float:
     """Peak RSS of a fresh `bcrl train` process on gymnax CartPole with `seeds` seeds."""
     code = (
         "import bcrl, resource; bcrl.train(bcrl.TrainConfig(env='gymnax:CartPole-v1', "
-        f"episodes={episodes}, seeds=tuple(range({seeds})), episodes_per_call=25)); "
+        f"episodes={episodes}, seeds=tuple(range({seeds})), episodes_per_call=25, kernel='jax')); "
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
