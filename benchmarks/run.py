@@ -56,10 +56,10 @@ def fixed_episode(T: int, obs_dim: int = 4, seed: int = 0):
 # ---- per-step update rate -------------------------------------------------------------------
 
 
-def bcrl_update_fn(n_seeds: int, T: int):
-    """A jitted batched update of bcrl on a fixed T-step episode; returns (run, n_updates)."""
-    # the JAX path: docs/benchmarks.md's figures are its (auto would take the fused kernel)
-    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", seeds=tuple(range(n_seeds)), kernel="jax")
+def bcrl_update_fn(n_seeds: int, T: int, kernel: str = "jax"):
+    """A jitted batched update of bcrl on a fixed T-step episode; returns (run, n_updates).
+    kernel: "jax" (the JAX path) or "fused" (what --kernel auto takes here)."""
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", seeds=tuple(range(n_seeds)), kernel=kernel)
     algo = make_algorithm(cfg, envs.EnvSpec("bench", "gymnax", "bench", 4, 2, T, None))
     state = jax.vmap(algo.init)(jax.random.split(jax.random.PRNGKey(0), n_seeds))
     obs, act, rew = fixed_episode(T)
@@ -104,12 +104,12 @@ def torch_update_fn(T: int, threads: int | None = None):
 # ---- end to end -----------------------------------------------------------------------------
 
 
-def bcrl_e2e(env_id: str, seeds: int, episodes: int):
+def bcrl_e2e(env_id: str, seeds: int, episodes: int, kernel: str = "jax"):
     cfg = bcrl.TrainConfig(
         env=env_id,
         algo="reinforce-baseline",
         order="backward",
-        kernel="jax",  # the JAX path, as docs/benchmarks.md's figures
+        kernel=kernel,
         episodes=episodes,
         seeds=tuple(range(seeds)),
         episodes_per_call=episodes,
@@ -120,6 +120,13 @@ def bcrl_e2e(env_id: str, seeds: int, episodes: int):
         return int(r.metrics["length"].sum()) / r.wall_time_s
 
     return run
+
+
+def env_floor(env_id: str):
+    """The env's own step rate (random actions, no policy, no learning): the floor."""
+    from benchmarks.floor import raw_step_rate
+
+    return lambda: raw_step_rate(env_id, steps=5_000)
 
 
 def torch_e2e(env_id: str, seeds: int, episodes: int):
@@ -236,11 +243,17 @@ def main(argv=None) -> dict:
             results["rows"].append(row)
 
     T = size["T"]
+    fused = _fused_available()
     if "updates" not in skip:
         contenders = [
             ("pytorch eager, 1 seed", lambda: _as_rate(*torch_update_fn(T))),
             ("pytorch eager, 1 seed, 1 thread", lambda: _as_rate(*torch_update_fn(T, threads=1))),
             ("bcrl, 1 seed", lambda: _as_rate(*bcrl_update_fn(1, T))),
+            *(
+                [("bcrl fused kernel, 1 seed", lambda: _as_rate(*bcrl_update_fn(1, T, "fused")))]
+                if fused
+                else []
+            ),
             (
                 f"bcrl, {size['seeds']} seeds (all seeds)",
                 lambda: _as_rate(*bcrl_update_fn(size["seeds"], T)),
@@ -260,6 +273,16 @@ def main(argv=None) -> dict:
             [
                 ("pytorch + gymnasium", lambda: torch_e2e("CartPole-v1", n, e)),
                 ("bcrl gymnax", lambda: bcrl_e2e("gymnax:CartPole-v1", n, e)),
+                *(
+                    [
+                        (
+                            "bcrl gymnax, fused kernel",
+                            lambda: bcrl_e2e("gymnax:CartPole-v1", n, e, "fused"),
+                        )
+                    ]
+                    if fused
+                    else []
+                ),
                 ("bcrl gymnasium", lambda: bcrl_e2e("CartPole-v1", n, e)),
             ],
             "env steps/s",
@@ -272,6 +295,17 @@ def main(argv=None) -> dict:
             [
                 ("pytorch + gymnasium", lambda: torch_e2e("LunarLander-v3", n, e)),
                 ("bcrl gymnasium", lambda: bcrl_e2e("LunarLander-v3", n, e)),
+                *(
+                    [
+                        (
+                            "bcrl gymnasium, fused kernel",
+                            lambda: bcrl_e2e("LunarLander-v3", n, e, "fused"),
+                        )
+                    ]
+                    if fused
+                    else []
+                ),
+                ("env only (random actions, no policy)", lambda: env_floor("LunarLander-v3")),
             ],
             "env steps/s",
             "pytorch + gymnasium",
@@ -288,6 +322,19 @@ def main(argv=None) -> dict:
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {args.out}")
     return results
+
+
+def _fused_available() -> bool:
+    """The fused kernel builds here (a C++ compiler): its contenders run; else they are left out."""
+    from bcrl.algos import fused
+    from bcrl.errors import ConfigError
+
+    try:
+        fused.ensure_built()
+        return True
+    except ConfigError as e:
+        print(f"fused kernel contenders left out: {e}", file=sys.stderr)
+        return False
 
 
 def _as_rate(run, n_work):
@@ -314,6 +361,23 @@ def print_table(results: dict) -> None:
         )
     if "peak_rss_mib" in results:
         print(f"\npeak RSS: {results['peak_rss_mib']}")
+
+
+def markdown_table(results: dict) -> list[str]:
+    """The results as the table at the top of docs/benchmarks.md (a test compares the two)."""
+    out = [
+        "| section | contender | median | min-max | vs PyTorch |",
+        "|---|---|---:|---:|---:|",
+    ]
+    section = None
+    for row in results["rows"]:
+        head = row["section"] if row["section"] != section else ""
+        section = row["section"]
+        out.append(
+            f"| {head} | {row['contender']} | {row['median']:,.0f} | "
+            f"{row['min']:,.0f}-{row['max']:,.0f} | {row['ratio_vs_torch']:.1f}x |"
+        )
+    return out
 
 
 if __name__ == "__main__":

@@ -59,3 +59,18 @@ def test_floor_sums_steps_and_size_weighted_updates_of_a_store(tmp_path):
     # one batch of seeds 0-1 per config, its wall time counted once
     walls = {c: store.run_status(tmp_path, c, 0)["batch_wall_time_s"] for c in (small, wide)}
     assert sorted(t["batches"].values()) == sorted(walls.values()) and len(t["batches"]) == 2
+
+
+def test_the_current_table_in_docs_is_the_committed_results_file():
+    """docs/benchmarks.md opens with the table `benchmarks.run` makes of results.json: a number
+    there that the results file does not hold fails here."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    results = json.loads((root / "benchmarks" / "results.json").read_text())
+    doc = (root / "docs" / "benchmarks.md").read_text()
+    table = "\n".join(run.markdown_table(results))
+    assert table in doc.split("## History")[0], "regenerate the table from results.json"
+    # the contenders the fused-kernel issue asks for are all in it
+    contenders = {r["contender"] for r in results["rows"]}
+    assert {"bcrl gymnax, fused kernel", "env only (random actions, no policy)"} <= contenders
