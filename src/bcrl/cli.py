@@ -1,13 +1,14 @@
 """`bcrl` command line: parsing and printing only; the work is in the Python API.
 
 One job: turning argv into calls of the Python API and results into lines. It is one module
-(~950 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
+(~980 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
 shared option helpers and the error contract (one line, exit 2, before any work), and must
 import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
 shared parser over files that each need all of it. The work itself (training, reproduce,
 report, sweep, export) lives in `bcrl.training`, `bcrl.experiments.api`, `bcrl.io` and
-`bcrl.analysis`. Not yet thin: `train`'s orchestration (locks, loggers, resume, agents) and
-`compare`'s loop still sit here; moving them into the API is issue #21's first item (open)."""
+`bcrl.analysis`. `compare` is one call (`bcrl.compare`); not yet thin: `train`'s
+orchestration (locks, loggers, resume, agents) still sits here; moving it into the API is
+issue #21's first item (open)."""
 
 from __future__ import annotations
 
@@ -375,8 +376,6 @@ def cmd_compare(args) -> int:
     from bcrl.experiments import comparison
 
     orders = None if args.orders is None else args.orders.split(",")
-    if orders is not None and not any(o.strip() for o in orders):
-        raise ConfigError(f"--orders names no order, got {args.orders!r}; e.g. forward,backward")
     if args.seeds is None and args.num_seeds is None:
         args.seeds = "0-9" if args.tune else "0"
     cfg = _config(

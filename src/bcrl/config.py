@@ -1,9 +1,10 @@
 """Typed training configuration: the single source of the CLI's options and their checks.
 
-One job: what a training run is. It is one module (~515 lines) because each field's default,
+One job: what a training run is. It is one module (~535 lines) because each field's default,
 help, the algorithms it applies to and its validation belong together (the CLI, specs,
 sweeps, stored runs and agents all read them from here), and the store key's frozen field
-list must sit beside the fields it freezes. Most of its length is the fields themselves (one
+list (and KEY_DEFAULTS, the defaults stored runs were trained with) must sit beside the fields
+it freezes. Most of its length is the fields themselves (one
 per option, each with its help); the seed and hidden-size parsers at its end are short."""
 
 from __future__ import annotations

@@ -4,14 +4,14 @@ Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of epis
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
 one compiled call updates all seeds.
 
-One job: the training loop of `bcrl.train`. It is one module (~520 lines) because the one
+One job: the training loop of `bcrl.train`. It is one module (~540 lines) because the one
 episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
 Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
 and the batch bookkeeping that makes results independent of batching and resumable bit for
 bit all read the same private state (`_Start`, `_Hooks`, the row layout); split apart, each
 piece would export that state. The pre-flight
-checks (memory, compilation cache, the default seed batch) are the only separable part, and
-are short.
+checks (memory, compilation cache, the default seed batch) and `kernel_text` are the only
+separable parts, and are short.
 """
 
 from __future__ import annotations

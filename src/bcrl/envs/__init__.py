@@ -1,6 +1,6 @@
 """Environment registry: an id names a backend and an environment.
 
-(One module of ~450 lines, one job, id -> env: the three backends' resolution, their one error
+(One module of ~455 lines, one job, id -> env: the three backends' resolution, their one error
 contract (with its hints: other versions, did-you-mean, envs that download) and the user
 registrations (ids, env instances copied per seed) share the `EnvSpec` cache; the backends' own
 code lives in `sparse.py`, `navix.py`, `rollout.py` and `gymnax_import.py`.)

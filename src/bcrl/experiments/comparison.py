@@ -8,6 +8,11 @@ the same report (`bcrl report DIR` works on the folder). So a comparison resumes
 trains nothing twice, runs its seed batches on `workers` processes, and its verdicts are the
 reports' verdicts. The spec is kept in the store (DIR/specs/compare.toml); a folder holds one
 comparison.
+
+One module (~430 lines) for one job, a comparison: `plan` (the options checked, the spec
+generated), `compare` (the store claimed and trained) and `read` (the store read back as the
+tables and the printed lines) share the spec's names (NAME, REFERENCE) and its one panel;
+what it computes lives elsewhere (tuning, the verdict rule, the report, `summary`).
 """
 
 from __future__ import annotations
@@ -16,12 +21,19 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import pandas as pd
+import tomli_w
 
+from bcrl import envs
+from bcrl.analysis import compare as rule
+from bcrl.analysis import comparisons, stats, summary, tuning_report
+from bcrl.analysis.data import StoreData
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.experiments import tuning
+from bcrl.experiments import api, runner, spec, tuning
+from bcrl.io import store
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -126,8 +138,6 @@ def spec_doc(
 
 def _claim(out: Path, text: str) -> None:
     """A folder holds one comparison: refuse one whose kept spec differs, or another store."""
-    from bcrl.experiments import api, runner
-    from bcrl.io import store
 
     kept = out / api.SPECS / f"{NAME}.toml"
     if kept.is_file() and kept.read_text() != text:
@@ -177,12 +187,8 @@ def compare(
     own env, as `bcrl.train` takes it (a Gymnasium Env instance, a factory, a gymnax
     Environment), registered under cfg.env (or a name derived from it). Bad input raises
     ConfigError before any file is written."""
-    from bcrl.experiments import api, runner
-    from bcrl.io import store
 
     if env is not None:
-        from bcrl import envs
-
         if workers != 1:
             raise ConfigError(
                 "your own env object lives in this process, and workers > 1 train in others: "
@@ -244,9 +250,7 @@ def plan(
     reference_lr: float | None = None,
 ):
     """The comparison `compare` trains, checked: (the Experiment, its spec's TOML text)."""
-    from bcrl.experiments import spec
-
-    orders = _check_orders(orders or (TUNED_ORDERS if tune else PLAIN_ORDERS))
+    orders = _check_orders(orders if orders is not None else TUNED_ORDERS if tune else PLAIN_ORDERS)
     tune_table = None
     if tune:
         if isinstance(lr, Mapping) or isinstance(value_lr, Mapping):
@@ -281,8 +285,6 @@ def plan(
         lr = cfg.lr if lr is None else lr
         value_lr = cfg.value_lr if value_lr is None else value_lr
     doc = spec_doc(cfg, orders, lr, value_lr, tune_table, bool(reference), reference_lr)
-    import tomli_w
-
     text = tomli_w.dumps(doc)
     exp = spec.parse(tomllib.loads(text), f"{NAME}.toml")  # every arm's config checked here
     if exp.tune is not None:
@@ -292,16 +294,14 @@ def plan(
 
 def _plan_line(out: Path, exp, seeds) -> str:
     """How many runs the comparison will train (before any does)."""
-    from bcrl.experiments.runner import missing_seeds
-
     panel = exp.panels[0]
     arms = list(dict.fromkeys(r.config for r in panel.runs + panel.reference))
     if exp.tune is None:
-        todo = sum(len(missing_seeds(out, c, seeds)) for c in arms)
+        todo = sum(len(runner.missing_seeds(out, c, seeds)) for c in arms)
         return f"bcrl compare: {todo} runs to train ({len(arms)} arms x {len(seeds)} seeds)"
     t = exp.tune
     tuning_runs = sum(
-        len(missing_seeds(out, t.run_config(a, lr), t.seeds)) for a in arms for lr in t.lrs
+        len(runner.missing_seeds(out, t.run_config(a, lr), t.seeds)) for a in arms for lr in t.lrs
     )
     most = len(arms) * t.extend * len(t.seeds)
     return (
@@ -316,10 +316,6 @@ def _plan_line(out: Path, exp, seeds) -> str:
 def read(out: Path, exp, seeds, summary: dict | None = None) -> CompareResult:
     """The comparison `exp` (from `plan`) as its store `out` holds it, on `seeds`; `summary`:
     the runner's, for the runs trained and the failures."""
-    from bcrl.analysis import compare as rule
-    from bcrl.analysis import comparisons, tuning_report
-    from bcrl.analysis.data import StoreData
-
     out = Path(out)
     report = out / "report.md"
     summary = summary or {"runs": 0, "failures": {}}
@@ -404,10 +400,6 @@ def _solve_table(arms: dict, seeds) -> list[str]:
 
 def _summary_lines(arms: dict) -> list[str]:
     """`analysis.summary`'s table and differences (what `bcrl train` prints), from the store."""
-    from types import SimpleNamespace
-
-    from bcrl.analysis import summary
-
     results = {
         k: SimpleNamespace(
             metrics=pd.concat([m.assign(seed=i) for i, m in enumerate(a.metrics)]),
@@ -420,8 +412,6 @@ def _summary_lines(arms: dict) -> list[str]:
 
 
 def _arms_frame(arms: dict) -> pd.DataFrame:
-    from bcrl.analysis import stats
-
     rows = []
     for k, a in arms.items():
         row = {"arm": k, "lr": a.config.lr, "seeds": len(a.metrics)}
@@ -439,8 +429,6 @@ def _arms_frame(arms: dict) -> pd.DataFrame:
 
 def _wall(out: Path, run) -> float:
     """Training seconds of an arm's seed batches, from their records."""
-    from bcrl.io import store
-
     batches = {}
     for path in sorted((out / store.RUNS / store.config_key(run.config)).glob("seed_*/run.json")):
         rec = store.read_json(path)
