@@ -286,7 +286,7 @@ def test_wandb_offline_logs_the_tensorboard_keys_per_seed(tmp_path, monkeypatch)
     )
     runs = sorted((tmp_path / "wandb").glob("offline-run-*"))
     assert len(runs) == 2  # one per seed
-    from bcrl.io.tensorboard import TAGS
+    from bcrl.io.loggers import TAGS
 
     for run in runs:
         # wandb 0.31 writes offline runs in its binary log, with no reader in Python: the keys

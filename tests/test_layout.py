@@ -92,7 +92,7 @@ def test_the_metric_columns_have_one_definition():
     """The metrics table, the TensorBoard tags and the README's list of columns all follow
     bcrl.metrics."""
     from bcrl import TrainConfig
-    from bcrl.io.tensorboard import TAGS
+    from bcrl.io.loggers import TAGS
     from bcrl.metrics import metric_columns
 
     columns = metric_columns(TrainConfig())

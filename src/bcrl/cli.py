@@ -201,10 +201,10 @@ def _at_most(flag: str, value: int, limit: int) -> None:
         raise ConfigError(f"{flag} must be at most {limit:,}, got {value:,}")
 
 
-def _check_out_file(path) -> None:
+def _check_out_file(path, option: str = "--out") -> None:
     from bcrl.experiments.api import check_out_file
 
-    check_out_file(path)
+    check_out_file(path, option)
 
 
 def _check_out_dir(path) -> None:
@@ -262,14 +262,16 @@ def cmd_train(args) -> int:
     for folder in (args.out, args.save, args.tensorboard):
         if folder:
             _check_out_dir(folder)
-    if args.tensorboard and args.wandb:
-        raise ConfigError("give --tensorboard or --wandb, not both")
+    if args.csv:
+        if Path(args.csv).suffix.lower() != ".csv":
+            raise ConfigError(f"--csv {args.csv!r}: write a .csv file")
+        _check_out_file(args.csv, "--csv")
     if args.wandb:
         import importlib.util
 
         if importlib.util.find_spec("wandb") is None:
             raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
-        from bcrl.io.tensorboard import wandb_usable
+        from bcrl.io.loggers import wandb_usable
 
         if (why := wandb_usable()) is not None:
             raise ConfigError(why)
@@ -302,15 +304,7 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     if args.resume and saved is not None:
         print(f"resuming at episode {saved} of {cfg.episodes}")
     snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
-    log = None
-    if args.tensorboard:
-        from bcrl.io.tensorboard import TensorBoardSink
-
-        log = TensorBoardSink(args.tensorboard)
-    if args.wandb:
-        from bcrl.io.tensorboard import WandbSink
-
-        log = WandbSink(args.wandb, cfg)  # type: ignore[assignment]  # both are EpisodeSinks
+    log = _loggers(args, cfg)
     try:
         result = _run(
             cfg,
@@ -332,6 +326,8 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
         print(f"saved the policy of each seed in {args.save}{every}")
     if args.tensorboard:
         print(f"TensorBoard logs in {args.tensorboard} (tensorboard --logdir {args.tensorboard})")
+    if args.csv:
+        print(f"CSV log in {args.csv} (seed, episode, metric, value per row)")
     from bcrl.analysis import summary
 
     thr = result.spec.solve_threshold
@@ -354,6 +350,20 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     wrote = [str(Path(args.out) / f) for f in files]
     print(f"wrote {', '.join(wrote[:-1])} and {wrote[-1]}")
     return 0
+
+
+def _loggers(args, cfg: TrainConfig):
+    """--tensorboard, --wandb and --csv, any of them together; None without any."""
+    from bcrl.io import loggers
+
+    sinks: list[loggers.EpisodeSink] = []
+    if args.tensorboard:
+        sinks.append(loggers.TensorBoardSink(args.tensorboard))
+    if args.wandb:
+        sinks.append(loggers.WandbSink(args.wandb, cfg))
+    if args.csv:  # a resumed run appends: exact resume repeats equal points, if any
+        sinks.append(loggers.CsvSink(args.csv, append=args.resume))
+    return loggers.Loggers(sinks) if sinks else None
 
 
 def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
@@ -615,18 +625,22 @@ def _unique(taken: dict, name: str, path: Path | None = None) -> str:
 
 
 def cmd_export(args) -> int:
-    from bcrl.analysis.store_runs import long_table
+    from bcrl.analysis.store_runs import long_table, train_folder_table
     from bcrl.io import store
 
     out = Path(args.out)
     if out.suffix not in (".csv", ".parquet"):
         raise ConfigError(f"--out {args.out!r}: write a .csv or a .parquet file")
-    if not (Path(args.dir) / store.RUNS).is_dir():
-        raise ConfigError(f"{args.dir} is not a run store (no runs/)")
+    folder = Path(args.dir)
+    is_store = (folder / store.RUNS).is_dir()
+    if not is_store and not (folder / "config.json").is_file():
+        raise ConfigError(
+            f"{args.dir} is neither a run store (no runs/) nor a train folder (no config.json)"
+        )
     _check_out_file(out)
     if args.table not in ("episodes", "eval"):
         raise ConfigError(f"--table {args.table!r}: allowed: episodes, eval")
-    table = long_table(Path(args.dir), args.table)
+    table = (long_table if is_store else train_folder_table)(folder, args.table)
     if out.suffix == ".csv":
         store.write_text(out, table.to_csv(index=False))
     else:
@@ -687,6 +701,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PROJECT",
         help="log the same per-episode keys to Weights & Biases, one run per seed "
         "(WANDB_MODE=offline keeps them on disk)",
+    )
+    p.add_argument(
+        "--csv",
+        default=None,
+        metavar="FILE",
+        help="log the same keys to a CSV file, one row per seed, episode and metric (with "
+        "--tensorboard and --wandb or alone)",
     )
     p.add_argument(
         "--checkpoint-every",
@@ -843,8 +864,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("export", help="one long table of a store's runs, as CSV or Parquet")
-    p.add_argument("dir", help="a run store (`bcrl sweep` or `bcrl reproduce`)")
+    p = sub.add_parser(
+        "export", help="one long table of a store's (or a train folder's) runs, as CSV or Parquet"
+    )
+    p.add_argument(
+        "dir",
+        help="a run store (`bcrl sweep`, `reproduce`, `compare`) or a `bcrl train --out` folder",
+    )
     p.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
     p.add_argument(
         "--table",

@@ -250,3 +250,35 @@ def long_table(root: Path, table: str = "episodes") -> pd.DataFrame:
     if not frames:
         raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
     return pd.concat(frames, ignore_index=True)
+
+
+def train_folder_table(folder: Path, table: str = "episodes") -> pd.DataFrame:
+    """long_table's columns for one `bcrl train --out` folder: its config key, then its
+    metrics (or evaluation rows), one row per seed and episode, with each seed's status.
+    The folder's config.json must parse as a config and its table hold seed and episode."""
+    import json
+
+    name = store.METRICS if table == "episodes" else store.EVAL
+    try:
+        summary = store.read_json(folder / "config.json")
+        cfg = TrainConfig.from_dict(summary["config"])
+        status = {int(k): v for k, v in summary.get("status", {}).items()}
+    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError) as e:
+        raise ConfigError(
+            f"{folder / 'config.json'} is missing or damaged ({type(e).__name__}); train it again"
+        ) from None
+    path = folder / name
+    if not path.is_file():
+        raise ConfigError(
+            f"{folder} holds no {name}"
+            + ("; train with --eval-every N" if table == "eval" else "; train it again")
+        )
+    try:
+        f = pd.read_parquet(path)
+    except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
+        raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
+    if missing := {"seed", "episode"} - set(f.columns):
+        raise ConfigError(f"{path} lacks the column(s) {', '.join(sorted(missing))}")
+    f.insert(0, "config", store.config_key(cfg))
+    f["status"] = f["seed"].map(status)
+    return f

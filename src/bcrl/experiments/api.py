@@ -101,21 +101,21 @@ def check_out_dir(path) -> None:
         raise ConfigError(f"output folder {name!r} cannot be used ({e.strerror})") from None
 
 
-def check_out_file(path) -> None:
+def check_out_file(path, option: str = "--out") -> None:
     """An output file (a figure, a table, a video) must be writable before any work: not a
     folder, in a folder that can be written (tried with a temp file where it exists)."""
     import tempfile
 
     p = Path(path)
     if p.is_dir():
-        raise ConfigError(f"--out {str(p)!r} is a folder; give a file name")
+        raise ConfigError(f"{option} {str(p)!r} is a folder; give a file name")
     check_out_dir(p.parent)
     if p.parent.is_dir():
         try:
             with tempfile.TemporaryFile(dir=p.parent):
                 pass
         except OSError as e:
-            raise ConfigError(f"--out {str(p)!r} cannot be written ({e.strerror})") from None
+            raise ConfigError(f"{option} {str(p)!r} cannot be written ({e.strerror})") from None
 
 
 def reproduce(

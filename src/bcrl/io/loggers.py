@@ -1,9 +1,10 @@
-"""Live training curves: TensorBoard (one event file per seed, DIR/seed_<k>, tensorboardX, no
-TensorFlow needed) or Weights & Biases (one run per seed); one point per episode, written as
-each block of episodes finishes."""
+"""Live training curves, in any combination (`Loggers`): TensorBoard (one event file per seed,
+DIR/seed_<k>, tensorboardX, no TensorFlow needed), Weights & Biases (one run per seed) and a CSV
+file (one row per point); one point per episode, written as each block of episodes finishes."""
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -148,3 +149,54 @@ class WandbSink(EpisodeSink):
     def close(self) -> None:
         for run in self.runs.values():
             run.finish()
+
+
+class CsvSink(EpisodeSink):
+    """`--csv FILE`: the points TensorBoard gets, one row each (seed, episode, metric, value),
+    flushed per block, so the file is readable while training runs and after a crash. Long
+    form because evaluation points come at other episodes than training ones; for a wide table,
+    `pd.read_csv(FILE).pivot_table(index=["seed", "episode"], columns="metric")`. Written
+    through the csv module (quoting), not by hand."""
+
+    COLUMNS = ("seed", "episode", "metric", "value")
+
+    def __init__(self, path: str | Path, append: bool = False):
+        super().__init__()
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fresh = not (append and self.path.is_file())
+        self.file = open(self.path, "w" if fresh else "a", newline="")  # noqa: SIM115
+        self.writer = csv.writer(self.file)
+        if fresh:
+            self.writer.writerow(self.COLUMNS)
+
+    def write(self, seed, values, episode):
+        for metric, value in values.items():
+            self.writer.writerow((seed, episode, metric, repr(float(value))))
+
+    def flush(self, seed):
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+class Loggers(EpisodeSink):
+    """Several sinks at once (`--tensorboard DIR --wandb PROJECT --csv FILE`): every point goes
+    to each, in the order given."""
+
+    def __init__(self, sinks: list[EpisodeSink]):
+        super().__init__()
+        self.sinks = list(sinks)
+
+    def __call__(self, seeds, first_episode, columns) -> None:
+        for s in self.sinks:
+            s(seeds, first_episode, columns)
+
+    def evaluation(self, rows) -> None:
+        for s in self.sinks:
+            s.evaluation(rows)
+
+    def close(self) -> None:
+        for s in self.sinks:
+            s.close()

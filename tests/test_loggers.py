@@ -1,0 +1,112 @@
+"""Loggers together (#23 item 4): TensorBoard, W&B and a CSV log in one run, `bcrl export` of a
+train folder, and refused commands that leave nothing behind."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from bcrl.cli import main
+from test_agent import read_scalars
+
+TRAIN = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "4", "--hidden", "8"]
+
+
+def _csv_returns(path) -> dict[int, list[float]]:
+    log = pd.read_csv(path)
+    assert list(log.columns) == ["seed", "episode", "metric", "value"]
+    ret = log[log.metric == "episode/return"].sort_values(["seed", "episode"])
+    return {int(s): g.value.tolist() for s, g in ret.groupby("seed")}
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory):
+    root = tmp_path_factory.mktemp("logged")
+    args = [*TRAIN, "--seeds", "0-1", "--out", str(root / "run"), "--no-progress"]
+    args += ["--tensorboard", str(root / "tb"), "--csv", str(root / "log" / "train.csv")]
+    assert main(args) == 0
+    return root
+
+
+def test_tensorboard_and_csv_log_the_same_points_in_one_run(logged):
+    m = pd.read_parquet(logged / "run" / "metrics.parquet")
+    csv = _csv_returns(logged / "log" / "train.csv")
+    for seed in (0, 1):
+        stored = m[m.seed == seed].sort_values("episode")["return"].tolist()
+        tb = [v for _, v in read_scalars(logged / "tb" / f"seed_{seed}")["episode/return"]]
+        np.testing.assert_allclose(csv[seed], stored, rtol=0)  # repr(float): exact
+        np.testing.assert_allclose(tb, stored, rtol=1e-6)
+    log = pd.read_csv(logged / "log" / "train.csv")
+    assert {"loss/policy", "loss/value", "grad_norm/policy"} <= set(log.metric)
+    assert not log.duplicated(["seed", "episode", "metric"]).any()
+
+
+def test_export_reads_a_train_folder_as_it_reads_a_store(logged, tmp_path, capsys):
+    out = tmp_path / "x.csv"
+    assert main(["export", str(logged / "run"), "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    m = pd.read_parquet(logged / "run" / "metrics.parquet")
+    assert len(table) == len(m) and table.config.nunique() == 1
+    assert {"config", "seed", "episode", "return", "status"} <= set(table.columns)
+    assert set(table.status) == {"done"}
+    np.testing.assert_array_equal(table["return"], m["return"])
+    # no evaluation rows in this folder: one line, exit 2
+    assert main(["export", str(logged / "run"), "--out", str(out), "--table", "eval"]) == 2
+    assert "eval.parquet" in capsys.readouterr().err
+
+
+def test_export_of_a_damaged_or_foreign_folder_is_refused(logged, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(logged / "run", run)
+    (run / "config.json").write_text(json.dumps({"config": {"algo": "nope"}}))
+    assert main(["export", str(run), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "config.json is missing or damaged" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "empty"), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "neither a run store" in capsys.readouterr().err
+    assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        ["--csv", "log/train.txt"],  # not a .csv
+        ["--save-every", "2"],  # needs --save
+        ["--episodes", "0"],
+        ["--wandb", "p", "--checkpoint-every", "0"],
+    ],
+)
+def test_a_refused_command_with_loggers_leaves_no_folder(tmp_path, monkeypatch, capsys, bad):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    args = [*TRAIN, "--out", "cp", "--tensorboard", "tb", "--csv", "log/train.csv", *bad]
+    assert main(args) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_csv_sink_appends_on_resume_and_starts_afresh_otherwise(tmp_path):
+    from bcrl.io.loggers import TAGS, CsvSink
+
+    path = tmp_path / "log.csv"
+    cols = {c: np.array([[1.0, 2.0]]) for c in TAGS} | {"diverged": np.array([[0, 0]])}
+    for append, rows in ((False, 2), (True, 4), (False, 2)):
+        sink = CsvSink(path, append=append)
+        sink((0,), 0, cols)
+        sink.close()
+        assert len(pd.read_csv(path).query("metric == 'episode/return'")) == rows
+
+
+@pytest.mark.slow
+def test_tensorboard_wandb_and_csv_together(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_DIR", str(tmp_path))
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    args = [*TRAIN, "--seeds", "0-1", "--out", str(tmp_path / "o"), "--no-progress"]
+    args += ["--tensorboard", str(tmp_path / "tb"), "--wandb", "bcrl-test"]
+    assert main([*args, "--csv", str(tmp_path / "train.csv")]) == 0
+    assert len(sorted((tmp_path / "wandb").glob("offline-run-*"))) == 2
+    assert {p.name for p in (tmp_path / "tb").iterdir()} == {"seed_0", "seed_1"}
+    assert set(_csv_returns(tmp_path / "train.csv")) == {0, 1}
