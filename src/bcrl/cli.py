@@ -319,9 +319,7 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
             log.close()
     result.save(args.out)
     if args.save:
-        from bcrl.io import agent
-
-        agent.save(args.save, cfg, result.spec, result.acting_params)
+        result.save_agent(args.save)
         every = f", and every {args.save_every} episodes in episode_N/" if args.save_every else ""
         print(f"saved the policy of each seed in {args.save}{every}")
     if args.tensorboard:
@@ -376,7 +374,7 @@ def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
 
     def save(seeds, episodes_done, state):
         out = Path(folder) / f"episode_{episodes_done}"
-        agent.save(out, cfg, spec, state.params[acting_network(cfg)], seeds)
+        agent.save(out, cfg, spec, state.params[acting_network(cfg)], seeds, episodes=episodes_done)
 
     return Snapshots(every, save)
 
@@ -550,6 +548,26 @@ def cmd_render(args) -> int:
     print(
         f"wrote {rec.path}: {sum(rec.steps)} frames, {len(rec.steps)} episode(s) of seed "
         f"{policy.seed}'s policy on {env_id}, returns {returns}"
+    )
+    return 0
+
+
+def cmd_export_agent(args) -> int:
+    from bcrl.tools import export_onnx
+
+    if args.format not in export_onnx.FORMATS:
+        raise ConfigError(f"--format {args.format!r}: allowed: {', '.join(export_onnx.FORMATS)}")
+    if Path(args.out).suffix.lower() != ".onnx":
+        raise ConfigError(f"--out {args.out!r}: write an .onnx file")
+    _check_out_file(args.out)
+    export_onnx.check_available()
+    from bcrl.io.agent import load
+
+    policy = load(args.path, seed=args.agent_seed)
+    export_onnx.export(policy, args.out)
+    print(
+        f"wrote {args.out}: seed {policy.seed}'s {policy.config.algo} policy on {policy.env.id} "
+        f"(input obs: batch x {policy.env.obs_dim} float32; outputs: output, action)"
     )
     return 0
 
@@ -740,6 +758,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_agent_options(p, episodes=1, what="recorded episodes")
     p.add_argument("--fps", type=int, default=30, help="frames per second of the video")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser(
+        "export-agent", help="a saved policy as an ONNX model (obs -> output, greedy action)"
+    )
+    p.add_argument("path", help="a folder given to `train --save`")
+    p.add_argument("--out", required=True, help="the model file, FILE.onnx")
+    p.add_argument("--format", default="onnx", help="onnx (the only one; the `onnx` extra)")
+    p.add_argument(
+        "--agent-seed", type=int, default=None, help="which trained seed's policy (default: first)"
+    )
+    p.set_defaults(func=cmd_export_agent)
 
     p = sub.add_parser("plot", help="learning curves of finished `train` runs")
     p.add_argument(

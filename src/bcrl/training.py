@@ -103,7 +103,14 @@ class TrainResult:
     def save_agent(self, out: str | Path) -> None:
         """Each seed's final policy, as `bcrl train --save` writes it (`bcrl.load`,
         `bcrl evaluate` and `bcrl render` read it)."""
-        agent.save(out, self.config, self.spec, self.acting_params)
+        agent.save(
+            out,
+            self.config,
+            self.spec,
+            self.acting_params,
+            metrics=self.metrics,
+            evaluations=self.evaluations,
+        )
 
 
 @jax.jit

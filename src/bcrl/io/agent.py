@@ -35,9 +35,21 @@ from bcrl.io import store
 FORMAT = "bcrl-agent/1"
 
 
-def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, seeds=None) -> None:
+def save(
+    out: str | Path,
+    cfg: TrainConfig,
+    spec: envs.EnvSpec,
+    policy_params,
+    seeds=None,
+    *,
+    metrics=None,
+    evaluations=None,
+    episodes: int | None = None,
+) -> None:
     """policy_params: Flax params with a leading seed axis, in the order of `seeds` (default:
-    cfg.seeds). Seeds of the same config saved into the folder earlier are kept."""
+    cfg.seeds). Seeds of the same config saved into the folder earlier are kept. A model card,
+    README.md, goes beside (`model_card`): the training run's `metrics` and `evaluations`
+    (seed, episode, ...) give what each seed reached; `episodes`: how many it was trained."""
     import hashlib
 
     out = Path(out)
@@ -67,6 +79,91 @@ def save(out: str | Path, cfg: TrainConfig, spec: envs.EnvSpec, policy_params, s
         "weights": weights,
     }
     store.write_json(meta_path, store.sealed(meta))
+    card = model_card(out, cfg, spec, seeds, metrics, evaluations, episodes)
+    store.write_text(out / "README.md", card)
+
+
+def model_card(folder, cfg, spec, seeds, metrics=None, evaluations=None, episodes=None) -> str:
+    """What a saved agent is and how to use it, in Markdown: env, algorithm, order, rates,
+    seeds, what each seed reached in training (mean return over its last 100 episodes, and the
+    last evaluation during training where there was one), and how to load, evaluate, render
+    and export it. Documentation only: nothing reads it back."""
+    from bcrl import __version__
+
+    episodes = cfg.episodes if episodes is None else episodes
+    rates = f"lr {cfg.lr:g}" + (f", value lr {cfg.value_lr:g}" if cfg.value_lr else "")
+    lines = [
+        f"# bcrl agent: {cfg.algo} on {spec.id}",
+        "",
+        f"Trained with bcrl {__version__}: `{cfg.algo}`, order `{cfg.order}`, granularity "
+        f"`{cfg.granularity}`, {rates}, gamma {cfg.gamma:g}, hidden {list(cfg.hidden)} "
+        f"({cfg.activation}), optimizer {cfg.optimizer}, {episodes} episodes per seed. The "
+        "full config is `agent.json`'s (sealed: an edited copy is refused on load).",
+        "",
+        f"Env: `{spec.id}`, {spec.obs_dim} observations, "
+        + (
+            f"{spec.n_actions} discrete actions"
+            if spec.n_actions
+            else f"{spec.action_dim} continuous action dimension(s)"
+        )
+        + (
+            f", solved at a 100-episode average of {spec.solve_threshold:g}"
+            if spec.solve_threshold is not None
+            else ""
+        )
+        + ".",
+        "",
+    ]
+    if metrics is not None and len(metrics):
+        has_eval = evaluations is not None and len(evaluations)
+        head = "| seed | episodes | mean return, last 100 training episodes (all, if fewer) |"
+        lines += [head + (" last evaluation |" if has_eval else ""), "|---|---|---|"]
+        lines[-1] += "---|" if has_eval else ""
+        for seed in seeds:
+            m = metrics[metrics.seed == seed].sort_values("episode")
+            if not len(m):
+                continue
+            row = f"| {seed} | {len(m)} | {m['return'].tail(100).mean():.1f} |"
+            if has_eval:
+                e = evaluations[evaluations.seed == seed]
+                if len(e):
+                    last = e[e.episode == e.episode.max()]
+                    row += (
+                        " "
+                        + ", ".join(
+                            f"{r['mode']} {r['mean']:.1f} at episode {r['episode']}"
+                            for _, r in last.iterrows()
+                        )
+                        + " |"
+                    )
+                else:
+                    row += " - |"
+            lines.append(row)
+        lines.append("")
+    seed0 = seeds[0]
+    lines += [
+        "## Use it",
+        "",
+        "```python",
+        "import bcrl",
+        "",
+        f'policy = bcrl.load("{folder}", seed={seed0})  # verified: hashes, shapes, env id',
+        "action = policy.act(obs, deterministic=True)",
+        "```",
+        "",
+        "```bash",
+        f"bcrl evaluate {folder} --agent-seed {seed0} --episodes 100",
+        f"bcrl render {folder} --agent-seed {seed0} --out agent.gif",
+        f"bcrl export-agent {folder} --agent-seed {seed0} --format onnx --out policy.onnx",
+        "```",
+        "",
+        f"Seeds saved: {', '.join(map(str, seeds))}; each in `seed_<k>/policy.msgpack` (Flax "
+        "msgpack, no pickle). The ONNX file takes `obs` (batch x "
+        f"{spec.obs_dim}, float32) and gives `output` (the network's output) and `action` "
+        "(the greedy action the env takes).",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 @dataclass
