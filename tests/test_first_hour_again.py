@@ -169,7 +169,10 @@ def test_resume_with_more_episodes_trains_on_a_finished_run(env, tmp_path, capsy
     assert main([*base, "--episodes", "30", *ck, "--out", str(short)]) == 0
     first = pd.read_parquet(short / "metrics.parquet")
     assert main([*base, "--episodes", "50", *ck, "--out", str(short), "--resume"]) == 0
-    assert "resuming at episode 30 of 50" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "resuming at episode 30 of 50" in said
+    # and each seed batch says where it resumed (gymnax: one batch of 2, Gymnasium: all)
+    assert "seeds 0-1: resumed at episode 30 of 50" in said
     more = pd.read_parquet(short / "metrics.parquet")
     assert len(more) == 2 * 50
     cols = [c for c in first.columns if c != "wall_time_s"]

@@ -304,8 +304,12 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     start = _Start(0, state, [], 0.0, {}, False, [])
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, hooks.columns)
-        if saved is not None:
+        if saved is not None:  # one line per batch: each resumes from its own checkpoint
             start = _Start(*saved)
+            print(
+                f"{_seeds_text(seeds)}: resumed at episode {start.episodes_done} of {cfg.episodes}",
+                flush=True,
+            )
     if hooks.evaluator:
         hooks.evaluator.rows = list(start.evals)
     if start.finished:
@@ -325,6 +329,15 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
                 seeds, done, state, rows, wall, hooks.columns, extra, True, hooks.eval_rows()
             )
     return _first_seeds(state, len(seeds)), rows
+
+
+def _seeds_text(seeds) -> str:
+    seeds = list(seeds)
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return f"seeds {','.join(map(str, seeds))}"
 
 
 class _Start(NamedTuple):
