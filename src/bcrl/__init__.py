@@ -22,6 +22,7 @@ _LAZY = {
     "reproduce": "bcrl.experiments.api",
     "report": "bcrl.experiments.api",
     "sweep": "bcrl.experiments.api",
+    "search": "bcrl.experiments.api",
 }
 
 
@@ -46,6 +47,7 @@ __all__ = [
     "register_env",
     "report",
     "reproduce",
+    "search",
     "sweep",
     "train",
 ]

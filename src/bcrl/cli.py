@@ -690,6 +690,16 @@ def cmd_sweep(args) -> int:
     return 1 if summary["failures"] else 0
 
 
+def cmd_search(args) -> int:
+    from bcrl.config import parse_seeds
+    from bcrl.experiments import api
+
+    seeds = None if args.no_evaluate else parse_seeds(args.seeds)
+    path = api.search(args.spec, args.out, eval_seeds=seeds, seed_batch=args.seed_batch)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
@@ -892,6 +902,20 @@ def build_parser() -> argparse.ArgumentParser:
         p, None, "seeds per vmapped batch (default: 2 for gymnax and navix envs on a CPU, else all)"
     )
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser(
+        "search", help="search over any config fields with pruning, from a [search] spec (Optuna)"
+    )
+    p.add_argument(
+        "spec", help="a TOML file with [base] and [search] (see bcrl.experiments.search)"
+    )
+    p.add_argument("--out", required=True, help="the run store (its study: OUT/search.db)")
+    p.add_argument(
+        "--seeds", default="0-9", help="evaluation seeds of the best trial (default: 0-9)"
+    )
+    p.add_argument("--no-evaluate", action="store_true", help="do not train the best trial on them")
+    p.add_argument("--seed-batch", type=int, default=None, help="seeds per vmapped batch")
+    p.set_defaults(func=cmd_search)
 
     p = sub.add_parser(
         "export", help="one long table of a store's (or a train folder's) runs, as CSV or Parquet"

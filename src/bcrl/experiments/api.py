@@ -180,6 +180,10 @@ def report(directory: str | Path, out: str | Path | None = None) -> Path:
         check_out_dir(dest)
         dest.mkdir(parents=True, exist_ok=True)
     manifest = root / runner.MANIFEST
+    from bcrl.experiments import search as searches
+
+    if (root / searches.MANIFEST).is_file():
+        return search_report(root, dest)
     if not manifest.is_file():
         if not (root / store.RUNS).is_dir():
             raise ConfigError(
@@ -269,3 +273,64 @@ def sweep(
     summary["name"] = exp.name
     summary["planned"] = len(exp.configs()) * len(seeds)
     return summary
+
+
+def search(
+    spec_path: str | Path,
+    out: str | Path,
+    *,
+    eval_seeds: Sequence[int] | None = tuple(range(10)),
+    seed_batch: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> Path:
+    """Run a `[search]` spec into the store `out` (resumable: finished trials are never
+    retrained), train the best trial on `eval_seeds` (None: skip) and write out/report.md.
+    Returns the report's path."""
+    from bcrl.experiments import search as searches
+    from bcrl.experiments.spec import read_spec_text
+    from bcrl.io import store
+
+    say = log or _log_as("bcrl search")
+    s = searches.load(spec_path)
+    if eval_seeds:
+        s.check_disjoint(eval_seeds)
+    searches.check_available()
+    _check_parallelism(1, seed_batch)
+    out = Path(out)
+    check_out_dir(out)
+    text = read_spec_text(Path(spec_path))
+    searches.claim_folder(out, s, text, write=False)  # refuse before touching the folder
+    with store.StoreLock(out):
+        searches.claim_folder(out, s, text)
+        searches.run(out, s, seed_batch=seed_batch, log=say)
+        if eval_seeds:
+            searches.evaluate_best(out, s, eval_seeds, seed_batch, log=say)
+            manifest = {"name": s.name, "spec": text, "eval_seeds": list(eval_seeds)}
+            store.write_json(out / searches.MANIFEST, manifest)
+        path = out / "report.md"
+        store.write_text(path, searches.report(out, s, eval_seeds))
+    return path
+
+
+def search_report(directory: Path, dest: Path | None = None) -> Path:
+    """report.md of a search store, from its recorded spec, study and runs."""
+    import tomllib
+
+    from bcrl.config import parse_seeds
+    from bcrl.experiments import search as searches
+    from bcrl.io import store
+
+    try:
+        manifest = store.read_json(directory / searches.MANIFEST)
+        s = searches.parse(tomllib.loads(manifest["spec"]), f"{directory.name}/search.json")
+        seeds = manifest.get("eval_seeds")
+        seeds = None if seeds is None else parse_seeds(seeds)
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(
+            f"{directory / searches.MANIFEST} is damaged ({type(e).__name__}); it holds the "
+            "search's spec: restore it"
+        ) from None
+    searches.check_available()
+    path = (dest or directory) / "report.md"
+    store.write_text(path, searches.report(directory, s, seeds))
+    return path

@@ -232,6 +232,17 @@ def read_spec_text(path: Path) -> str:
         raise ConfigError(f"{path.name} cannot be read ({e.strerror})") from None
 
 
+def read_toml(path: str | Path, kind: str) -> dict:
+    """A sweep or search spec file's TOML document; a missing file or bad TOML is one line."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{kind} spec {str(path)!r} does not exist")
+    try:
+        return tomllib.loads(read_spec_text(path))
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
+
+
 def load(name_or_path: str, quick: bool = False) -> Experiment:
     """A packaged figure ('fig2') or a spec file path."""
     if name_or_path in FIGURES + BEYOND + TUNED + MECHANISM:

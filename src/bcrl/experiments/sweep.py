@@ -18,13 +18,12 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-import tomllib
 from pathlib import Path
 
 from bcrl import envs
 from bcrl.config import TrainConfig, check_fields
 from bcrl.errors import ConfigError
-from bcrl.experiments.spec import Experiment, Panel, Run, read_spec_text
+from bcrl.experiments.spec import Experiment, Panel, Run, read_toml
 from bcrl.io import store
 
 _FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
@@ -96,35 +95,19 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
 
 def load(path: str | Path, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"sweep spec {str(path)!r} does not exist")
-    try:
-        doc = tomllib.loads(read_spec_text(path))
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
+    doc = read_toml(path, "sweep")
     return parse(doc, path.name, max_configs)
 
 
 def claim_folder(root: Path, exp: Experiment, write: bool = True) -> None:
     """Mark DIR as this sweep's store; refuse a folder that holds a different experiment
     (write=False: only check)."""
-    root = Path(root)
     keys = sorted(store.config_key(c) for c in exp.configs())
-    path = root / MANIFEST
-    if path.is_file():
-        try:
-            old = store.read_json(path)
-        except (OSError, ValueError) as e:
-            raise ConfigError(
-                f"{path} is damaged ({type(e).__name__}); it names the sweep this folder holds: "
-                "restore it or choose another --out"
-            ) from None
-        if not isinstance(old, dict) or old.get("name") != exp.name or old.get("configs") != keys:
-            raise ConfigError(
-                f"{root} holds a different experiment "
-                f"({old.get('name') if isinstance(old, dict) else old!r}); choose another --out"
-            )
-    elif root.exists() and any(p.name != ".lock" for p in root.iterdir()):
-        raise ConfigError(f"{root} is not empty and holds no sweep; choose another --out")
-    if write:
-        store.write_json(path, {"name": exp.name, "configs": keys})
+    store.claim_folder(
+        root,
+        MANIFEST,
+        "experiment",
+        {"name": exp.name, "configs": keys},
+        lambda old: old.get("name") == exp.name and old.get("configs") == keys,
+        write,
+    )

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from bcrl.errors import ConfigError
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -381,3 +383,29 @@ class StoreLock:
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)
         self.fd = None
+
+
+def claim_folder(root: Path, manifest: str, what: str, record: dict, same, write: bool) -> None:
+    """A folder that holds one experiment (a sweep, a search): its `manifest` file names it.
+    A folder whose manifest fails `same(old)`, or that holds other files, is refused; with
+    `write`, a new folder's manifest is written as `record`."""
+    root = Path(root)
+    path = root / manifest
+    if path.is_file():
+        try:
+            old = read_json(path)
+        except (OSError, ValueError) as e:
+            raise ConfigError(
+                f"{path} is damaged ({type(e).__name__}); it names the {what} this folder "
+                "holds: restore it or choose another --out"
+            ) from None
+        if not isinstance(old, dict) or not same(old):
+            raise ConfigError(
+                f"{root} holds a different {what} "
+                f"({old.get('name') if isinstance(old, dict) else old!r}); choose another --out"
+            )
+        return
+    if root.exists() and any(p.name != ".lock" for p in root.iterdir()):
+        raise ConfigError(f"{root} is not empty and holds no {what}; choose another --out")
+    if write:
+        write_json(path, record)
