@@ -41,10 +41,10 @@ def episode(T, max_len=500):
     )
 
 
-def both(cfg, traj):
+def both(cfg, traj, spec=SPEC):
     out = []
     for kernel in ("jax", "fused"):
-        algo = make_algorithm(cfg.replace(kernel=kernel), SPEC)
+        algo = make_algorithm(cfg.replace(kernel=kernel), spec)
         state = algo.init(jax.random.PRNGKey(0))
         out.append(jax.jit(algo.update)(state, traj, jnp.int32(0), KEY))
     return out
@@ -107,6 +107,55 @@ def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
 
 
+def continuous_episode(T, spec, max_len=200):
+    rng = np.random.default_rng(T + 1)
+    dim, obs_dim = spec.action_dim, spec.obs_dim
+    obs = np.full((max_len, obs_dim), 50.0, np.float32)  # padding that must never count
+    obs[:T] = rng.normal(size=(T, obs_dim))
+    actions = np.full((max_len, dim), 9.0, np.float32)
+    actions[:T] = rng.normal(scale=1.5, size=(T, dim))  # some far from the mean: |z| > 1
+    rewards = np.where(np.arange(max_len) < T, rng.normal(size=max_len), 0.0)
+    return Trajectory(
+        jnp.asarray(obs),
+        jnp.asarray(actions),
+        jnp.asarray(rewards, jnp.float32),
+        jnp.int32(T),
+        jnp.bool_(False),
+        jnp.zeros(obs_dim, jnp.float32),
+    )
+
+
+@pytest.mark.parametrize(
+    "env, algo, order, extra",
+    [
+        ("gymnax:Pendulum-v1", "reinforce-baseline", "backward", {}),
+        ("gymnax:Pendulum-v1", "reinforce", "forward", {"activation": "tanh"}),
+        ("LunarLanderContinuous-v3", "reinforce-baseline", "random", {"normalize_returns": True}),
+        ("LunarLanderContinuous-v3", "reinforce-baseline", "backward", {"granularity": "chunk:5"}),
+        ("LunarLanderContinuous-v3", "reinforce", "backward", {"optimizer": "sgd", "lr": 1e-5}),
+        ("gymnax:Pendulum-v1", "reinforce-baseline", "forward", {"max_grad_norm": 0.5}),
+        ("gymnax:Pendulum-v1", "reinforce-baseline", "backward", {"gradient_at": "episode-start"}),
+        ("gymnax:Pendulum-v1", "reinforce-baseline", "backward", {"baseline": "frozen"}),
+    ],
+)
+@pytest.mark.parametrize("T", [200, 37])
+def test_the_gaussian_policy_sweeps_as_on_the_jax_path(env, algo, order, extra, T):
+    spec = envs.resolve(env)
+    cfg = TrainConfig(env=env, algo=algo, order=order, hidden=(32, 16), **extra)
+    traj = continuous_episode(T, spec, spec.max_steps)
+    (ref, ref_info), (got, got_info) = both(cfg, traj, spec)
+    init = make_algorithm(cfg, spec).init(jax.random.PRNGKey(0)).params
+    assert not np.any(np.asarray(ref.diverged))
+    # the log standard deviations trained too (they are free parameters, not network outputs)
+    moved = np.abs(np.asarray(ref.params["policy"]["params"]["log_std"]) - 0.0).max()
+    assert moved > 0.5 * cfg.lr
+    assert max_diff(ref.params, init) > 5 * cfg.lr
+    assert max_diff(ref.params, got.params) < 5e-6
+    assert int(got_info.updates) == int(ref_info.updates)
+    for a, b in zip(ref_info.columns(), got_info.columns(), strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-5)
+
+
 @pytest.mark.parametrize("lr, share", [(1e-4, 0.01), (1e-3, 0.05)])
 def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
     # Now and then a pre-activation lies within rounding of 0 (a ReLU switches in one path and
@@ -165,6 +214,20 @@ def test_whole_fused_runs_follow_the_same_episodes_with_their_own_store_key():
     np.testing.assert_array_equal(one["return"], got[got.seed == 1]["return"])  # batching
     assert store.config_key(cfg.replace(kernel="fused")) != store.config_key(cfg)
     assert "kernel" not in store.config_key(cfg)
+
+
+def test_whole_gaussian_runs_follow_the_jax_path_and_auto_takes_the_kernel():
+    import bcrl
+
+    cfg = TrainConfig(
+        env="gymnax:Pendulum-v1", episodes=4, seeds=(0, 1), hidden=(32, 32), kernel="jax"
+    )
+    ref = bcrl.train(cfg)
+    got = bcrl.train(cfg.replace(kernel="auto"))
+    assert got.kernel == "fused" and ref.kernel == "jax"
+    # fixed-length episodes whose sampled actions move with the parameters' last bits only
+    np.testing.assert_allclose(got.metrics["return"], ref.metrics["return"], rtol=1e-4)
+    np.testing.assert_allclose(got.metrics["value_loss"], ref.metrics["value_loss"], rtol=1e-3)
 
 
 def test_the_cli_trains_with_the_fused_kernel(tmp_path):

@@ -1,11 +1,11 @@
 """`--kernel fused`: a whole episode of per-step REINFORCE (with baseline) as one call into C++
 (`fused_episode.cc`, an XLA FFI custom call inside the compiled program), for the common case:
-categorical policy, 1-3 ReLU or tanh hidden layers, Adam or SGD (clipped or not), one
-optimizer step per step or per chunk of K steps, the live or the frozen baseline, gradients at the
-current parameters or at the episode's start. Same math as `Reinforce.update`; results
-agree with it to float32 rounding (about 1e-6 after a 500-step sweep; not bit for bit, so
-fused runs get their own store keys). The JAX path stays the reference; `--kernel auto`, the
-default, takes the kernel wherever it applies (`choose`).
+a categorical or diagonal Gaussian policy, 1-3 ReLU or tanh hidden layers, Adam or SGD
+(clipped or not), one optimizer step per step or per chunk of K steps, the live or the frozen
+baseline, gradients at the current parameters or at the episode's start. Same math as
+`Reinforce.update`; results agree with it to float32 rounding (about 1e-6 after a 500-step
+sweep; not bit for bit, so fused runs get their own store keys). The JAX path stays the
+reference; `--kernel auto`, the default, takes the kernel wherever it applies (`choose`).
 
 The kernel is compiled on first use with the system's C++ compiler ($CXX, else g++) against
 the headers jaxlib ships (`jax.ffi.include_dir()`), into bcrl's cache folder (beside the
@@ -39,7 +39,6 @@ def unsupported(cfg, algo) -> str | None:
     """Why `cfg` cannot run on the fused kernel, or None."""
     checks = [
         (cfg.algo in ("reinforce", "reinforce-baseline"), f"algo {cfg.algo!r}"),
-        (algo.dist.discrete, "continuous actions"),
         (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
         (cfg.granularity != "episode", "granularity 'episode' (one step: nothing to fuse)"),
         (not cfg.diagnostics, "diagnostics"),
@@ -168,8 +167,9 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         value_args = (empty,) * 3
     steps_taken = [a.count if a is not None else jnp.int32(0) for a in (adam_pi, adam_v)]
     frozen = frozen_v is not None
+    # actions as float32 for both heads: categorical indices are small integers, exact in it
     args = (
-        obs, actions, returns, weights, order, jnp.reshape(length, (1,)),
+        obs, actions.astype(jnp.float32), returns, weights, order, jnp.reshape(length, (1,)),
         frozen_v if frozen else jnp.zeros(returns.shape, jnp.float32),
         *policy_args, *value_args, jnp.stack(steps_taken).astype(jnp.int32),
     )  # fmt: skip
@@ -187,7 +187,8 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         h1=np.int64(h1),
         h2=np.int64(h2),
         h3=np.int64(h3),
-        n_actions=np.int64(algo.n_actions),
+        n_actions=np.int64(algo.n_actions if algo.dist.discrete else algo.dist.dim),
+        gaussian=np.int64(not algo.dist.discrete),
         with_value=np.int64(with_value),
         activation=np.int64(("relu", "tanh").index(cfg.activation)),
         adam=np.int64(cfg.optimizer == "adam"),

@@ -4,8 +4,10 @@
 // layers) at the current parameters, the hand-written backward pass, and one Adam or SGD step
 // of each network (optionally clipped to a global norm), fused so that no gradient is ever
 // stored; or one step per chunk of K steps (the chunk's gradient summed in one buffer); also
-// the ablations --baseline frozen and --gradient-at episode-start. The math is
-// bcrl.algos.reinforce's:
+// the ablations --baseline frozen and --gradient-at episode-start. The policy is categorical
+// (logits) or a diagonal Gaussian (the network gives the means; its log standard deviations are
+// free parameters, stored after the dense layers, as jax.tree.leaves orders "log_std" after
+// "Dense_*"). The math is bcrl.algos.reinforce's:
 //   delta_t = G_t - V(s_t) (G_t without a value net);  policy loss -w_t delta_t log pi(a_t|s_t);
 //   value loss 0.5 delta_t^2
 // and optax's (Adam's bias corrections applied as multiplications by their inverses).
@@ -202,7 +204,7 @@ float* into(R& out, const A& in, int64_t n) {  // results alias their inputs whe
   return o;
 }
 
-ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
+ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
                        ffi::Buffer<ffi::F32> returns, ffi::Buffer<ffi::F32> weights,
                        ffi::Buffer<ffi::S32> order, ffi::Buffer<ffi::S32> length,
                        ffi::Buffer<ffi::F32> frozen_v, ffi::Buffer<ffi::F32> pol,
@@ -214,7 +216,8 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
                        ffi::ResultBuffer<ffi::F32> val_m_out,
                        ffi::ResultBuffer<ffi::F32> val_v_out,
                        ffi::ResultBuffer<ffi::S32> counts_out, ffi::ResultBuffer<ffi::F32> stats,
-                       int64_t h1, int64_t h2, int64_t h3, int64_t n_actions, int64_t with_value,
+                       int64_t h1, int64_t h2, int64_t h3, int64_t n_actions, int64_t gaussian,
+                       int64_t with_value,
                        int64_t activation, int64_t adam, int64_t frozen, int64_t at_start,
                        int64_t chunk,
                        float lr_pi, float lr_v, float b1, float b2, float eps, float max_norm) {
@@ -222,14 +225,17 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
   std::vector<int64_t> hidden;
   for (int64_t h : {h1, h2, h3})
     if (h > 0) hidden.push_back(h);
+  // n_actions: the categorical's actions, or the Gaussian's dimensions (its means' outputs)
   const Layout lp(in, hidden, n_actions), lv(in, hidden, 1);
-  const int64_t nm_p = adam ? lp.size : 0, nm_v = adam && with_value ? lv.size : 0;
-  if (static_cast<int64_t>(pol.element_count()) != lp.size ||
+  const int64_t n_std = gaussian ? n_actions : 0;  // log_std after the dense layers
+  const int64_t np_all = lp.size + n_std;
+  const int64_t nm_p = adam ? np_all : 0, nm_v = adam && with_value ? lv.size : 0;
+  if (static_cast<int64_t>(pol.element_count()) != np_all ||
       (with_value && static_cast<int64_t>(val.element_count()) != lv.size) ||
       static_cast<int64_t>(pol_m.element_count()) != nm_p ||
       static_cast<int64_t>(val_m.element_count()) != nm_v)
     return ffi::Error::InvalidArgument("parameter vectors do not fit the layout");
-  float* p = into(pol_out, pol, lp.size);
+  float* p = into(pol_out, pol, np_all);
   float* pm = into(pol_m_out, pol_m, nm_p);
   float* pv = into(pol_v_out, pol_v, nm_p);
   const int64_t nv = with_value ? lv.size : 0;
@@ -239,13 +245,15 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
   // --gradient-at episode-start: every gradient at the parameters the episode began with
   std::vector<float> p0, q0;
   if (at_start) {
-    p0.assign(p, p + lp.size);
+    p0.assign(p, p + np_all);
     q0.assign(q, q + nv);
   }
   const float* gp = at_start ? p0.data() : p;
   const float* gq = at_start ? q0.data() : q;
   int32_t count_pi = counts.typed_data()[0], count_v = counts.typed_data()[1];
   Pass sp(lp), sv(lv);
+  std::vector<float> d_std(n_std);  // d(policy loss)/d log_std of the current step
+  const float half_log_2pi = 0.5f * std::log(2.0f * static_cast<float>(M_PI));
   double sums[4] = {0, 0, 0, 0};
   const int32_t n = length.typed_data()[0];
   // the gradient of step `t` at the parameters (gp, gq): deltas in sp, sv; the losses summed
@@ -257,16 +265,29 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
     const float delta = g_t - (with_value ? sv.y[0] : 0.0f);
     // --baseline frozen: the policy's advantage from the value net of the episode's start
     const float advantage = frozen ? g_t - frozen_v.typed_data()[t] : delta;
-    float mx = sp.y[0];
-    for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
-    float z = 0.0f;
-    for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
-    const int32_t act = actions.typed_data()[t];
-    const float logp = sp.y[act] - mx - std::log(z);
-    const float coef = weights.typed_data()[t] * advantage;  // d(-coef logp)/dlogits
-    for (int64_t a = 0; a < n_actions; ++a)                  //   = coef (p - 1_a)
-      sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
-    *n_pi = backward(lp, gp, x, sp, activation);
+    const float coef = weights.typed_data()[t] * advantage;
+    float logp = 0.0f;
+    if (gaussian) {  // log N(a; mu, exp(ls)^2) = sum -z^2/2 - ls - log(2 pi)/2, z = (a - mu) e^-ls
+      const float* a = actions.typed_data() + t * n_actions;
+      const float* ls = gp + lp.size;
+      for (int64_t i = 0; i < n_actions; ++i) {
+        const float inv = std::exp(-ls[i]);
+        const float zi = (a[i] - sp.y[i]) * inv;
+        logp += -0.5f * zi * zi - ls[i] - half_log_2pi;
+        sp.dy[i] = -coef * zi * inv;        // d(-coef logp)/d mu = -coef z / sigma
+        d_std[i] = -coef * (zi * zi - 1.0f);  // d(-coef logp)/d ls = -coef (z^2 - 1)
+      }
+    } else {
+      float mx = sp.y[0];
+      for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
+      float z = 0.0f;
+      for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
+      const int32_t act = static_cast<int32_t>(actions.typed_data()[t]);
+      logp = sp.y[act] - mx - std::log(z);
+      for (int64_t a = 0; a < n_actions; ++a)  // d(-coef logp)/dlogits = coef (p - 1_a)
+        sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
+    }
+    *n_pi = backward(lp, gp, x, sp, activation) + sq(d_std.data(), n_std);
     sums[0] += -coef * logp;
     if (with_value) {
       sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
@@ -279,7 +300,9 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
     for (int32_t k = 0; k < n; ++k) {
       float n_pi = 0.0f, n_v = 0.0f;
       const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
-      step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi).apply(lp, p, pm, pv, x, sp);
+      const Step st = step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi);
+      st.apply(lp, p, pm, pv, x, sp);
+      if (n_std) st.row(p + lp.size, pm + lp.size, pv + lp.size, d_std.data(), 1.0f, n_std);
       sums[2] += std::sqrt(n_pi);
       if (with_value) {
         step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v).apply(lv, q, qm, qv, x, sv);
@@ -287,7 +310,7 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
       }
     }
   } else {  // --granularity chunk:K: one step per K consecutive steps of the order
-    std::vector<float> acc_p(lp.size), acc_v(nv);
+    std::vector<float> acc_p(np_all), acc_v(nv);
     for (int32_t c0 = 0; c0 < n; c0 += static_cast<int32_t>(chunk)) {
       std::fill(acc_p.begin(), acc_p.end(), 0.0f);
       std::fill(acc_v.begin(), acc_v.end(), 0.0f);
@@ -296,11 +319,12 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
         float n_pi = 0.0f, n_v = 0.0f;
         const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
         accumulate(lp, acc_p.data(), x, sp);
+        for (int64_t i = 0; i < n_std; ++i) acc_p[lp.size + i] += d_std[i];
         if (with_value) accumulate(lv, acc_v.data(), x, sv);
       }
-      const float n_pi = sq(acc_p.data(), lp.size);
+      const float n_pi = sq(acc_p.data(), np_all);
       step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi)
-          .apply_flat(p, pm, pv, acc_p.data(), lp.size);
+          .apply_flat(p, pm, pv, acc_p.data(), np_all);
       sums[2] += std::sqrt(n_pi);
       if (with_value) {
         const float n_v = sq(acc_v.data(), nv);
@@ -321,7 +345,7 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::S32> actions,
 XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                               ffi::Ffi::Bind()
                                   .Arg<ffi::Buffer<ffi::F32>>()
-                                  .Arg<ffi::Buffer<ffi::S32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::S32>>()
@@ -346,6 +370,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Attr<int64_t>("h2")
                                   .Attr<int64_t>("h3")
                                   .Attr<int64_t>("n_actions")
+                                  .Attr<int64_t>("gaussian")
                                   .Attr<int64_t>("with_value")
                                   .Attr<int64_t>("activation")
                                   .Attr<int64_t>("adam")
