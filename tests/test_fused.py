@@ -7,6 +7,7 @@ import shutil
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 
 from bcrl import envs
@@ -332,3 +333,25 @@ def test_the_kernel_replays_the_first_episodes_of_stored_jax_runs(store, folder)
     assert "value_loss" in columns  # the older stores kept no gradient norms
     for column in columns:
         np.testing.assert_allclose(got[column], stored[column], rtol=1e-3, err_msg=column)
+
+
+def test_gymnasium_seeds_in_two_halves_give_the_numbers_of_one_batch(monkeypatch):
+    import bcrl
+    from bcrl import training
+
+    made = []
+    real = training.GymnasiumRollout
+
+    def counted(make_env, seeds, *a):
+        made.append(list(seeds))
+        return real(make_env, seeds, *a)
+
+    monkeypatch.setattr(training, "GymnasiumRollout", counted)
+    cfg = TrainConfig(
+        env="LunarLander-v3", episodes=3, seeds=(0, 1, 2, 3, 4), hidden=(16, 16), kernel="fused"
+    )
+    split = bcrl.train(cfg).metrics  # 5 seeds: halves of 2 and 3, the first half's update
+    assert made == [[0, 1], [2, 3, 4]]
+    alone = bcrl.train(cfg.replace(seed_batch=1)).metrics  # overlapping the second's episodes
+    cols = [c for c in split.columns if c != "wall_time_s"]
+    pd.testing.assert_frame_equal(split[cols], alone[cols])

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl import envs
-from bcrl.algos import TrainState, UpdateInfo, make_algorithm
+from bcrl.algos import TrainState, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
@@ -490,7 +490,14 @@ def _batched_update(algo):
 
 
 class _GymnasiumEpisodes:
-    """One episode at a time: the seeds' envs step on the host, then one batched update."""
+    """One episode at a time: the seeds' envs step on the host, then a batched update.
+
+    On the fused kernel, with 4 or more seeds, the seeds are played in two halves: the first
+    half's update is dispatched (XLA runs it on its own thread) while the host plays the second
+    half's episodes, so learning hides behind the envs on 2 cores. The kernel updates seeds one
+    after another (vmap_method="sequential") and each seed has its own env and generator, so
+    the halves give the numbers one batch gives (tested); the JAX path keeps one batch, whose
+    vmapped ops could round differently at another batch size."""
 
     max_block = 1
 
@@ -498,31 +505,70 @@ class _GymnasiumEpisodes:
         self.algo, self.run_keys = algo, run_keys
         self.columns = metric_columns(cfg)
         self.update = _batched_update(algo)
-        self.rollout = GymnasiumRollout(
-            partial(envs.make_gymnasium, spec),
-            seeds,
-            spec.max_steps,
-            spec.obs_dim,
-            cfg.activation,
-            algo.dist,
-        )
+        n = len(seeds)
+        split = getattr(algo, "kernel", "jax") == "fused" and n >= 4
+        self.parts = [slice(0, n // 2), slice(n // 2, n)] if split else [slice(0, n)]
+        self.rollouts = [
+            GymnasiumRollout(
+                partial(envs.make_gymnasium, spec),
+                list(seeds)[part],
+                spec.max_steps,
+                spec.obs_dim,
+                cfg.activation,
+                algo.dist,
+            )
+            for part in self.parts
+        ]
         if rng_state:
-            self.rollout.set_rng_state(rng_state)
-        self.extra = self.rollout.rng_state  # called at each checkpoint
+            self._set_rng_state(rng_state)
+
+    def extra(self) -> dict:
+        """The envs' and samplers' RNG states (checkpoints), one list over all seeds."""
+        states = [r.rng_state() for r in self.rollouts]
+        return {
+            "first": states[0]["first"],
+            "actions": [a for s in states for a in s["actions"]],
+            "envs": [e for s in states for e in s["envs"]],
+        }
+
+    def _set_rng_state(self, state: dict) -> None:
+        for r, part in zip(self.rollouts, self.parts, strict=True):
+            r.set_rng_state(
+                {
+                    "first": state["first"],
+                    "actions": state["actions"][part],
+                    "envs": state["envs"][part],
+                }
+            )
 
     def run(self, state, episode: int, n: int):
-        policy = jax.tree.map(np.asarray, self.algo.acting_params(state))
         eps = self.algo.epsilon(episode)
-        traj = self.rollout.collect(policy, None if eps is None else float(eps))
+        eps = None if eps is None else float(eps)
         keys = _order_keys(self.run_keys, episode)
-        state, info = cast(
-            tuple[TrainState, UpdateInfo], self.update(state, traj, jnp.int32(episode), keys)
-        )
-        out: list[Any] = [traj.rewards.sum(1), traj.length, *map(np.asarray, info.columns())]
-        return state, Block(self.columns, [x[:, None] for x in out])
+        halves = [jax.tree.map(lambda x, p=p: x[p], state) for p in self.parts]
+        done = []
+        for rollout, part, half in zip(self.rollouts, self.parts, halves, strict=True):
+            policy = jax.tree.map(np.asarray, self.algo.acting_params(half))
+            traj = rollout.collect(policy, eps)
+            # dispatched, not awaited: the next half's episodes are played meanwhile
+            done.append((traj, *self.update(half, traj, jnp.int32(episode), keys[part])))
+        if len(done) == 1:
+            state = done[0][1]
+        else:
+            state = jax.tree.map(lambda *x: jnp.concatenate(x), *(d[1] for d in done))
+        out: list[Any] = [
+            np.concatenate([d[0].rewards.sum(1) for d in done]),
+            np.concatenate([d[0].length for d in done]),
+            *(
+                np.concatenate(cols)
+                for cols in zip(*(map(np.asarray, d[2].columns()) for d in done), strict=True)
+            ),
+        ]
+        return cast(TrainState, state), Block(self.columns, [x[:, None] for x in out])
 
     def close(self) -> None:
-        self.rollout.close()
+        for r in self.rollouts:
+            r.close()
 
 
 def _mean_moving_average(returns: np.ndarray) -> float:
