@@ -1,7 +1,6 @@
-"""Every interval the front page quotes ('+57 [27, 87]') is one a committed report prints, at
-the quoted precision: a regenerated report that moves a number fails here until the sentence
-quoting it is updated. The store READMEs (experiment logs, some of their numbers from runs no
-report shows) are not checked yet; each says at its top that its intervals predate BCa."""
+"""Every interval the front page and the store READMEs quote ('+57 [27, 87]') is one a
+committed report prints, at the quoted precision: a regenerated report that moves a number
+fails here until the sentence quoting it is updated."""
 
 import re
 from pathlib import Path
@@ -9,7 +8,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = ["README.md"]
+PAGES = ["README.md", "docs/reproduction/README.md", "docs/beyond/README.md"]
 NUM = r"([+-−]?\d[\d,]*(?:\.\d+)?)"
 TRIPLE = re.compile(rf"{NUM} \[{NUM}, {NUM}\]")
 
