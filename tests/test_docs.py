@@ -44,3 +44,15 @@ def test_every_committed_report_is_what_bcrl_report_writes_today(store, tmp_path
     monkeypatch.chdir(tmp_path)
     assert main(["report", str(store)]) == 0
     assert (copy / "report.md").read_text() == (ROOT / store / "report.md").read_text()
+
+
+def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
+    readme = (ROOT / "README.md").read_text()
+    code = re.search(r"## In Python\n\n```python\n(.*?)```", readme, re.S).group(1)
+    assert "episodes=300" in code
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace("episodes=300", "episodes=5"), "README.md", "exec"), {})
+    assert "return" in capsys.readouterr().out
+    import bcrl
+
+    assert bcrl.load(tmp_path / "runs" / "agent").act([0.0, 0.0, 0.0, 0.0]) in (0, 1)

@@ -90,7 +90,7 @@ def test_new_paths_import_without_a_warning():
 
 
 def test_the_metric_columns_have_one_definition():
-    """The metrics table, the TensorBoard tags and the README's list of columns all follow
+    """The metrics table, the TensorBoard tags and the training guide's list of columns follow
     bcrl.metrics."""
     from bcrl import TrainConfig
     from bcrl.io.loggers import TAGS
@@ -98,7 +98,7 @@ def test_the_metric_columns_have_one_definition():
 
     columns = metric_columns(TrainConfig())
     assert set(TAGS) == set(columns) - {"diverged"}
-    readme = (SRC.parent.parent / "README.md").read_text()
+    readme = (SRC.parent.parent / "docs" / "guide" / "training.md").read_text()
     listed = readme.split("writes `DIR/metrics.parquet` (one row per seed and episode:")[1]
     listed = listed.split(")")[0]
     for c in (*columns[:-1], "seed", "episode", "env_steps", "wall_time_s"):

@@ -1,6 +1,6 @@
-"""Every interval the front page and the store READMEs quote ('+57 [27, 87]') is one a
-committed report prints, at the quoted precision: a regenerated report that moves a number
-fails here until the sentence quoting it is updated."""
+"""Every interval the front page, the guide pages and the store READMEs quote ('+57 [27, 87]')
+is one a committed report prints, at the quoted precision: a regenerated report that moves a
+number fails here until the sentence quoting it is updated."""
 
 import re
 from pathlib import Path
@@ -8,7 +8,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = ["README.md", "docs/reproduction/README.md", "docs/beyond/README.md"]
+PAGES = [
+    "README.md",
+    "docs/reproduction/README.md",
+    "docs/beyond/README.md",
+    *sorted(str(p.relative_to(ROOT)) for p in ROOT.glob("docs/guide/*.md")),
+]
 NUM = r"([+-−]?\d[\d,]*(?:\.\d+)?)"
 TRIPLE = re.compile(rf"{NUM} \[{NUM}, {NUM}\]")
 
