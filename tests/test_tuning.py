@@ -450,3 +450,23 @@ def test_tuning_scores_of_returns_below_one_keep_their_digits():
     tunings = {"b": arm({1e-4: [120.0, 130.0, 140.0], 3e-4: [-50.0, -40.0, -30.0]})}
     row = next(r for r in tuning_lines(exp, tunings, None) if r.startswith("| backward"))
     assert "**130 [" in row and "| -40 [" in row
+
+
+def test_ranking_check_keeps_a_group_whose_rates_ran_on_other_seeds_too(tmp_path):
+    """Runs of the same config at more rates on other seeds (full-budget tuning runs beside the
+    evaluation runs) must not hide the group: each seed set with 3+ rates is checked."""
+    from bcrl.analysis.tuning_report import ranking_check
+
+    base = TrainConfig(env="gymnax:CartPole-v1", algo="reinforce", episodes=4, seeds=[0])
+    for lr, r in {1e-4: [0, 0, 9, 9], 1e-3: [5, 5, 0, 0], 1e-2: [1, 1, 1, 1]}.items():
+        for s in range(3):  # the evaluation seeds
+            _stored_curve(tmp_path, base.replace(lr=lr), s, np.array(r, float) + s)
+    for lr, r in {1e-5: [0, 1, 2, 3], 1e-4: [1, 1, 1, 1], 1e-3: [3, 3, 3, 3]}.items():
+        for s in (100, 101, 102):  # the tuning seeds, partly other rates
+            _stored_curve(tmp_path, base.replace(lr=lr), s, np.array(r, float))
+    checks = ranking_check(tmp_path, "gymnax:CartPole-v1", 2, "mean_return")
+    by_seeds = {c["seed_set"]: c for c in checks}
+    assert sorted(by_seeds) == [(0, 1, 2), (100, 101, 102)]
+    assert list(by_seeds[(0, 1, 2)]["lrs"]) == [1e-4, 1e-3, 1e-2]
+    assert list(by_seeds[(100, 101, 102)]["lrs"]) == [1e-5, 1e-4, 1e-3]
+    assert by_seeds[(100, 101, 102)]["same_best"]

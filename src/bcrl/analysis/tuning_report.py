@@ -175,49 +175,71 @@ def ranking_check(root: Path, env: str, short: int, score: str) -> list[dict]:
     """Does a shorter tuning budget rank the rates as the full budget does? For every group of
     stored runs on `env` that differ only in their rate (at least 3 rates, the same seeds,
     longer than `short`), the rate scores (IQM over seeds of `score`) on the first `short`
-    episodes and on all, and Kendall's tau between the two rankings."""
-    from scipy.stats import kendalltau
-
+    episodes and on all, and Kendall's tau between the two rankings. Rates that ran on
+    different seed sets give one group per seed set that 3 or more of them share."""
     from bcrl.analysis.store_runs import configs_in
-    from bcrl.experiments.tuning import SCORES
 
     groups: dict = {}
     for cfg, runs in configs_in(root).items():
         if cfg.env == env and cfg.episodes > short:
             groups.setdefault(_rate_free(cfg), []).append((cfg, runs))
     out = []
-    for base, members in groups.items():
-        # members share every field but the rate, so one episode count
-        seeds = set.intersection(
-            *({s for s, _, m in runs if len(m) == base.episodes} for _, runs in members)
-        )
-        if len(members) < 3 or len(seeds) < 3:
-            continue
-        rows = []
-        for cfg, runs in sorted(members, key=lambda m: m[0].lr):
-            ret = [m["return"].to_numpy() for s, _, m in runs if s in seeds]
-            rows.append(
-                (
-                    cfg.lr,
-                    stats.iqm(np.array([SCORES[score](r[:short]) for r in ret])),
-                    stats.iqm(np.array([SCORES[score](r) for r in ret])),
-                )
-            )
-        lrs, at_short, at_full = map(np.array, zip(*rows, strict=True))
-        tau = float(kendalltau(at_short, at_full).statistic)
-        out.append(
-            {
-                "config": base,
-                "episodes": base.episodes,
-                "seeds": len(seeds),
-                "lrs": lrs,
-                "short": at_short,
-                "full": at_full,
-                "tau": tau,
-                "same_best": lrs[at_short.argmax()] == lrs[at_full.argmax()],
-            }
-        )
+    for base, everyone in groups.items():
+        # members share every field but the rate, so one episode count; rates may have run on
+        # different seed sets (tuning seeds at the full budget beside evaluation seeds): each
+        # seed set that 3 or more rates ran on is a group of its own
+        finished = [
+            frozenset(s for s, _, m in runs if len(m) == base.episodes) for _, runs in everyone
+        ]
+        candidates = sorted({f for f in finished if len(f) >= 3}, key=sorted)
+        picked: dict[tuple, frozenset] = {}
+        for cand in candidates:
+            members = tuple(i for i, f in enumerate(finished) if cand <= f)
+            if len(members) >= 3 and len(cand) > len(picked.get(members, ())):
+                picked[members] = cand
+        for idx, seeds in picked.items():
+            out.append(_ranked(base, [everyone[i] for i in idx], seeds, short, score))
     return out
+
+
+def _ranked(base, members, seeds, short: int, score: str) -> dict:
+    """The ranking check of one group of rates on one seed set."""
+    from scipy.stats import kendalltau
+
+    from bcrl.experiments.tuning import SCORES
+
+    rows = []
+    for cfg, runs in sorted(members, key=lambda m: m[0].lr):
+        ret = [m["return"].to_numpy() for s, _, m in runs if s in seeds]
+        rows.append(
+            (
+                cfg.lr,
+                stats.iqm(np.array([SCORES[score](r[:short]) for r in ret])),
+                stats.iqm(np.array([SCORES[score](r) for r in ret])),
+            )
+        )
+    lrs, at_short, at_full = map(np.array, zip(*rows, strict=True))
+    tau = float(kendalltau(at_short, at_full).statistic)
+    return {
+        "config": base,
+        "episodes": base.episodes,
+        "seeds": len(seeds),
+        "seed_set": tuple(sorted(seeds)),
+        "lrs": lrs,
+        "short": at_short,
+        "full": at_full,
+        "tau": tau,
+        "same_best": lrs[at_short.argmax()] == lrs[at_full.argmax()],
+    }
+
+
+def _seed_text(seed_set, n: int) -> str:
+    """'5 (100-104)': how many seeds and which, where they are a range."""
+    if not seed_set:
+        return str(n)
+    s = list(seed_set)
+    which = f"{s[0]}-{s[-1]}" if s == list(range(s[0], s[0] + len(s))) else ",".join(map(str, s))
+    return f"{n} ({which})"
 
 
 def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
@@ -250,7 +272,8 @@ def ranking_check_lines(root: Path, exp, short: int) -> list[str]:
             for k in ("short", "full")
         ]
         out.append(
-            f"| {label(c['config'], fields)}, {c['episodes']} episodes | {c['seeds']} | "
+            f"| {label(c['config'], fields)}, {c['episodes']} episodes | "
+            f"{_seed_text(c.get('seed_set'), c['seeds'])} | "
             f"{cells[0]} | {cells[1]} | {'yes' if c['same_best'] else '**no**'} | "
             f"{c['tau']:.2f} |"
         )
