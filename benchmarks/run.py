@@ -129,6 +129,43 @@ def env_floor(env_id: str):
     return lambda: raw_step_rate(env_id, steps=5_000)
 
 
+def rollout_floor(env_id: str, seeds: int, episodes: int):
+    """What bcrl's Gymnasium path cannot go below: its host rollouts (the envs' steps and the
+    NumPy policy forward for all seeds, as training plays them), no learning. The issue's
+    floor; `env_floor` (random actions, no policy) is the env's own rate."""
+    from functools import partial
+
+    import jax
+    import numpy as np
+
+    from bcrl import envs
+    from bcrl.algos import make_algorithm
+    from bcrl.envs.rollout import GymnasiumRollout
+
+    cfg = bcrl.TrainConfig(env=env_id, algo="reinforce-baseline", seeds=tuple(range(seeds)))
+    spec = envs.resolve(env_id)
+    algo = make_algorithm(cfg, spec)
+    states = jax.vmap(algo.init)(jax.random.split(jax.random.PRNGKey(0), seeds))
+    policy = jax.tree.map(np.asarray, algo.acting_params(states))
+
+    def run():
+        rollout = GymnasiumRollout(
+            partial(envs.make_gymnasium, spec),
+            range(seeds),
+            spec.max_steps,
+            spec.obs_dim,
+            cfg.activation,
+            algo.dist,
+        )
+        t0, steps = time.perf_counter(), 0
+        for _ in range(episodes):
+            steps += int(rollout.collect(policy).length.sum())
+        rollout.close()
+        return steps / (time.perf_counter() - t0)
+
+    return run
+
+
 def torch_e2e(env_id: str, seeds: int, episodes: int):
     from benchmarks import torch_reference
 
@@ -304,6 +341,10 @@ def main(argv=None) -> dict:
                     ]
                     if fused
                     else []
+                ),
+                (
+                    "host rollouts only (envs + policy forward, no learning)",
+                    lambda: rollout_floor("LunarLander-v3", n, e),
                 ),
                 ("env only (random actions, no policy)", lambda: env_floor("LunarLander-v3")),
             ],
