@@ -101,12 +101,29 @@ def test_the_csv_sink_appends_on_resume_and_starts_afresh_otherwise(tmp_path):
 
 @pytest.mark.slow
 def test_tensorboard_wandb_and_csv_together(tmp_path, monkeypatch):
+    # W&B's own offline files are checked in test_first_hour; here a stand-in for wandb.init
+    # records what the W&B sink logs, since wandb keeps its directory across tests in a process
+    wandb = pytest.importorskip("wandb")
+    logged: dict = {}
+
+    class Run:
+        def __init__(self, name):
+            self.name = name
+
+        def log(self, values, step):
+            logged.setdefault(self.name, []).append(step)
+
+        def finish(self):
+            pass
+
+    monkeypatch.setattr(wandb, "init", lambda **kw: Run(kw["name"]))
     monkeypatch.setenv("WANDB_MODE", "offline")
-    monkeypatch.setenv("WANDB_DIR", str(tmp_path))
-    monkeypatch.setenv("WANDB_SILENT", "true")
     args = [*TRAIN, "--seeds", "0-1", "--out", str(tmp_path / "o"), "--no-progress"]
     args += ["--tensorboard", str(tmp_path / "tb"), "--wandb", "bcrl-test"]
     assert main([*args, "--csv", str(tmp_path / "train.csv")]) == 0
-    assert len(sorted((tmp_path / "wandb").glob("offline-run-*"))) == 2
+    assert {k: sorted(set(v)) for k, v in logged.items()} == {
+        "seed_0": [0, 1, 2, 3],
+        "seed_1": [0, 1, 2, 3],
+    }
     assert {p.name for p in (tmp_path / "tb").iterdir()} == {"seed_0", "seed_1"}
     assert set(_csv_returns(tmp_path / "train.csv")) == {0, 1}
