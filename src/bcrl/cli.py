@@ -1,7 +1,7 @@
 """`bcrl` command line: parsing and printing only; the work is in the Python API.
 
 One job: turning argv into calls of the Python API and results into lines. It is one module
-(~980 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
+(~1,060 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
 shared option helpers and the error contract (one line, exit 2, before any work), and must
 import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
 shared parser over files that each need all of it. The work itself (training, reproduce,

@@ -26,6 +26,10 @@ never retrains a finished trial; a trial a kill interrupted is marked failed and
 parameters are asked again first, its stored seeds read back, not retrained. The sampler is
 seeded afresh before each ask with `seed` plus the number of finished trials, so a resumed
 search asks what an uninterrupted one would have.
+
+One module (~490 lines) for one job, a search: its spec's parsing, the trial loop over the
+study and the store, and its report read from both. They share the `Search` record and the
+study's encoding of choices (indices), which a split would spread over three files.
 """
 
 from __future__ import annotations
