@@ -545,7 +545,11 @@ class _GymnasiumEpisodes:
         eps = self.algo.epsilon(episode)
         eps = None if eps is None else float(eps)
         keys = _order_keys(self.run_keys, episode)
-        halves = [jax.tree.map(lambda x, p=p: x[p], state) for p in self.parts]
+        halves = (
+            [state]  # one batch: no copy per episode
+            if len(self.parts) == 1
+            else [jax.tree.map(lambda x, p=p: x[p], state) for p in self.parts]
+        )
         done = []
         for rollout, part, half in zip(self.rollouts, self.parts, halves, strict=True):
             policy = jax.tree.map(np.asarray, self.algo.acting_params(half))
