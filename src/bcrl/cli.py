@@ -233,6 +233,7 @@ def cmd_train(args) -> int:
     cfg = _config(args)  # every option checked before JAX, Flax or pandas load (~1 s)
     _positive("--checkpoint-every", args.checkpoint_every)
     _positive("--save-every", args.save_every)
+    cfg.check_intervals(checkpoint_every=args.checkpoint_every, save_every=args.save_every)
     if args.save_every and not args.save:
         raise ConfigError("--save-every needs --save DIR (where the policies go)")
     if args.resume and not args.checkpoint_every:

@@ -22,6 +22,7 @@ MAX_SEEDS = 100_000  # in one command
 MAX_EPISODES = 10**8
 MAX_TOTAL_STEPS = 10**12
 MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
+MAX_NUM_ENVS = 4096  # per seed; their episodes are held in memory together
 ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu", "sac")
 VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
 EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
@@ -104,6 +105,13 @@ class TrainConfig:
         "steps (--episodes stays the upper bound on episodes)",
     )
     seeds: tuple[int, ...] = _option((0,), "which seeds: a range, list or one seed (0-9, 0,4,7, 3)")
+    # What SB3's make_vec_env, rejax's and PureJaxRL's num_envs give: one learner, N envs.
+    num_envs: int = _option(
+        1,
+        "envs per seed, each playing a whole episode with the same policy (a round); a2c and "
+        "ppo train on the round's N episodes at once (backward: aligned at their ends), the "
+        "others on each in the order they finished; --episodes counts every env's episodes",
+    )
     # fewer host round-trips; progress updates between calls
     episodes_per_call: int = _option(50, "gymnax: episodes per compiled call")
     # Batched seeds step in lockstep, so a batch waits for its longest episode. Results do not
@@ -315,6 +323,23 @@ class TrainConfig:
         if self.init_from is not None and not (isinstance(self.init_from, str) and self.init_from):
             raise ConfigError(f"init-from must be a saved agent's folder, got {self.init_from!r}")
         self._validate_algo_options()
+        self._validate_num_envs()
+
+    def _validate_num_envs(self) -> None:
+        n = self.num_envs
+        if not isinstance(n, int) or not 1 <= n <= MAX_NUM_ENVS:
+            raise ConfigError(f"num-envs must be an integer in [1, {MAX_NUM_ENVS:,}], got {n!r}")
+        self.check_intervals(episodes=self.episodes, eval_every=self.eval_every)
+
+    def check_intervals(self, **every: int | None) -> None:
+        """Intervals in episodes (checkpoint_every=, save_every=) fall at the end of a round
+        of num_envs episodes."""
+        for name, k in every.items():
+            if k and k % self.num_envs:
+                raise ConfigError(
+                    f"{name.replace('_', '-')} {k} is not a multiple of num-envs "
+                    f"{self.num_envs}: each round plays {self.num_envs} episodes"
+                )
 
     def _validate_algo_options(self) -> None:
         def need(ok: bool, name: str, what: str):
@@ -468,6 +493,7 @@ ADDED_FIELDS = (
     "kernel",
     "init_from",
     "total_steps",
+    "num_envs",
 )
 
 

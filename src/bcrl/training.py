@@ -160,6 +160,10 @@ def train(
         if cfg.env == TrainConfig().env:  # the default id is Gymnasium's: name it after yours
             cfg = cfg.replace(env=envs.own_id(env))
         envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
+    cfg.check_intervals(
+        checkpoint_every=checkpoint.every if checkpoint else None,
+        save_every=snapshots.every if snapshots else None,
+    )
     _enable_compile_cache()
     spec = envs.resolve(cfg.env)
     check_memory(cfg, spec)
@@ -397,7 +401,7 @@ class _Hooks:
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
 def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode):
     env, env_params = env_bundle.env, env_bundle.params
-    spec = env_bundle.spec
+    spec, n_envs = env_bundle.spec, algo.cfg.num_envs
 
     def one_seed(state, run_key):
         def one_episode(state, episode):
@@ -416,7 +420,27 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             state, info = algo.update(state, traj, episode, k_order)
             return state, (traj.rewards.sum(), traj.length, *info.columns())
 
-        return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
+        def one_round(state, first):  # num_envs > 1: N episodes side by side
+            episodes = first + jnp.arange(n_envs)
+            k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
+            play = partial(
+                gymnax_rollout,
+                env,
+                env_params,
+                algo.acting_output,
+                algo.dist,
+                algo.acting_params(state),
+                max_len=spec.max_steps,
+                obs_dim=spec.obs_dim,
+                epsilon=algo.epsilon(first),
+            )
+            return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
+
+        if n_envs == 1:
+            return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
+        rounds = first_episode + n_envs * jnp.arange(n_episodes // n_envs)
+        state, out = jax.lax.scan(one_round, state, rounds)
+        return state, tuple(x.reshape(-1) for x in out)  # (rounds, N) -> episodes
 
     return jax.vmap(one_seed)(state, run_keys)
 
@@ -443,6 +467,7 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     try:
         while done < cfg.episodes and not (cfg.total_steps and np.all(steps >= cfg.total_steps)):
             n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
+            n = -(-n // cfg.num_envs) * cfg.num_envs  # whole rounds (hooks fall on rounds' ends)
             state, out = episodes.run(state, done, n)
             wall = time.perf_counter() - t0
             rows.append((done, out, np.full(n, wall)))
@@ -467,7 +492,9 @@ class _GymnaxEpisodes:
 
     def __init__(self, cfg, spec, algo, run_keys):
         self.bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
-        self.algo, self.run_keys, self.max_block = algo, run_keys, cfg.episodes_per_call
+        self.algo, self.run_keys = algo, run_keys
+        n = cfg.num_envs  # a block is whole rounds
+        self.max_block = max(n, cfg.episodes_per_call // n * n)
         self.columns = metric_columns(cfg)
 
     def run(self, state, first: int, n: int):
@@ -484,9 +511,18 @@ class _GymnaxEpisodes:
 _order_keys = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
 
 
+# Per seed, the order keys of a round's episodes (num_envs > 1).
+_round_keys = jax.jit(
+    jax.vmap(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(None, 0)), in_axes=(0, None))
+)
+
+
 @lru_cache(maxsize=16)
 def _batched_update(algo):
-    return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
+    """One episode per seed (num_envs 1): `update`; a round of N per seed: `update_round`."""
+    if algo.cfg.num_envs == 1:
+        return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
+    return jax.jit(jax.vmap(algo.update_round, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
 class _GymnasiumEpisodes:
@@ -499,12 +535,11 @@ class _GymnasiumEpisodes:
     the halves give the numbers one batch gives (tested); the JAX path keeps one batch, whose
     vmapped ops could round differently at another batch size."""
 
-    max_block = 1
-
     def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state):
         self.algo, self.run_keys = algo, run_keys
         self.columns = metric_columns(cfg)
         self.update = _batched_update(algo)
+        self.max_block = self.num_envs = cfg.num_envs  # a round: one episode per env
         n = len(seeds)
         split = getattr(algo, "kernel", "jax") == "fused" and n >= 4
         self.parts = [slice(0, n // 2), slice(n // 2, n)] if split else [slice(0, n)]
@@ -516,6 +551,7 @@ class _GymnasiumEpisodes:
                 spec.obs_dim,
                 cfg.activation,
                 algo.dist,
+                cfg.num_envs,
             )
             for part in self.parts
         ]
@@ -532,19 +568,25 @@ class _GymnasiumEpisodes:
         }
 
     def _set_rng_state(self, state: dict) -> None:
+        k = self.num_envs
         for r, part in zip(self.rollouts, self.parts, strict=True):
+            envs = slice(part.start * k, part.stop * k)  # the part's seeds' envs
             r.set_rng_state(
                 {
                     "first": state["first"],
-                    "actions": state["actions"][part],
-                    "envs": state["envs"][part],
+                    "actions": state["actions"][envs],
+                    "envs": state["envs"][envs],
                 }
             )
 
     def run(self, state, episode: int, n: int):
         eps = self.algo.epsilon(episode)
         eps = None if eps is None else float(eps)
-        keys = _order_keys(self.run_keys, episode)
+        if self.num_envs == 1:
+            keys, at = _order_keys(self.run_keys, episode), jnp.int32(episode)
+        else:
+            at = jnp.arange(episode, episode + self.num_envs, dtype=jnp.int32)
+            keys = _round_keys(self.run_keys, at)
         halves = (
             [state]  # one batch: no copy per episode
             if len(self.parts) == 1
@@ -555,20 +597,20 @@ class _GymnasiumEpisodes:
             policy = jax.tree.map(np.asarray, self.algo.acting_params(half))
             traj = rollout.collect(policy, eps)
             # dispatched, not awaited: the next half's episodes are played meanwhile
-            done.append((traj, *self.update(half, traj, jnp.int32(episode), keys[part])))
+            done.append((traj, *self.update(half, traj, at, keys[part])))
         if len(done) == 1:
             state = done[0][1]
         else:
             state = jax.tree.map(lambda *x: jnp.concatenate(x), *(d[1] for d in done))
-        out: list[Any] = [
-            np.concatenate([d[0].rewards.sum(1) for d in done]),
-            np.concatenate([d[0].length for d in done]),
-            *(
-                np.concatenate(cols)
-                for cols in zip(*(map(np.asarray, d[2].columns()) for d in done), strict=True)
-            ),
-        ]
-        return cast(TrainState, state), Block(self.columns, [x[:, None] for x in out])
+        if self.num_envs == 1:  # a row per seed and episode: (seeds,) -> (seeds, 1)
+            parts = [
+                [x[:, None] for x in (t.rewards.sum(1), t.length, *map(np.asarray, i.columns()))]
+                for t, _, i in done
+            ]
+        else:  # update_round gave the rows, (seeds, N) each
+            parts = [list(map(np.asarray, rows)) for _, _, rows in done]
+        out: list[Any] = [np.concatenate(cols) for cols in zip(*parts, strict=True)]
+        return cast(TrainState, state), Block(self.columns, out)
 
     def close(self) -> None:
         for r in self.rollouts:

@@ -16,12 +16,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
+from bcrl.algos.common import JointRounds, TrainState, UpdateInfo
 from bcrl.core.returns import n_step_targets
 from bcrl.core.trajectory import Trajectory
 
 
-class A2C(ActorCritic):
+class A2C(JointRounds):
     def chunk_loss(self, params, obs, actions, boot_obs, r_sum, coef, valid):
         v = self.v(params["value"], obs)
         y = r_sum + coef * jax.lax.stop_gradient(self.v(params["value"], boot_obs))
@@ -35,6 +35,17 @@ class A2C(ActorCritic):
     def update(
         self, state: TrainState, traj: Trajectory, episode: jax.Array, key: jax.Array
     ) -> tuple[TrainState, UpdateInfo]:
+        """One episode, or N side by side (num_envs): one sweep over all their steps."""
+        boot_obs, r_sum, coef = traj.per_episode(self._targets)
+        obs, actions = traj.steps(traj.obs), traj.steps(traj.actions)
+
+        def gather(idx, valid):
+            return obs[idx], actions[idx], boot_obs[idx], r_sum[idx], coef[idx], valid
+
+        return self.train_on_episode(state, traj, episode, key, gather)
+
+    def _targets(self, traj: Trajectory) -> tuple:
+        """Per step of one episode: the state bootstrapped from, R_t and its coefficient."""
         valid = traj.valid()
         r_sum, boot, coef = n_step_targets(
             traj.rewards, valid, traj.terminated, self.cfg.gamma, self.cfg.n_steps
@@ -45,15 +56,4 @@ class A2C(ActorCritic):
             .at[traj.length]
             .set(traj.last_obs)
         )
-
-        def gather(idx, valid):
-            return (
-                traj.obs[idx],
-                traj.actions[idx],
-                states[boot[idx]],
-                r_sum[idx],
-                coef[idx],
-                valid,
-            )
-
-        return self.train_on_episode(state, traj, episode, key, gather)
+        return states[boot], r_sum, coef

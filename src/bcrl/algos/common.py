@@ -3,8 +3,9 @@ statistics, and the curriculum wiring of one episode (`Algorithm.train_on_episod
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -14,6 +15,7 @@ from bcrl.config import TrainConfig
 from bcrl.core import order as curriculum
 from bcrl.core import policies
 from bcrl.core.networks import MLP, init_mlp, policy_network
+from bcrl.core.trajectory import Trajectory
 
 
 class TrainState(NamedTuple):
@@ -101,15 +103,16 @@ def episode_info(stats: StepStats, n_steps: jax.Array, diverged: jax.Array) -> U
     )
 
 
-class Algorithm:
+class Algorithm(abc.ABC):
     """Base of the algorithms: networks sized for the env, hashable by what the compiled
     program depends on (not the seeds, not the episode budget), so jit caches are shared
     across `train` calls.
 
-    Subclasses provide init(key) -> state, update(state, traj, episode, key) ->
-    (state, UpdateInfo) and `acting_output(params[self.acting], obs)`, what the rollout acts
+    The contract: `init(key)` -> state, `update(state, traj, episode, key)` ->
+    (state, UpdateInfo), and `acting_output(params[self.acting], obs)`, what the rollout acts
     on: the parameters of `self.dist` (logits, Gaussian means and log standard deviations)
     it samples from, or action values where `epsilon(episode)` is not None (epsilon-greedy).
+    `update_round` (num_envs > 1) and the rest have defaults.
     """
 
     acting = "policy"  # the network that acts (and that `--save` keeps)
@@ -125,7 +128,7 @@ class Algorithm:
     def _key(self):
         return (
             type(self),
-            self.cfg.result_fields().replace(episodes=1),
+            self.cfg.result_fields().replace(episodes=self.cfg.num_envs),
             self.max_len,
             self.obs_dim,
             self.dist,
@@ -140,17 +143,77 @@ class Algorithm:
     def epsilon(self, episode):
         return None  # sample from self.dist
 
-    def acting_output(self, acting_params, obs: jax.Array) -> jax.Array:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def init(self, key: jax.Array) -> Any:
+        """A fresh state for one seed (params[name] for each network, optimizer states)."""
 
-    def chunk_loss(self, params, *gathered) -> tuple[jax.Array, tuple]:
-        """A policy-gradient algorithm's loss of one optimizer step on a chunk of steps (what
-        `gather` gives), returning (loss, (policy loss, value loss)); `sequential_steps`
-        differentiates it."""
-        raise NotImplementedError
+    @abc.abstractmethod
+    def update(
+        self, state: Any, traj: Trajectory, episode: jax.Array, key: jax.Array
+    ) -> tuple[Any, UpdateInfo]:
+        """Train on one episode (or, for `JointRounds`, N side by side); traceable."""
+
+    @abc.abstractmethod
+    def acting_output(self, acting_params, obs: jax.Array) -> jax.Array:
+        """What the rollout acts on, from the acting network's parameters."""
 
     def acting_params(self, state) -> dict:
         return state.params[self.acting]
+
+    def update_round(self, state: TrainState, trajs, episodes: jax.Array, keys: jax.Array):
+        """A round of N episodes played side by side (num_envs), each trained with `update`
+        in the order they finished (shortest first; ties by env). `episodes`, `keys`: (N,)
+        episode numbers and order keys. Returns the state and the round's metric rows in that
+        order: (returns, lengths, *UpdateInfo.columns()), each (N,)."""
+        finished = jnp.argsort(trajs.length, stable=True)
+
+        def one(state, j):
+            traj = jax.tree.map(lambda x: x[finished[j]], trajs)
+            state, info = self.update(state, traj, episodes[j], keys[j])
+            return state, (traj.rewards.sum(), traj.length, *info.columns())
+
+        return jax.lax.scan(one, state, jnp.arange(trajs.length.shape[0]))
+
+
+class ActorCritic(Algorithm):
+    """The policy-gradient base: a policy network and, where `uses_value`, a value network
+    (same hidden sizes), each with its own optimizer (REINFORCE with or without baseline, A2C,
+    PPO), and the curriculum wiring of an episode (`train_on_episode`): a subclass gives its
+    `chunk_loss` and what `gather` hands it."""
+
+    @property
+    def uses_value(self) -> bool:
+        return True
+
+    def __init__(self, cfg: TrainConfig, spec):
+        super().__init__(cfg, spec)
+        self.policy = policy_network(cfg, self.dist)
+        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
+        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
+        if self.uses_value:
+            self.optimizers["value"] = make_optimizer(cfg, cfg.value_rate)
+
+    def init(self, key: jax.Array) -> TrainState:
+        k_pi, k_v = jax.random.split(key)
+        params = {"policy": init_mlp(k_pi, self.policy, self.obs_dim)}
+        if self.uses_value:
+            params["value"] = init_mlp(k_v, self.value, self.obs_dim)
+        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
+        return TrainState(params, opt_state, jnp.bool_(False))
+
+    def acting_output(self, policy_params, obs: jax.Array) -> jax.Array:
+        """The parameters of the action distribution `self.dist` (logits, or Gaussian means
+        and log standard deviations)."""
+        return self.policy.apply(policy_params, obs)  # type: ignore[return-value]
+
+    def v(self, value_params, obs: jax.Array) -> jax.Array:
+        out: jax.Array = self.value.apply(value_params, obs)  # type: ignore[assignment]
+        return out[..., 0]
+
+    @abc.abstractmethod
+    def chunk_loss(self, params, *gathered) -> tuple[jax.Array, tuple]:
+        """The loss of one optimizer step on a chunk of steps (what `gather` gives),
+        returning (loss, (policy loss, value loss)); `sequential_steps` differentiates it."""
 
     def train_on_episode(
         self, state: TrainState, traj, episode, key, gather: Callable, gradient_at=None, third=None
@@ -200,35 +263,24 @@ class Algorithm:
         return curriculum.apply_sequentially(optimizer_step, carry, sched)
 
 
-class ActorCritic(Algorithm):
-    """A policy network and, where `uses_value`, a value network (same hidden sizes), each
-    with its own optimizer: the networks of REINFORCE (with baseline), A2C and PPO."""
+class JointRounds(ActorCritic):
+    """The actor-critics that learn from N envs at once (A2C, PPO)."""
 
-    @property
-    def uses_value(self) -> bool:
-        return True
-
-    def __init__(self, cfg: TrainConfig, spec):
-        super().__init__(cfg, spec)
-        self.policy = policy_network(cfg, self.dist)
-        self.value = MLP(tuple(cfg.hidden), 1, cfg.activation)
-        self.optimizers = {"policy": make_optimizer(cfg, cfg.lr)}
-        if self.uses_value:
-            self.optimizers["value"] = make_optimizer(cfg, cfg.value_rate)
-
-    def init(self, key: jax.Array) -> TrainState:
-        k_pi, k_v = jax.random.split(key)
-        params = {"policy": init_mlp(k_pi, self.policy, self.obs_dim)}
-        if self.uses_value:
-            params["value"] = init_mlp(k_v, self.value, self.obs_dim)
-        opt_state = {k: self.optimizers[k].init(p) for k, p in params.items()}
-        return TrainState(params, opt_state, jnp.bool_(False))
-
-    def acting_output(self, policy_params, obs: jax.Array) -> jax.Array:
-        """The parameters of the action distribution `self.dist` (logits, or Gaussian means
-        and log standard deviations)."""
-        return self.policy.apply(policy_params, obs)  # type: ignore[return-value]
-
-    def v(self, value_params, obs: jax.Array) -> jax.Array:
-        out: jax.Array = self.value.apply(value_params, obs)  # type: ignore[assignment]
-        return out[..., 0]
+    def update_round(self, state: TrainState, trajs, episodes: jax.Array, keys: jax.Array):
+        """A2C and PPO: one update on all N episodes of the round, stepped through side by side
+        (`bcrl.core.order.schedule`), as their vectorized-env implementations do. The update's
+        statistics go on the round's last row (the others: NaN losses and norms, 0 updates)."""
+        new, info = self.update(state, trajs, episodes[0], keys[0])
+        n = trajs.length.shape[0]
+        last = jnp.arange(n) == n - 1
+        none = jnp.float32(jnp.nan)
+        rows = (
+            jnp.where(last, info.policy_loss, none),
+            jnp.where(last, info.value_loss, none),
+            jnp.where(last, info.updates, 0),
+            jnp.where(last, info.policy_grad_norm, none),
+            jnp.where(last, info.value_grad_norm, none),
+            *(jnp.where(last, d, none) for d in info.diagnostics),
+            jnp.where(last, info.diverged, state.diverged),
+        )
+        return new, (trajs.rewards.sum(-1), trajs.length, *rows)

@@ -17,11 +17,13 @@ that backward ordering helps "any" algorithm.
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 
 from bcrl.algos.common import (
-    ActorCritic,
+    JointRounds,
     StepStats,
     TrainState,
     UpdateInfo,
@@ -33,7 +35,7 @@ from bcrl.core.returns import gae, normalize_returns
 from bcrl.core.trajectory import Trajectory
 
 
-class PPO(ActorCritic):
+class PPO(JointRounds):
     """Clipped-ratio policy steps and value steps on minibatches, several epochs per episode."""
 
     def chunk_loss(self, params, obs, actions, logp_old, adv, returns, valid):
@@ -48,22 +50,27 @@ class PPO(ActorCritic):
         return policy_loss + value_loss, (policy_loss, value_loss)
 
     def advantages(self, params, traj: Trajectory):
-        """(log pi_old(a_t|s_t), normalized GAE advantages, returns) under `params`."""
+        """(log pi_old(a_t|s_t), GAE advantages normalized over all the steps, returns) under
+        `params`, for one episode or N side by side (num_envs), laid out as `traj.steps`."""
         valid = traj.valid()
         logp_old = self.dist.log_prob(self.acting_output(params["policy"], traj.obs), traj.actions)
         values = self.v(params["value"], traj.obs)
         last = jnp.where(traj.terminated, 0.0, self.v(params["value"], traj.last_obs))
-        adv = gae(traj.rewards, values, last, valid, self.cfg.gamma, self.cfg.gae_lambda)
+        estimate = partial(gae, gamma=self.cfg.gamma, lam=self.cfg.gae_lambda)
+        if traj.length.ndim == 1:
+            estimate = jax.vmap(estimate)
+        adv = estimate(traj.rewards, values, last, valid)
         returns = jnp.where(valid, adv + values, 0.0)
-        return logp_old, normalize_returns(adv, valid), returns
+        return tuple(map(traj.steps, (logp_old, normalize_returns(adv, valid), returns)))
 
     def update(
         self, state: TrainState, traj: Trajectory, episode: jax.Array, key: jax.Array
     ) -> tuple[TrainState, UpdateInfo]:
         logp_old, adv, returns = self.advantages(state.params, traj)
+        obs, actions = traj.steps(traj.obs), traj.steps(traj.actions)
 
         def gather(idx, valid):
-            return traj.obs[idx], traj.actions[idx], logp_old[idx], adv[idx], returns[idx], valid
+            return obs[idx], actions[idx], logp_old[idx], adv[idx], returns[idx], valid
 
         def epoch(carry, epoch_key):
             sched = curriculum.schedule(

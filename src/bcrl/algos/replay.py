@@ -4,6 +4,7 @@ every stored transition (the usual replay, the control)."""
 
 from __future__ import annotations
 
+import abc
 from typing import NamedTuple
 
 import jax
@@ -92,11 +93,13 @@ class ReplayAlgorithm(Algorithm):
     uniform: bool
     minibatch_size: int
 
+    @abc.abstractmethod
     def _sweep(self, state, key, episode, ready):
-        raise NotImplementedError
+        """One sweep over stored episodes in curriculum order: ((state, StepStats), steps)."""
 
+    @abc.abstractmethod
     def _uniform_replay(self, state, key, n_updates):
-        raise NotImplementedError
+        """n_updates minibatches drawn uniformly: ((state, StepStats), steps)."""
 
     def update(self, state, traj: Trajectory, episode: jax.Array, key: jax.Array):
         memory, stored = store(state.memory, state.stored, traj)

@@ -149,10 +149,33 @@ def schedule(
     episode: jax.Array,
     key: jax.Array,
 ) -> Schedule:
-    """Split the ordered steps of one episode into the chunks of sequential optimizer steps."""
+    """Split the ordered steps of one episode into the chunks of sequential optimizer steps.
+
+    `length` of shape (N,): N episodes played side by side (num_envs), stepped through
+    together: chunk c holds, from each episode, the steps at positions c*K .. c*K+K-1 of its own
+    order (so backward aligns the episodes at their ends, forward at their starts; random
+    permutes each episode on its own), indexed into the episodes laid end to end (episode i's
+    step t at i * max_len + t). One episode's schedule is this with N = 1."""
+    import jax
     import jax.numpy as jnp
 
     length = jnp.asarray(length, jnp.int32)
+    if length.ndim == 1:
+        n = length.shape[0]
+        keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
+        if order.kind != "random":  # one draw per round (anneal): every episode alike
+            keys = jnp.broadcast_to(key, keys.shape)
+        each = jax.vmap(lambda n, k: schedule(order, granularity, n, max_len, episode, k))(
+            length, keys
+        )
+        offset = (jnp.arange(n, dtype=jnp.int32) * max_len)[:, None, None]
+
+        def side_by_side(x):  # (n, chunks, K) -> (chunks, n * K)
+            return jnp.swapaxes(x, 0, 1).reshape(x.shape[1], -1)
+
+        return Schedule(
+            side_by_side(each.indices + offset), side_by_side(each.valid), each.n_chunks.max()
+        )
     if granularity.steps_per_update is None or granularity.steps_per_update >= max_len:
         # One update on the whole episode. The order is not consulted: the summed loss is then
         # bitwise the same for every order (no permuted summation, no rounding drift).

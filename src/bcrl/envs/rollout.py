@@ -88,11 +88,19 @@ def gymnax_rollout(
     return buf._replace(length=t, last_obs=last_obs)
 
 
-class GymnasiumRollout:
-    """One Gymnasium env and one NumPy generator per seed; `collect` plays one episode each.
+def env_seed(seed: int, j: int) -> int:
+    """The seed of a seed's j-th env (num_envs): the seed itself for the first, so one env per
+    seed is what it always was; others drawn from (seed, j), so no two seeds share an env."""
+    return seed if j == 0 else int(np.random.SeedSequence([seed, j]).generate_state(1)[0])
 
-    Seeding: each env is reset with `seed=seed` once, then continues its own RNG; actions are
-    drawn from `np.random.default_rng(seed)`. A seed's episodes never depend on other seeds.
+
+class GymnasiumRollout:
+    """`num_envs` Gymnasium envs and NumPy generators per seed; `collect` plays one episode
+    each.
+
+    Seeding: each env is reset with `seed=env_seed(seed, j)` once, then continues its own RNG;
+    its actions are drawn from `np.random.default_rng` of the same seed. A seed's episodes never
+    depend on other seeds.
     """
 
     def __init__(
@@ -103,11 +111,13 @@ class GymnasiumRollout:
         obs_dim: int,
         activation: str,
         dist: Categorical | DiagGaussian,
+        num_envs: int = 1,
     ):
-        self.envs = [make_env() for _ in seeds]
+        self.num_envs = num_envs
+        self.seeds = [env_seed(s, j) for s in seeds for j in range(num_envs)]  # one per env
+        self.envs = [make_env() for _ in self.seeds]
         self.dist = dist
-        self.rngs = [np.random.default_rng(s) for s in seeds]
-        self.seeds = list(seeds)
+        self.rngs = [np.random.default_rng(s) for s in self.seeds]
         self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
         self.first = True
 
@@ -115,7 +125,8 @@ class GymnasiumRollout:
         self, policy_params, epsilon: float | None = None, deterministic: bool = False
     ) -> Trajectory:
         """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays.
-        `deterministic`: the distribution's mode instead of a sample (no random numbers)."""
+        `deterministic`: the distribution's mode instead of a sample (no random numbers).
+        With num_envs N > 1 every field has a leading (seeds, N)."""
         n = len(self.envs)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
         actions = np.zeros((n, self.max_len, *self.dist.action_shape), self.dist.action_dtype)
@@ -134,8 +145,8 @@ class GymnasiumRollout:
         for t in range(self.max_len):
             params_active = (
                 policy_params
-                if len(active) == n
-                else jax.tree.map(lambda x, a=active: x[a], policy_params)
+                if len(active) == n and self.num_envs == 1
+                else jax.tree.map(lambda x, a=active // self.num_envs: x[a], policy_params)
             )
             logits = numpy_forward(params_active, current[active], self.activation)
             drawn = (
@@ -158,8 +169,10 @@ class GymnasiumRollout:
                 break
         length[active] = self.max_len  # hit our cap without the env's own time limit
         last_obs[active] = current[active]
-        # NumPy arrays: the jitted update takes them as it takes jax.Arrays
-        return Trajectory(obs, actions, rewards, length, terminated, last_obs)  # type: ignore[arg-type]
+        traj = Trajectory(obs, actions, rewards, length, terminated, last_obs)  # type: ignore[arg-type]
+        if self.num_envs > 1:
+            traj = Trajectory(*(x.reshape(-1, self.num_envs, *x.shape[1:]) for x in traj))
+        return traj  # NumPy arrays: the jitted update takes them as it takes jax.Arrays
 
     def rng_state(self) -> dict:
         """The RNG states of the action samplers and envs, JSON-serializable (checkpoints)."""
