@@ -861,7 +861,7 @@ def build_parser() -> argparse.ArgumentParser:
         "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | mechanism-tuned | "
         "mechanism-lunarlander | beyond | "
         "beyond-algorithms | beyond-sparse | beyond-schedules | beyond-sac | beyond-navix | "
-        "a spec file",
+        "beyond-num-envs | a spec file",
     )
     p.add_argument(
         "--seeds",

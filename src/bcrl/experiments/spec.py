@@ -34,6 +34,7 @@ BEYOND = (
     "beyond-schedules",
     "beyond-sac",
     "beyond-navix",
+    "beyond-num-envs",
 )
 SECTIONS = ("paper", "beyond", "mechanism")  # the reports a packaged spec belongs to
 GROUPS = {"all": FIGURES, "beyond": BEYOND, "tuned": TUNED}
