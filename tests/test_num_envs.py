@@ -181,3 +181,18 @@ def test_the_cli_refuses_a_checkpoint_between_rounds_before_making_a_folder(tmp_
 def test_one_env_keeps_the_stored_runs_names():
     assert "num_envs" not in TrainConfig().key_fields()
     assert TrainConfig(num_envs=2, episodes=10).key_fields()["num_envs"] == 2
+
+
+def test_a_sweep_over_env_counts_checkpoints_at_rounds_ends(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'name = "n"\nseeds = [0]\n[base]\nenv = "gymnax:CartPole-v1"\nalgo = "ppo"\n'
+        'episodes = 24\nhidden = [8]\ngranularity = "chunk:8"\n[grid]\nnum_envs = [1, 3]\n'
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "bcrl", "sweep", str(spec), "--out", str(tmp_path / "st"),
+         "--no-progress"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert len(list((tmp_path / "st" / "runs").glob("*/seed_0/run.json"))) == 2

@@ -52,7 +52,8 @@ def run_config(
     info, status = versions(), {}
     host = machine()
     # A batch killed mid-way resumes from its last checkpoint, with the same metrics.
-    ckpt = Checkpointer(root / CHECKPOINTS / store.config_key(cfg), CHECKPOINT_EVERY)
+    every = -(-CHECKPOINT_EVERY // cfg.num_envs) * cfg.num_envs  # at a round's end
+    ckpt = Checkpointer(root / CHECKPOINTS / store.config_key(cfg), every)
     for i in range(0, len(seeds), k):
         batch = list(seeds[i : i + k])
         result = train(cfg.replace(seeds=tuple(batch)), progress, ckpt, resume=True)
