@@ -81,6 +81,13 @@ def test_an_unsealed_old_record_is_still_checked_for_what_it_claims(tmp_path, ch
     assert store.read_run(tmp_path, CFG, 0) is None
 
 
+def test_a_record_whose_seal_was_renamed_is_not_read_as_an_unsealed_old_one(tmp_path, capsys):
+    # a bit flip in the key ("seal" -> "sead") once made a record look older than sealing
+    _edit(_write(tmp_path), lambda r: r.__setitem__("sead", r.pop(store.SEAL)))
+    assert store.read_run(tmp_path, CFG, 0) is None
+    assert "unknown field 'sead'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("text", ["", "{", "[1, 2]", '{"status": "done"'])
 def test_a_truncated_or_invalid_record_is_skipped_by_the_store_table_with_a_warning(
     tmp_path, text, capsys

@@ -270,6 +270,9 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
     return Policy(cfg, spec, seed, params)
 
 
+AGENT_FIELDS = {"format", "config", "env", "seeds", "weights", store.SEAL}  # agent.json's
+
+
 def _read_meta(meta_path: Path) -> dict:
     """agent.json, verified: a JSON object with a matching seal (older agents: unsealed, with
     a warning), this format, and a non-empty list of seeds."""
@@ -285,7 +288,7 @@ def _read_meta(meta_path: Path) -> dict:
         ) from None
     if not isinstance(meta, dict):
         raise ConfigError(f"{meta_path} is not an agent description (not a JSON object)")
-    problem = store.seal_problem(meta)
+    problem = store.seal_problem(meta, AGENT_FIELDS)
     if problem == "unsealed":
         print(
             f"bcrl: warning: {meta_path} predates sealed agents: its config and weights are "

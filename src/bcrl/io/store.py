@@ -88,10 +88,14 @@ def sealed(obj: dict) -> dict:
     return {**body, SEAL: _digest(body)}
 
 
-def seal_problem(obj) -> str | None:
-    """Why `obj` fails its seal, or None when it matches ("unsealed" when it has none)."""
+def seal_problem(obj, fields: set[str] | None = None) -> str | None:
+    """Why `obj` fails its seal, or None when it matches ("unsealed" when it has none). With
+    `fields` (what such a record holds, the seal included), another key is damage: a flipped
+    bit in "seal" must not pass for a record older than sealing."""
     if not isinstance(obj, dict):
         return "not a JSON object"
+    if fields is not None and (unknown := sorted(set(obj) - fields)):
+        return f"has an unknown field {unknown[0]!r} (damaged or edited)"
     if SEAL not in obj:
         return "unsealed"
     body = {k: v for k, v in obj.items() if k != SEAL}
@@ -138,6 +142,21 @@ def run_status(root: Path, cfg, seed: int) -> dict | None:
 
 
 STATUSES = ("done", "diverged")
+# A run.json's fields ("machine" since the twelfth session); any other key is damage.
+RECORD_FIELDS = {
+    "batch_seeds",
+    "batch_wall_time_s",
+    "config",
+    "env",
+    "episodes",
+    "files",
+    "machine",
+    SEAL,
+    "seed",
+    "solved_episode",
+    "status",
+    "versions",
+}
 
 
 def _record_problem(rec: dict, cfg, seed: int) -> str | None:
@@ -146,7 +165,7 @@ def _record_problem(rec: dict, cfg, seed: int) -> str | None:
     from bcrl.config import TrainConfig
     from bcrl.errors import ConfigError
 
-    seal = seal_problem(rec)
+    seal = seal_problem(rec, RECORD_FIELDS)
     if seal not in (None, "unsealed"):
         return f"run.json {seal}"
     if rec.get("status") not in STATUSES:
