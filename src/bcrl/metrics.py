@@ -54,28 +54,49 @@ BASE_COLUMNS = ("policy_loss", "value_loss", "updates", "policy_grad_norm", "val
 
 class Block:
     """The metrics of a block of episodes by column name: each a (batch seeds, episodes)
-    array, in `metric_columns` order. The training loop, its checkpoints, the metric sinks and
-    the metrics table read columns by name, never by position."""
+    array, in `metric_columns` order, with the block's first episode and the batch's wall time
+    (seconds) at the end of each of its episodes. The training loop, its checkpoints, the
+    metric sinks and the metrics table read columns by name, never by position."""
 
-    def __init__(self, columns, arrays):
+    def __init__(self, columns, arrays, first: int = 0, wall=None):
         arrays = list(arrays)
         if len(columns) != len(arrays):
             raise ValueError(f"{len(arrays)} metric arrays for {len(columns)} columns")
         self.columns = tuple(columns)
         self._by_name = dict(zip(self.columns, arrays, strict=True))
+        self.first = first
+        n = arrays[0].shape[1] if arrays else 0
+        self.wall = np.zeros(n) if wall is None else np.asarray(wall, np.float64)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self._by_name[name]
 
+    def __len__(self) -> int:
+        """Episodes in the block."""
+        return len(self.wall)
+
     def items(self):
         return self._by_name.items()
 
+    def at(self, first: int, wall_s: float) -> Block:
+        """This block as episodes first .. first+n-1, all ended `wall_s` into the batch."""
+        return Block(self.columns, self._by_name.values(), first, np.full(len(self), wall_s))
+
+    @property
+    def episodes(self) -> np.ndarray:
+        return np.arange(self.first, self.first + len(self))
+
     @classmethod
     def concat(cls, blocks) -> Block:
-        """The blocks side by side along the episode axis."""
+        """The blocks side by side along the episode axis (the first one's first episode)."""
         blocks = list(blocks)
         cols = blocks[0].columns
-        return cls(cols, [np.concatenate([b[c] for b in blocks], axis=1) for c in cols])
+        return cls(
+            cols,
+            [np.concatenate([b[c] for b in blocks], axis=1) for c in cols],
+            blocks[0].first,
+            np.concatenate([b.wall for b in blocks]),
+        )
 
 
 def metric_columns(cfg) -> tuple[str, ...]:

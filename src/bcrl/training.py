@@ -8,7 +8,7 @@ One job: the training loop of `bcrl.train`. It is one module (~610 lines) becaus
 episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
 Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
 and the batch bookkeeping that makes results independent of batching and resumable bit for
-bit all read the same private state (`_Start`, `_Hooks`, the row layout); split apart, each
+bit all read the same private state (`BatchProgress`, `_Hooks`); split apart, each
 piece would export that state. The pre-flight
 checks (memory, compilation cache, the default seed batch) and `kernel_text` are the only
 separable parts, and are short.
@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
-from typing import Any, NamedTuple, cast
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +35,7 @@ from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
 from bcrl.io import agent, store
-from bcrl.io.checkpoint import Checkpointer
+from bcrl.io.checkpoint import BatchProgress, Checkpointer
 from bcrl.io.provenance import versions
 from bcrl.metrics import Block, metric_columns, solved_episode
 
@@ -191,11 +191,11 @@ def train(
     if checkpoint and not checkpoint.keep:  # kept until every batch is done: a resumed
         for seeds in groups:  # call retrains none twice
             checkpoint.clear(seeds)
-    states, rows = zip(*parts, strict=True)
+    states, blocks = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [
         _to_frame(seeds, r, metric_columns(cfg), cfg.total_steps)
-        for seeds, r in zip(groups, rows, strict=True)
+        for seeds, r in zip(groups, blocks, strict=True)
     ]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
     status = {s: v for _, st in frames for s, v in st.items()}
@@ -305,11 +305,11 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     if cfg.init_from is not None:  # a saved agent's policies, per seed; the rest fresh
         params = {**state.params, algo.acting: agent.starting_policies(cfg, spec, batch)}
         state = state._replace(params=params)
-    start = _Start(0, state, [], 0.0, {}, False, [])
+    start = BatchProgress(0, state)
     if hooks.checkpoint and resume:
         saved = hooks.checkpoint.load(seeds, state, hooks.columns)
         if saved is not None:  # one line per batch: each resumes from its own checkpoint
-            start = _Start(*saved)
+            start = saved
             print(
                 f"{_seeds_text(seeds)}: resumed at episode {start.episodes_done} of {cfg.episodes}",
                 flush=True,
@@ -317,22 +317,24 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
     if hooks.evaluator:
         hooks.evaluator.rows = list(start.evals)
     if start.finished:
-        state, rows = start.state, start.rows
+        state, blocks = start.state, start.blocks
     else:
         episodes = (
             _GymnaxEpisodes(cfg, spec, algo, run_keys)
             if spec.backend == "gymnax"
             else _GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra)
         )
-        state, rows = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
+        state, blocks = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
         if hooks.checkpoint:
-            done = sum(len(w) for _, _, w in rows)
-            wall = float(rows[-1][2][-1]) if rows else 0.0
+            done = sum(map(len, blocks))
+            wall = float(blocks[-1].wall[-1]) if blocks else 0.0
             extra = episodes.extra() if callable(episodes.extra) else episodes.extra
             hooks.checkpoint.save(
-                seeds, done, state, rows, wall, hooks.columns, extra, True, hooks.eval_rows()
+                seeds,
+                BatchProgress(done, state, blocks, wall, extra or {}, True, hooks.eval_rows()),
+                hooks.columns,
             )
-    return _first_seeds(state, len(seeds)), rows
+    return _first_seeds(state, len(seeds)), blocks
 
 
 def _seeds_text(seeds) -> str:
@@ -342,16 +344,6 @@ def _seeds_text(seeds) -> str:
     if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
         return f"seeds {seeds[0]}-{seeds[-1]}"
     return f"seeds {','.join(map(str, seeds))}"
-
-
-class _Start(NamedTuple):
-    episodes_done: int
-    state: TrainState
-    rows: list
-    wall_s: float
-    extra: dict
-    finished: bool
-    evals: list  # evaluation rows so far
 
 
 class _Hooks:
@@ -372,7 +364,7 @@ class _Hooks:
         """Episodes to run before the next hook is due (at most `limit`)."""
         return min([limit] + [(done // k + 1) * k - done for k in self.intervals])
 
-    def after(self, first, done, out, state, rows, wall_s, extra=None):
+    def after(self, first, done, out, state, blocks, wall_s, extra=None):
         """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
         n = len(self.seeds)
         if self.log:
@@ -385,14 +377,8 @@ class _Hooks:
             extra = extra() if callable(extra) else extra
             self.checkpoint.save(
                 self.seeds,
-                done,
-                state,
-                rows,
-                wall_s,
+                BatchProgress(done, state, blocks, wall_s, extra, False, self.eval_rows()),
                 self.columns,
-                extra,
-                False,
-                self.eval_rows(),
             )
         if self.snapshots and done % self.snapshots.every == 0:
             self.snapshots.fn(self.seeds, done, jax.tree.map(lambda x: x[:n], state))
@@ -460,19 +446,20 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     """The one loop over a batch's episodes, for either backend: `episodes.run` trains the
     next n episodes (a compiled block for gymnax, one host-rolled episode for Gymnasium) and
     returns their `metrics.Block`."""
-    done, state, rows = start.episodes_done, start.state, list(start.rows)
+    done, state, blocks = start.episodes_done, start.state, list(start.blocks)
     t0 -= start.wall_s
-    returns_so_far = [out["return"] for _, out, _ in rows]
-    steps = sum((out["length"][:n_real].sum(1) for _, out, _ in rows), np.zeros(n_real))
+    returns_so_far = [b["return"] for b in blocks]
+    steps = sum((b["length"][:n_real].sum(1) for b in blocks), np.zeros(n_real))
     try:
         while done < cfg.episodes and not (cfg.total_steps and np.all(steps >= cfg.total_steps)):
             n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
             n = -(-n // cfg.num_envs) * cfg.num_envs  # whole rounds (hooks fall on rounds' ends)
             state, out = episodes.run(state, done, n)
             wall = time.perf_counter() - t0
-            rows.append((done, out, np.full(n, wall)))
+            out = out.at(done, wall)
+            blocks.append(out)
             done += n
-            hooks.after(done - n, done, out, state, rows, wall, episodes.extra)
+            hooks.after(done - n, done, out, state, blocks, wall, episodes.extra)
             returns_so_far.append(out["return"])
             steps = steps + out["length"][:n_real].sum(1)
             if progress:
@@ -482,7 +469,7 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
                 break  # every seed diverged
     finally:
         episodes.close()
-    return state, rows
+    return state, blocks
 
 
 class _GymnaxEpisodes:
@@ -623,10 +610,10 @@ def _mean_moving_average(returns: np.ndarray) -> float:
     return float(returns[:, -w:].mean())
 
 
-def _to_frame(seeds, rows, columns, total_steps=None) -> tuple[pd.DataFrame, dict[int, str]]:
-    first = np.concatenate([np.arange(start, start + len(wall)) for start, _, wall in rows])
-    wall = np.concatenate([w for _, _, w in rows])
-    cols = Block.concat(out for _, out, _ in rows)
+def _to_frame(seeds, blocks, columns, total_steps=None) -> tuple[pd.DataFrame, dict[int, str]]:
+    first = np.concatenate([b.episodes for b in blocks])
+    cols = Block.concat(blocks)
+    wall = cols.wall
     frames, status = [], {}
     for j, seed in enumerate(seeds):
         diverged = cols["diverged"][j].astype(bool)

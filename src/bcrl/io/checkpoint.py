@@ -9,7 +9,9 @@ written last, so a kill mid-save leaves the previous checkpoint valid.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -19,6 +21,19 @@ from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.io import store
 from bcrl.metrics import Block
+
+
+@dataclass
+class BatchProgress:
+    """Where a seed batch stands: what a checkpoint saves and `Checkpointer.load` restores."""
+
+    episodes_done: int
+    state: Any  # the batch's TrainState (leaves with a leading seed axis)
+    blocks: list[Block] = field(default_factory=list)  # the metrics so far, in episode order
+    wall_s: float = 0.0  # training seconds so far
+    extra: dict = field(default_factory=dict)  # Gymnasium: the envs' and samplers' RNG states
+    finished: bool = False  # the batch reached its budget
+    evals: list = field(default_factory=list)  # evaluation rows so far
 
 
 def differing_fields(a: dict, b: dict) -> list[str]:
@@ -51,24 +66,14 @@ class Checkpointer:
     def due(self, episodes_done: int) -> bool:
         return episodes_done % self.every == 0
 
-    def save(
-        self,
-        seeds,
-        episodes_done: int,
-        state,
-        rows,
-        wall_s: float,
-        columns,
-        extra=None,
-        finished: bool = False,
-        evals: list | None = None,
-    ) -> None:
-        """rows: the training loop's [(first episode, metrics.Block, wall)] so far; `columns`
-        names the arrays, so a later version with more metrics can still resume. `finished`:
-        the batch is complete (kept until the whole train() call is). `evals`: the
-        evaluation rows so far (dicts of plain numbers and strings)."""
+    def save(self, seeds, progress: BatchProgress, columns) -> None:
+        """`columns` names the metric arrays, so a later version with more metrics can still
+        resume; a finished batch's checkpoint is kept until the whole train() call is. The
+        evaluation rows are dicts of plain numbers and strings."""
+        episodes_done, state = progress.episodes_done, progress.state
         d = self._dir(seeds)
-        cols, wall = _flatten_rows(rows)
+        cols = Block.concat(progress.blocks)
+        wall = cols.wall
         data = serialization.to_bytes(jax.tree.map(np.asarray, state))
         state_path, rows_path = (
             d / f"state_{episodes_done}.msgpack",
@@ -78,7 +83,8 @@ class Checkpointer:
 
         def write_rows(tmp):
             with open(tmp, "wb") as f:
-                np.savez(f, wall=wall, **{f"col_{c}": cols[c] for c in columns})
+                arrays: dict[str, Any] = {f"col_{c}": cols[c] for c in columns}
+                np.savez(f, wall=wall, **arrays)
 
         store._atomic(rows_path, write_rows)
         store.write_json(
@@ -86,11 +92,11 @@ class Checkpointer:
             store.sealed(
                 {
                     "episodes_done": episodes_done,
-                    "wall_s": wall_s,
+                    "wall_s": progress.wall_s,
                     "columns": list(columns),
-                    "extra": extra or {},
-                    "finished": finished,
-                    "evals": evals or [],
+                    "extra": progress.extra or {},
+                    "finished": progress.finished,
+                    "evals": progress.evals or [],
                     "config": self.identity,
                     "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
                 }
@@ -101,9 +107,9 @@ class Checkpointer:
                 old.unlink(missing_ok=True)
         store.remove_stale_temp_files(d)  # a writer killed mid-save left its temp file
 
-    def load(self, seeds, template_state, columns):
-        """(episodes_done, state, rows, wall_s, extra, finished, evals), or None when there is
-        no usable checkpoint. Metrics the checkpoint lacks come back as NaN."""
+    def load(self, seeds, template_state, columns) -> BatchProgress | None:
+        """The saved progress, or None when there is no usable checkpoint. Metrics the
+        checkpoint lacks come back as NaN."""
         d = self._dir(seeds)
         if not (d / "meta.json").is_file():
             return None
@@ -153,7 +159,9 @@ class Checkpointer:
                 return self._discard(seeds, f"rows_{n}.npz holds {wall.shape[0]} episodes, not {n}")
         except Exception as e:  # noqa: BLE001 - any damage: start over rather than fail forever
             return self._discard(seeds, f"unreadable ({type(e).__name__}: {e})")
-        cols = Block(columns, [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns])
+        cols = Block(
+            columns, [saved.get(c, np.full(shape, np.nan, np.float32)) for c in columns], 0, wall
+        )
         state = jax.tree.map(jax.numpy.asarray, state)
         # finished at its own budget; with a larger one now, it trains on from there
         finished = bool(meta.get("finished", False)) and (self.budget is None or n >= self.budget)
@@ -163,7 +171,7 @@ class Checkpointer:
             for r in evals
         ):
             return self._discard(seeds, "its evaluation rows are damaged")
-        return n, state, [(0, cols, wall)], meta["wall_s"], meta["extra"], finished, evals
+        return BatchProgress(n, state, [cols], meta["wall_s"], meta["extra"], finished, evals)
 
     def _discard(self, seeds, why: str):
         print(
@@ -182,20 +190,27 @@ class Checkpointer:
             d.rmdir()
 
 
-def _flatten_rows(rows):
-    cols = Block.concat(out for _, out, _ in rows)
-    wall = np.concatenate([w for _, _, w in rows])
-    return cols, wall
-
-
 def _column_keys(meta: dict) -> dict[str, str]:
     return {c: f"col_{c}" for c in meta["columns"]}
+
+
+META_FIELDS = {  # a checkpoint's meta.json
+    "episodes_done",
+    "wall_s",
+    "columns",
+    "extra",
+    "finished",
+    "evals",
+    "config",
+    "sha256",
+    store.SEAL,
+}
 
 
 def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
     """Why meta.json cannot be trusted, or None: a broken seal, files it does not vouch for by
     hash, columns without the return, or 'finished' before the budget."""
-    seal = store.seal_problem(meta)
+    seal = store.seal_problem(meta, META_FIELDS)
     if seal not in (None, "unsealed"):  # checkpoints before sealing: their file hashes
         return f"meta.json {seal}"
     hashes = meta.get("sha256")
