@@ -31,7 +31,7 @@ RANK = {
     "bcrl.tools": 7,
     "bcrl.experiments": 7,
     "bcrl.analysis": 8,
-    "bcrl.experiments.api": 9,  # the Python API of reproduce/report/sweep: above the reports
+    "bcrl.api": 9,  # the Python API of reproduce/report/sweep: above the reports
     "bcrl.experiments.comparison": 9,  # bcrl.compare: a spec through the runner and the report
     "bcrl.experiments.search": 9,  # bcrl search: trials through the runner, and its report
     "bcrl.cli": 10,

@@ -14,12 +14,12 @@ def test_import_bcrl_and_the_cli_load_no_jax():
 
 
 def test_lazy_names_are_the_functions_even_after_submodule_imports():
-    import bcrl.experiments.api
+    import bcrl.api
     import bcrl.io.agent
     import bcrl.training
 
     # bcrl.train is training.train with a progress bar where someone watches
-    assert bcrl.train is bcrl.experiments.api.train and callable(bcrl.train)
+    assert bcrl.train is bcrl.api.train and callable(bcrl.train)
     assert bcrl.load is bcrl.io.agent.load and bcrl.TrainResult is bcrl.training.TrainResult
 
 

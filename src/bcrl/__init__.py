@@ -16,13 +16,13 @@ _LAZY = {
     "Policy": "bcrl.io.agent",
     "load": "bcrl.io.agent",
     "TrainResult": "bcrl.training",
-    "train": "bcrl.experiments.api",  # training.train, with a progress bar when watched
+    "train": "bcrl.api",  # training.train, with a progress bar when watched
     "register_env": "bcrl.envs",
     "compare": "bcrl.experiments.comparison",
-    "reproduce": "bcrl.experiments.api",
-    "report": "bcrl.experiments.api",
-    "sweep": "bcrl.experiments.api",
-    "search": "bcrl.experiments.api",
+    "reproduce": "bcrl.api",
+    "report": "bcrl.api",
+    "sweep": "bcrl.api",
+    "search": "bcrl.api",
 }
 
 

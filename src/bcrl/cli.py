@@ -5,7 +5,7 @@ One job: turning argv into calls of the Python API and results into lines. It is
 shared option helpers and the error contract (one line, exit 2, before any work), and must
 import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
 shared parser over files that each need all of it. The work itself (training, reproduce,
-report, sweep, export) lives in `bcrl.training`, `bcrl.experiments.api`, `bcrl.io` and
+report, sweep, export) lives in `bcrl.training`, `bcrl.api`, `bcrl.io` and
 `bcrl.analysis`. `compare` is one call (`bcrl.compare`); not yet thin: `train`'s
 orchestration (locks, loggers, resume, agents) still sits here; moving it into the API is
 issue #21's first item (open)."""
@@ -202,13 +202,13 @@ def _at_most(flag: str, value: int, limit: int) -> None:
 
 
 def _check_out_file(path, option: str = "--out") -> None:
-    from bcrl.experiments.api import check_out_file
+    from bcrl.io.paths import check_out_file
 
     check_out_file(path, option)
 
 
 def _check_out_dir(path) -> None:
-    from bcrl.experiments.api import check_out_dir
+    from bcrl.io.paths import check_out_dir
 
     check_out_dir(path)
 
@@ -476,7 +476,8 @@ def _progress_bar(label: str, total: int):
 
 
 def cmd_reproduce(args) -> int:
-    from bcrl.experiments import api, spec
+    from bcrl import api
+    from bcrl.experiments import spec
 
     seeds = _seed_list(
         args, tuple(range(spec.QUICK["seeds"] if args.quick else spec.DEFAULT_SEEDS))
@@ -498,7 +499,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from bcrl.experiments import api
+    from bcrl import api
 
     path = api.report(args.dir, args.out)
     figures = sorted(p.name for p in path.parent.glob("*.png"))
@@ -670,7 +671,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from bcrl.experiments import api
+    from bcrl import api
 
     summary = api.sweep(
         args.spec,
@@ -692,8 +693,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_search(args) -> int:
+    from bcrl import api
     from bcrl.config import parse_seeds
-    from bcrl.experiments import api
 
     seeds = None if args.no_evaluate else parse_seeds(args.seeds)
     path = api.search(args.spec, args.out, eval_seeds=seeds, seed_batch=args.seed_batch)

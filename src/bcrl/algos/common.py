@@ -16,6 +16,7 @@ from bcrl.core import order as curriculum
 from bcrl.core import policies
 from bcrl.core.networks import MLP, init_mlp, policy_network
 from bcrl.core.trajectory import Trajectory
+from bcrl.metrics import BASE_COLUMNS
 
 
 class TrainState(NamedTuple):
@@ -34,8 +35,9 @@ class UpdateInfo(NamedTuple):
     diagnostics: tuple = ()  # cfg.diagnostics: bcrl.metrics.DIAGNOSTIC_COLUMNS, in order
 
     def columns(self) -> tuple:
-        """The per-episode metric values in the order of `metric_columns` (diverged last)."""
-        return (*self[:5], *self.diagnostics, self.diverged)
+        """The per-episode metric values in the order of `metric_columns` (diverged last),
+        taken by name."""
+        return (*(getattr(self, c) for c in BASE_COLUMNS), *self.diagnostics, self.diverged)
 
 
 class StepStats(NamedTuple):

@@ -365,3 +365,34 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
 
 def _dirty(v: dict) -> str:
     return "-dirty" if str(v.get("git_commit", "")).endswith("-dirty") else ""
+
+
+def write_store_report(root: Path, dest: Path | None = None) -> Path:
+    """report.md of a store `bcrl reproduce` or `bcrl compare` wrote, from its manifest (the
+    experiments it holds) and, for spec files, the copies it keeps of them."""
+    from bcrl.errors import ConfigError
+    from bcrl.experiments import runner, spec
+
+    manifest = root / runner.MANIFEST
+    try:
+        m = store.read_json(manifest)
+        names, quick = list(m["experiments"]), m.get("quick", False)
+        if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
+            raise TypeError("wrong types")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError(
+            f"{manifest} is damaged ({type(e).__name__}); it lists the experiments of the store: "
+            "restore it, or rerun `bcrl reproduce NAME --out DIR` to write it again"
+        ) from None
+    exps = []
+    for n in names:
+        if not spec.packaged(n) and not (root / runner.SPECS / f"{n}.toml").is_file():
+            raise ConfigError(
+                f"{root}: experiment {n!r} came from a spec file the store does not keep "
+                f"(older stores did not keep specs); rerun `bcrl reproduce SPEC --out {root}` "
+                "(it trains nothing already stored) to keep it"
+            )
+        source = n if spec.packaged(n) else str(root / runner.SPECS / f"{n}.toml")
+        exps.append(spec.load(source, quick=quick))
+    seeds = seeds_in_store(root, exps)
+    return write_report(root, exps, seeds, runner.figure_timings(root, exps), dest)

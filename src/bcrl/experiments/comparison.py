@@ -30,10 +30,11 @@ from bcrl import envs
 from bcrl.analysis import compare as rule
 from bcrl.analysis import comparisons, stats, summary, tuning_report
 from bcrl.analysis.data import StoreData
+from bcrl.analysis.report import write_store_report
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.experiments import api, runner, spec, tuning
-from bcrl.io import store
+from bcrl.experiments import runner, spec, tuning
+from bcrl.io import paths, store
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -139,7 +140,7 @@ def spec_doc(
 def _claim(out: Path, text: str) -> None:
     """A folder holds one comparison: refuse one whose kept spec differs, or another store."""
 
-    kept = out / api.SPECS / f"{NAME}.toml"
+    kept = out / runner.SPECS / f"{NAME}.toml"
     if kept.is_file() and kept.read_text() != text:
         raise ConfigError(
             f"{out} holds another comparison (its options differ; see {kept}); use another "
@@ -212,15 +213,15 @@ def compare(
     )
     out = Path(out)
     seeds = list(cfg.seeds)
-    api._check_parallelism(workers, cfg.seed_batch)
-    api.check_out_dir(out)
+    runner.check_parallelism(workers, cfg.seed_batch)
+    paths.check_out_dir(out)
     if out.is_dir():
         _claim(out, text)
-    say = log or api._log_as("bcrl compare")
+    say = log or runner.log_as("bcrl compare")
     with store.StoreLock(out):
         _claim(out, text)
         runner.write_manifest(out, [NAME], seeds, quick=False)
-        store.write_text(out / api.SPECS / f"{NAME}.toml", text)
+        store.write_text(out / runner.SPECS / f"{NAME}.toml", text)
         say(_plan_line(out, exp, seeds))
         summary = runner.reproduce(
             [exp],
@@ -232,7 +233,7 @@ def compare(
             seed_batch=cfg.seed_batch,
             lock=False,
         )
-    api.report(out)
+    write_store_report(out)
     return read(out, exp, seeds, summary)
 
 

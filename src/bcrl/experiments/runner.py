@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from bcrl.config import TrainConfig
+from bcrl.errors import ConfigError
 from bcrl.experiments import executors
 from bcrl.experiments.spec import Experiment
 from bcrl.io import store
@@ -88,6 +89,7 @@ def _say_kernel(text: str) -> None:
 
 
 MANIFEST = "reproduce.json"
+SPECS = "specs"  # a store's copies of the spec files it was trained from
 
 
 def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float]:
@@ -301,3 +303,22 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
 
     executor.run(tasks, TrainTask(root, seed_batch), finished, failed)
     return {"runs": done, "failures": failures}
+
+
+def check_parallelism(workers: int, seed_batch: int | None) -> None:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    if seed_batch is not None and (
+        isinstance(seed_batch, bool) or not isinstance(seed_batch, int) or seed_batch < 1
+    ):
+        raise ConfigError(f"--seed-batch must be at least 1, got {seed_batch}")
+
+
+def log_as(command: str) -> Callable[[str], None]:
+    """The runner's progress lines under the command that runs it (it says 'bcrl reproduce')."""
+    import sys
+
+    def log(line: str) -> None:
+        print(line.replace("bcrl reproduce:", f"{command}:", 1), file=sys.stderr)
+
+    return log

@@ -8,17 +8,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from bcrl.errors import ConfigError
-
-SPECS = "specs"  # a store's copies of the spec files it was trained from
-
-
-def _check_parallelism(workers: int, seed_batch: int | None) -> None:
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
-    if seed_batch is not None and (
-        isinstance(seed_batch, bool) or not isinstance(seed_batch, int) or seed_batch < 1
-    ):
-        raise ConfigError(f"--seed-batch must be at least 1, got {seed_batch}")
+from bcrl.io import paths
 
 
 def train(
@@ -62,62 +52,6 @@ def train(
             close()
 
 
-def _log_as(command: str) -> Callable[[str], None]:
-    """The runner's progress lines under the command that runs it (it says 'bcrl reproduce')."""
-    import sys
-
-    def log(line: str) -> None:
-        print(line.replace("bcrl reproduce:", f"{command}:", 1), file=sys.stderr)
-
-    return log
-
-
-def check_out_dir(path) -> None:
-    """An output folder must be creatable and writable before any training starts. Nothing is
-    created here: a command refused later leaves no folder behind."""
-    import os
-
-    p = Path(path)
-    name = str(p) if len(str(p)) <= 60 else str(p)[:57] + "..."
-    if (
-        any(len(os.fsencode(part)) > 255 for part in p.parts)
-        or len(os.fsencode(str(p.absolute()))) >= 4096
-    ):
-        raise ConfigError(
-            f"output folder {name!r} is too long a path (names of at most 255 bytes, paths "
-            "under 4096)"
-        )
-    try:
-        if p.exists() and not p.is_dir():
-            raise ConfigError(f"output folder {name!r} is a file; choose a folder")
-        existing = p
-        while not existing.exists():
-            existing = existing.parent
-        if not existing.is_dir():
-            raise ConfigError(f"output folder {name!r} would lie under {str(existing)!r}, a file")
-        if not os.access(existing, os.W_OK | os.X_OK):
-            raise ConfigError(f"output folder {name!r} is not writable ({str(existing)!r} is not)")
-    except OSError as e:
-        raise ConfigError(f"output folder {name!r} cannot be used ({e.strerror})") from None
-
-
-def check_out_file(path, option: str = "--out") -> None:
-    """An output file (a figure, a table, a video) must be writable before any work: not a
-    folder, in a folder that can be written (tried with a temp file where it exists)."""
-    import tempfile
-
-    p = Path(path)
-    if p.is_dir():
-        raise ConfigError(f"{option} {str(p)!r} is a folder; give a file name")
-    check_out_dir(p.parent)
-    if p.parent.is_dir():
-        try:
-            with tempfile.TemporaryFile(dir=p.parent):
-                pass
-        except OSError as e:
-            raise ConfigError(f"{option} {str(p)!r} cannot be written ({e.strerror})") from None
-
-
 def reproduce(
     figure: str,
     out: str | Path,
@@ -140,15 +74,15 @@ def reproduce(
     if seeds is None:
         seeds = range(spec.QUICK["seeds"] if quick else spec.DEFAULT_SEEDS)
     seeds = list(seeds)
-    _check_parallelism(workers, seed_batch)
+    runner.check_parallelism(workers, seed_batch)
     for exp in exps:
         if exp.tune:
             exp.tune.check_disjoint(seeds)
-    check_out_dir(out)
+    paths.check_out_dir(out)
     with store.StoreLock(out):
         runner.write_manifest(out, [e.name for e in exps], seeds, quick)
         if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
-            store.write_text(out / SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
+            store.write_text(out / runner.SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
         summary = runner.reproduce(
             exps,
             out,
@@ -169,15 +103,14 @@ def reproduce(
 def report(directory: str | Path, out: str | Path | None = None) -> Path:
     """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's;
     `out`: another folder for them (a store that cannot be written)."""
-    from bcrl.analysis.data import seeds_in_store
-    from bcrl.analysis.report import write_report
-    from bcrl.experiments import runner, spec
+    from bcrl.analysis.report import write_store_report
+    from bcrl.experiments import runner
     from bcrl.io import store
 
     root = Path(directory)
     dest = Path(out) if out is not None else None
     if dest is not None:
-        check_out_dir(dest)
+        paths.check_out_dir(dest)
         dest.mkdir(parents=True, exist_ok=True)
     manifest = root / runner.MANIFEST
     from bcrl.experiments import search as searches
@@ -199,28 +132,7 @@ def report(directory: str | Path, out: str | Path | None = None) -> Path:
             except (OSError, ValueError, AttributeError):
                 pass
         return sweep_report(root, title, dest)
-    try:
-        m = store.read_json(manifest)
-        names, quick = list(m["experiments"]), m.get("quick", False)
-        if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
-            raise TypeError("wrong types")
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ConfigError(
-            f"{manifest} is damaged ({type(e).__name__}); it lists the experiments of the store: "
-            "restore it, or rerun `bcrl reproduce NAME --out DIR` to write it again"
-        ) from None
-    exps = []
-    for n in names:
-        if not spec.packaged(n) and not (root / SPECS / f"{n}.toml").is_file():
-            raise ConfigError(
-                f"{root}: experiment {n!r} came from a spec file the store does not keep "
-                f"(older stores did not keep specs); rerun `bcrl reproduce SPEC --out {root}` "
-                "(it trains nothing already stored) to keep it"
-            )
-        source = n if spec.packaged(n) else str(root / SPECS / f"{n}.toml")
-        exps.append(spec.load(source, quick=quick))
-    seeds = seeds_in_store(root, exps)
-    return write_report(root, exps, seeds, runner.figure_timings(root, exps), dest)
+    return write_store_report(root, dest)
 
 
 def sweep(
@@ -250,11 +162,11 @@ def sweep(
         from bcrl.experiments.executors import check_reachable
 
         check_reachable(address)  # before any work: ray.init retries a dead address for minutes
-    _check_parallelism(workers, seed_batch)
+    runner.check_parallelism(workers, seed_batch)
     limit = {} if max_configs is None else {"max_configs": max_configs}
     exp, seeds = sweeps.load(str(spec_path), **limit)
     out = Path(out)
-    check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
+    paths.check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
     sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
     with store.StoreLock(out):
         sweeps.claim_folder(out, exp)
@@ -262,7 +174,7 @@ def sweep(
             [exp],
             Path(out),
             seeds,
-            log=_log_as("bcrl sweep"),
+            log=runner.log_as("bcrl sweep"),
             make_progress=make_progress,
             workers=workers,
             seed_batch=seed_batch,
@@ -286,18 +198,19 @@ def search(
     """Run a `[search]` spec into the store `out` (resumable: finished trials are never
     retrained), train the best trial on `eval_seeds` (None: skip) and write out/report.md.
     Returns the report's path."""
+    from bcrl.experiments import runner
     from bcrl.experiments import search as searches
     from bcrl.experiments.spec import read_spec_text
     from bcrl.io import store
 
-    say = log or _log_as("bcrl search")
+    say = log or runner.log_as("bcrl search")
     s = searches.load(spec_path)
     if eval_seeds:
         s.check_disjoint(eval_seeds)
     searches.check_available()
-    _check_parallelism(1, seed_batch)
+    runner.check_parallelism(1, seed_batch)
     out = Path(out)
-    check_out_dir(out)
+    paths.check_out_dir(out)
     text = read_spec_text(Path(spec_path))
     searches.claim_folder(out, s, text, write=False)  # refuse before touching the folder
     with store.StoreLock(out):

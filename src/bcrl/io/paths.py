@@ -1,0 +1,54 @@
+"""Output paths, checked before any work: a refused command leaves no folder behind (standard
+library only, so the CLI refuses fast)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bcrl.errors import ConfigError
+
+
+def check_out_dir(path) -> None:
+    """An output folder must be creatable and writable before any training starts. Nothing is
+    created here: a command refused later leaves no folder behind."""
+    import os
+
+    p = Path(path)
+    name = str(p) if len(str(p)) <= 60 else str(p)[:57] + "..."
+    if (
+        any(len(os.fsencode(part)) > 255 for part in p.parts)
+        or len(os.fsencode(str(p.absolute()))) >= 4096
+    ):
+        raise ConfigError(
+            f"output folder {name!r} is too long a path (names of at most 255 bytes, paths "
+            "under 4096)"
+        )
+    try:
+        if p.exists() and not p.is_dir():
+            raise ConfigError(f"output folder {name!r} is a file; choose a folder")
+        existing = p
+        while not existing.exists():
+            existing = existing.parent
+        if not existing.is_dir():
+            raise ConfigError(f"output folder {name!r} would lie under {str(existing)!r}, a file")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ConfigError(f"output folder {name!r} is not writable ({str(existing)!r} is not)")
+    except OSError as e:
+        raise ConfigError(f"output folder {name!r} cannot be used ({e.strerror})") from None
+
+
+def check_out_file(path, option: str = "--out") -> None:
+    """An output file (a figure, a table, a video) must be writable before any work: not a
+    folder, in a folder that can be written (tried with a temp file where it exists)."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option} {str(p)!r} is a folder; give a file name")
+    check_out_dir(p.parent)
+    if p.parent.is_dir():
+        try:
+            with tempfile.TemporaryFile(dir=p.parent):
+                pass
+        except OSError as e:
+            raise ConfigError(f"{option} {str(p)!r} cannot be written ({e.strerror})") from None
