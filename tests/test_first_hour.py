@@ -240,7 +240,7 @@ def test_plot_a_store_grouped_and_filtered(sweep_store, tmp_path):
 
 
 def test_plot_keeps_folders_of_the_same_name_apart(sweep_store, tmp_path):
-    from bcrl.cli import _unique
+    from bcrl.api import _unique
 
     taken = {}
     a, b = sorted(sweep_store.glob("runs/*/seed_0"))[:2]

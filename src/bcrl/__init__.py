@@ -18,7 +18,10 @@ _LAZY = {
     "TrainResult": "bcrl.training",
     "train": "bcrl.api",  # training.train, with a progress bar when watched
     "register_env": "bcrl.envs",
-    "compare": "bcrl.experiments.comparison",
+    "train_to": "bcrl.api",  # what `bcrl train --out` does
+    "compare": "bcrl.api",
+    "plot": "bcrl.api",
+    "export": "bcrl.api",
     "reproduce": "bcrl.api",
     "report": "bcrl.api",
     "sweep": "bcrl.api",
@@ -43,11 +46,14 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "compare",
+    "export",
     "load",
+    "plot",
     "register_env",
     "report",
     "reproduce",
     "search",
     "sweep",
     "train",
+    "train_to",
 ]

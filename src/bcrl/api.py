@@ -1,6 +1,7 @@
-"""The experiments as Python calls: `bcrl.reproduce`, `bcrl.report`, `bcrl.sweep` (what the
-commands of the same names run; the CLI only parses and prints). Bad input raises
-`bcrl.ConfigError` before anything is written."""
+"""bcrl's Python API: each command is one call here (`train_to` is `bcrl train --out`,
+`compare`, `reproduce`, `report`, `sweep`, `search`, `plot`, `export`), and `train` is
+`bcrl.train`; the CLI only parses and prints. Bad input raises `bcrl.ConfigError` before
+anything is written."""
 
 from __future__ import annotations
 
@@ -8,7 +9,20 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from bcrl.errors import ConfigError
+from bcrl.experiments.comparison import compare
 from bcrl.io import paths
+
+__all__ = [
+    "compare",
+    "export",
+    "plot",
+    "report",
+    "reproduce",
+    "search",
+    "sweep",
+    "train",
+    "train_to",
+]
 
 
 def train(
@@ -50,6 +64,260 @@ def train(
     finally:
         if close is not None:
             close()
+
+
+def train_to(
+    out: str | Path,
+    cfg,
+    *,
+    save: str | Path | None = None,
+    save_every: int | None = None,
+    tensorboard: str | Path | None = None,
+    wandb: str | None = None,
+    csv: str | Path | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+    restart: bool = False,
+    progress=None,
+    env=None,
+    say: Callable[[str], None] = print,
+):
+    """What `bcrl train --out OUT` does: train `cfg` into the folder `out` (metrics.parquet,
+    config.json, eval.parquet), each seed's policy into `save` (and every `save_every`
+    episodes into save/episode_N/), with any of the loggers (TensorBoard folder, W&B project,
+    CSV file) and checkpoints every `checkpoint_every` episodes; `resume` goes on from them
+    (also with a larger budget), `restart` discards them. Every input is checked before any
+    folder is made. Returns the TrainResult, or None where `out` already holds this finished
+    run (resume). `say` gets the lines about resuming; `progress` is `train`'s."""
+    from bcrl.training import check_memory
+
+    for name, v in (("--checkpoint-every", checkpoint_every), ("--save-every", save_every)):
+        if v is not None and v < 1:
+            raise ConfigError(f"{name} must be a positive integer, got {v}")
+    cfg.check_intervals(checkpoint_every=checkpoint_every, save_every=save_every)
+    if save_every and not save:
+        raise ConfigError("--save-every needs --save DIR (where the policies go)")
+    if resume and not checkpoint_every:
+        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
+    if resume and restart:
+        raise ConfigError("give --resume or --restart, not both")
+    from bcrl import envs
+    from bcrl.algos import make_algorithm
+
+    if env is not None:
+        if cfg.env == type(cfg)().env:
+            cfg = cfg.replace(env=envs.own_id(env))
+        envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
+    spec = envs.resolve(cfg.env)
+    make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
+    check_memory(cfg, spec)
+    if cfg.init_from is not None:  # the saved agent fits this config, for every seed
+        from bcrl.io.agent import starting_policies
+
+        starting_policies(cfg, spec, cfg.seeds)
+    for folder in (out, save, tensorboard):
+        if folder:
+            paths.check_out_dir(folder)
+    if csv:
+        if Path(csv).suffix.lower() != ".csv":
+            raise ConfigError(f"--csv {str(csv)!r}: write a .csv file")
+        paths.check_out_file(csv, "--csv")
+    if wandb:
+        import importlib.util
+
+        if importlib.util.find_spec("wandb") is None:
+            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
+        from bcrl.io.loggers import wandb_usable
+
+        if (why := wandb_usable()) is not None:
+            raise ConfigError(why)
+    import contextlib
+
+    from bcrl.io.store import StoreLock
+
+    out = Path(out)
+    with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)
+        for folder in dict.fromkeys(Path(f) for f in (out, save) if f):
+            held.enter_context(StoreLock(folder))
+        return _train_locked(
+            out, cfg, spec, save, save_every, (tensorboard, wandb, csv), checkpoint_every,
+            resume, restart, progress, say,
+        )  # fmt: skip
+
+
+def _train_locked(
+    out: Path, cfg, spec, save, save_every, logs, every, resume, restart, progress, say
+):
+    import shutil
+
+    from bcrl.io.checkpoint import Checkpointer, checkpointed_episode, finished_run
+    from bcrl.training import Snapshots
+
+    saved = checkpointed_episode(out / "checkpoints")
+    if saved is not None and not resume:
+        if not restart:
+            raise ConfigError(
+                f"{out} has checkpoints at episode {saved}: add --resume to go on from "
+                "them, or --restart to discard them"
+            )
+        shutil.rmtree(out / "checkpoints")
+    if resume and finished_run(out, cfg):
+        say(f"{out} holds a finished run of this config; nothing to resume")
+        return None
+    if resume and saved is not None:
+        say(f"resuming at episode {saved} of {cfg.episodes}")
+    # kept after the run: resume with a larger budget trains on from them
+    ckpt = Checkpointer(out / "checkpoints", every, strict=True, keep=True) if every else None
+    snapshots = None
+    if save_every:
+        from bcrl.algos import acting_network
+        from bcrl.io import agent
+
+        def snapshot(seeds, episodes_done, state):
+            agent.save(
+                Path(save) / f"episode_{episodes_done}",
+                cfg,
+                spec,
+                state.params[acting_network(cfg)],
+                seeds,
+                episodes=episodes_done,
+            )
+
+        snapshots = Snapshots(save_every, snapshot)
+    log = _loggers(cfg, logs, append=resume)
+    try:
+        result = train(cfg, progress, checkpoint=ckpt, resume=resume, log=log, snapshots=snapshots)
+    finally:
+        if log:
+            log.close()
+    result.save(out)
+    if save:
+        result.save_agent(save)
+    return result
+
+
+def _loggers(cfg, logs: tuple, append: bool):
+    """TensorBoard, W&B and a CSV log, any of them together; None without any."""
+    from bcrl.io import loggers
+
+    tensorboard, wandb, csv = logs
+    sinks: list[loggers.EpisodeSink] = []
+    if tensorboard:
+        sinks.append(loggers.TensorBoardSink(tensorboard))
+    if wandb:
+        sinks.append(loggers.WandbSink(wandb, cfg))
+    if csv:  # a resumed run appends: exact resume repeats equal points, if any
+        sinks.append(loggers.CsvSink(csv, append=append))
+    return loggers.Loggers(sinks) if sinks else None
+
+
+PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
+def plot(
+    dirs: Sequence[str | Path],
+    out: str | Path,
+    *,
+    group_by: str | None = None,
+    where: Sequence[str] = (),
+    eval: str | None = None,
+    title: str | None = None,
+) -> Path:
+    """What `bcrl plot` draws: the learning curves (or, with `eval` "sampled" or
+    "deterministic", the evaluation curves) of train folders and run stores, a store's configs
+    filtered by `where` ("field=value") and grouped by `group_by`. Returns `out`."""
+    import pandas as pd
+
+    from bcrl.config import EVAL_MODES
+    from bcrl.tools.plots import plot_eval_curves, plot_learning_curves
+
+    out = Path(out)
+    if out.suffix.lower() not in PLOT_FORMATS:
+        raise ConfigError(f"--out {str(out)!r}: write one of {', '.join(PLOT_FORMATS)}")
+    if eval not in (None, *EVAL_MODES):
+        raise ConfigError(f"--eval {eval!r}: allowed: {', '.join(EVAL_MODES)}")
+    paths.check_out_file(out)
+    from bcrl.analysis import store_runs
+    from bcrl.io import store
+
+    wanted = store_runs.parse_where(list(where))
+    name = store.EVAL if eval else "metrics.parquet"
+    runs: dict[str, pd.DataFrame] = {}
+    for d in map(Path, dirs):
+        if (d / store.RUNS).is_dir():  # a run store: its configs, filtered and grouped
+            found = store_runs.select(store_runs.configs_in(d), wanted)
+            groups = (
+                store_runs.grouped_evaluations(d, found, group_by, eval)
+                if eval
+                else store_runs.grouped_metrics(found, group_by)
+            )
+            for label, m in groups.items():
+                runs[_unique(runs, label if len(dirs) == 1 else f"{d.name}: {label}")] = m
+            continue
+        path = d / name
+        if not path.is_file():
+            raise ConfigError(
+                f"{d} holds no {name} (a folder given to `bcrl train --out`"
+                + (" --eval-every N" if eval else "")
+                + ") and no runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
+            )
+        try:
+            m = pd.read_parquet(path)
+        except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
+            raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
+        need = {"seed", "episode", "mean" if eval else "return"} - set(m.columns)
+        if need:
+            raise ConfigError(f"{path} lacks the column(s) {', '.join(sorted(need))}")
+        if eval:
+            m = m[m["mode"] == eval]
+        runs[_unique(runs, d.name, d)] = m
+    title = title or ", ".join(Path(d).name for d in dirs) + (
+        f" by {group_by}" if group_by else ""
+    ) + "".join(f", {w}" for w in where)
+    if eval:
+        plot_eval_curves(runs, out, title=title, mode=eval)
+    else:
+        plot_learning_curves(runs, out, title=title)
+    return out
+
+
+def _unique(taken: dict, name: str, path: Path | None = None) -> str:
+    """A curve label not used yet: folders of the same name (seed_0) get their parents'."""
+    if name not in taken:
+        return name
+    if path is not None and f"{path.parent.name}/{name}" not in taken:
+        return f"{path.parent.name}/{name}"
+    i = 2
+    while f"{name} ({i})" in taken:
+        i += 1
+    return f"{name} ({i})"
+
+
+def export(directory: str | Path, out: str | Path, *, table: str = "episodes"):
+    """What `bcrl export` writes: one long table of a run store's (or a train folder's) runs,
+    `table` "episodes" (every metric per episode) or "eval" (the evaluation rows), as CSV or
+    Parquet by `out`'s suffix. Returns the table (a DataFrame)."""
+    from bcrl.analysis.store_runs import long_table, train_folder_table
+    from bcrl.io import store
+
+    out = Path(out)
+    if out.suffix not in (".csv", ".parquet"):
+        raise ConfigError(f"--out {str(out)!r}: write a .csv or a .parquet file")
+    folder = Path(directory)
+    is_store = (folder / store.RUNS).is_dir()
+    if not is_store and not (folder / "config.json").is_file():
+        raise ConfigError(
+            f"{directory} is neither a run store (no runs/) nor a train folder (no config.json)"
+        )
+    paths.check_out_file(out)
+    if table not in ("episodes", "eval"):
+        raise ConfigError(f"--table {table!r}: allowed: episodes, eval")
+    frame = (long_table if is_store else train_folder_table)(folder, table)
+    if out.suffix == ".csv":
+        store.write_text(out, frame.to_csv(index=False))
+    else:
+        store.write_parquet(out, frame)
+    return frame
 
 
 def reproduce(

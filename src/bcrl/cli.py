@@ -22,7 +22,6 @@ from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
-PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 MAX_SWEEP_CONFIGS = 10_000  # a larger grid is most likely a mistake: ask for --max-configs
 
 
@@ -163,31 +162,6 @@ def _train_seeds(args) -> tuple[int, ...]:
     return _num_seeds(args.num_seeds)
 
 
-def _run(cfg: TrainConfig, show_progress: bool, label: str = "", **train_options):
-    from bcrl import envs
-    from bcrl.training import seeds_per_batch, train
-
-    spec = envs.resolve(cfg.env)  # a bad env id fails here, before the progress bar starts
-    k = seeds_per_batch(cfg, spec)
-    batches = -(-len(cfg.seeds) // k)  # train() counts episodes over its seed batches
-    bar, close = (
-        _progress_bar(label or cfg.order, cfg.episodes * batches) if show_progress else (None, None)
-    )
-    ckpt = train_options.get("checkpoint")
-    _INTERRUPT.update(episode=None, checkpoint=ckpt.directory if ckpt else None)
-
-    def progress(done, total, ma):
-        _INTERRUPT["episode"] = done
-        if bar:
-            bar(done, total, ma)
-
-    try:
-        return train(cfg, progress, **train_options)
-    finally:
-        if close:
-            close()
-
-
 # evaluate plays its episodes one after another on the host; render keeps every frame
 MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
 
@@ -205,12 +179,6 @@ def _check_out_file(path, option: str = "--out") -> None:
     from bcrl.io.paths import check_out_file
 
     check_out_file(path, option)
-
-
-def _check_out_dir(path) -> None:
-    from bcrl.io.paths import check_out_dir
-
-    check_out_dir(path)
 
 
 def _positive(name: str, value) -> None:
@@ -231,96 +199,44 @@ def _solved_text(ep, threshold) -> str:
 
 def cmd_train(args) -> int:
     cfg = _config(args)  # every option checked before JAX, Flax or pandas load (~1 s)
-    _positive("--checkpoint-every", args.checkpoint_every)
-    _positive("--save-every", args.save_every)
-    cfg.check_intervals(checkpoint_every=args.checkpoint_every, save_every=args.save_every)
-    if args.save_every and not args.save:
-        raise ConfigError("--save-every needs --save DIR (where the policies go)")
-    if args.resume and not args.checkpoint_every:
-        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
-    from bcrl.io.checkpoint import Checkpointer
+    from bcrl import api
 
-    if args.resume and args.restart:
-        raise ConfigError("give --resume or --restart, not both")
-    ckpt = (  # kept after the run: --resume --episodes N trains on from them
-        Checkpointer(Path(args.out) / "checkpoints", args.checkpoint_every, strict=True, keep=True)
-        if args.checkpoint_every
-        else None
+    _INTERRUPT.update(
+        episode=None, checkpoint=Path(args.out) / "checkpoints" if args.checkpoint_every else None
     )
-    if args.resume and ckpt is None:
-        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
-    from bcrl import envs
-    from bcrl.algos import make_algorithm
-    from bcrl.training import check_memory
+    bar: list = []
 
-    spec = envs.resolve(cfg.env)
-    make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
-    check_memory(cfg, spec)
-    if cfg.init_from is not None:  # the saved agent fits this config, for every seed
-        from bcrl.io.agent import starting_policies
+    def progress(done, total, ma):
+        _INTERRUPT["episode"] = done
+        if not args.no_progress:
+            if not bar:  # created on the first report: train() knows the total
+                bar.extend(_progress_bar(cfg.order, total))
+            bar[0](done, total, ma)
 
-        starting_policies(cfg, spec, cfg.seeds)
-    for folder in (args.out, args.save, args.tensorboard):
-        if folder:
-            _check_out_dir(folder)
-    if args.csv:
-        if Path(args.csv).suffix.lower() != ".csv":
-            raise ConfigError(f"--csv {args.csv!r}: write a .csv file")
-        _check_out_file(args.csv, "--csv")
-    if args.wandb:
-        import importlib.util
-
-        if importlib.util.find_spec("wandb") is None:
-            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
-        from bcrl.io.loggers import wandb_usable
-
-        if (why := wandb_usable()) is not None:
-            raise ConfigError(why)
-    import contextlib
-
-    from bcrl.io.store import StoreLock
-
-    with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)
-        for folder in dict.fromkeys(f for f in (args.out, args.save) if f):
-            held.enter_context(StoreLock(Path(folder)))
-        return _train_locked(args, cfg, ckpt)
-
-
-def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
-    from bcrl.io.checkpoint import checkpointed_episode, finished_run
-
-    saved = checkpointed_episode(Path(args.out) / "checkpoints")
-    if saved is not None and not args.resume:
-        if not args.restart:
-            raise ConfigError(
-                f"{args.out} has checkpoints at episode {saved}: add --resume to go on from "
-                "them, or --restart to discard them"
-            )
-        import shutil
-
-        shutil.rmtree(Path(args.out) / "checkpoints")
-    if args.resume and finished_run(Path(args.out), cfg):
-        print(f"{args.out} holds a finished run of this config; nothing to resume")
-        return 0
-    if args.resume and saved is not None:
-        print(f"resuming at episode {saved} of {cfg.episodes}")
-    snapshots = _policy_snapshots(cfg, args.save, args.save_every) if args.save_every else None
-    log = _loggers(args, cfg)
     try:
-        result = _run(
+        result = api.train_to(
+            args.out,
             cfg,
-            not args.no_progress,
-            checkpoint=ckpt,
+            save=args.save,
+            save_every=args.save_every,
+            tensorboard=args.tensorboard,
+            wandb=args.wandb,
+            csv=args.csv,
+            checkpoint_every=args.checkpoint_every,
             resume=args.resume,
-            log=log,
-            snapshots=snapshots,
+            restart=args.restart,
+            progress=progress,
         )
     finally:
-        if log:
-            log.close()
-    result.save(args.out)
+        if bar:
+            bar[1]()
+    if result is not None:
+        _print_trained(args, cfg, result)
+    return 0
+
+
+def _print_trained(args, cfg: TrainConfig, result) -> None:
     if args.save:
-        result.save_agent(args.save)
         every = f", and every {args.save_every} episodes in episode_N/" if args.save_every else ""
         print(f"saved the policy of each seed in {args.save}{every}")
     if args.tensorboard:
@@ -348,41 +264,11 @@ def _train_locked(args, cfg: TrainConfig, ckpt) -> int:
     files = ["metrics.parquet"] + (["eval.parquet"] if cfg.eval_every else []) + ["config.json"]
     wrote = [str(Path(args.out) / f) for f in files]
     print(f"wrote {', '.join(wrote[:-1])} and {wrote[-1]}")
-    return 0
-
-
-def _loggers(args, cfg: TrainConfig):
-    """--tensorboard, --wandb and --csv, any of them together; None without any."""
-    from bcrl.io import loggers
-
-    sinks: list[loggers.EpisodeSink] = []
-    if args.tensorboard:
-        sinks.append(loggers.TensorBoardSink(args.tensorboard))
-    if args.wandb:
-        sinks.append(loggers.WandbSink(args.wandb, cfg))
-    if args.csv:  # a resumed run appends: exact resume repeats equal points, if any
-        sinks.append(loggers.CsvSink(args.csv, append=args.resume))
-    return loggers.Loggers(sinks) if sinks else None
-
-
-def _policy_snapshots(cfg: TrainConfig, folder: str, every: int):
-    from bcrl import envs
-    from bcrl.algos import acting_network
-    from bcrl.io import agent
-    from bcrl.training import Snapshots
-
-    spec = envs.resolve(cfg.env)
-
-    def save(seeds, episodes_done, state):
-        out = Path(folder) / f"episode_{episodes_done}"
-        agent.save(out, cfg, spec, state.params[acting_network(cfg)], seeds, episodes=episodes_done)
-
-    return Snapshots(every, save)
 
 
 def cmd_compare(args) -> int:
     """The orders side by side, at the given rates or each at its own tuned rate (--tune)."""
-    from bcrl.experiments import comparison
+    from bcrl import api
 
     orders = None if args.orders is None else args.orders.split(",")
     if args.seeds is None and args.num_seeds is None:
@@ -396,7 +282,7 @@ def cmd_compare(args) -> int:
     tune_lrs = None
     if args.tune_lrs is not None:
         tune_lrs = [_positive_rate("--tune-lrs", x) for x in args.tune_lrs.split(",")]
-    result = comparison.compare(
+    result = api.compare(
         cfg,
         args.out,
         orders,
@@ -575,98 +461,22 @@ def cmd_export_agent(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    import pandas as pd
+    from bcrl import api
 
-    from bcrl.config import EVAL_MODES
-    from bcrl.tools.plots import plot_eval_curves, plot_learning_curves
-
-    if Path(args.out).suffix.lower() not in PLOT_FORMATS:
-        raise ConfigError(f"--out {args.out!r}: write one of {', '.join(PLOT_FORMATS)}")
-    if args.eval not in (None, *EVAL_MODES):
-        raise ConfigError(f"--eval {args.eval!r}: allowed: {', '.join(EVAL_MODES)}")
-    _check_out_file(args.out)
-    from bcrl.analysis import store_runs
-    from bcrl.io import store
-
-    where = store_runs.parse_where(args.where)
-    name = store.EVAL if args.eval else "metrics.parquet"
-    runs: dict[str, pd.DataFrame] = {}
-    for d in args.dirs:
-        if (Path(d) / store.RUNS).is_dir():  # a run store: its configs, filtered and grouped
-            found = store_runs.select(store_runs.configs_in(Path(d)), where)
-            groups = (
-                store_runs.grouped_evaluations(Path(d), found, args.group_by, args.eval)
-                if args.eval
-                else store_runs.grouped_metrics(found, args.group_by)
-            )
-            for label, m in groups.items():
-                runs[
-                    _unique(runs, label if len(args.dirs) == 1 else f"{Path(d).name}: {label}")
-                ] = m
-            continue
-        path = Path(d) / name
-        if not path.is_file():
-            raise ConfigError(
-                f"{d} holds no {name} (a folder given to `bcrl train --out`"
-                + (" --eval-every N" if args.eval else "")
-                + ") and no runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
-            )
-        try:
-            m = pd.read_parquet(path)
-        except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
-            raise ConfigError(f"{path} is damaged ({type(e).__name__}); train it again") from None
-        need = {"seed", "episode", "mean" if args.eval else "return"} - set(m.columns)
-        if need:
-            raise ConfigError(f"{path} lacks the column(s) {', '.join(sorted(need))}")
-        if args.eval:
-            m = m[m["mode"] == args.eval]
-        runs[_unique(runs, Path(d).name, Path(d))] = m
-    title = args.title or ", ".join(Path(d).name for d in args.dirs) + (
-        f" by {args.group_by}" if args.group_by else ""
-    ) + "".join(f", {w}" for w in args.where)
-    if args.eval:
-        plot_eval_curves(runs, args.out, title=title, mode=args.eval)
-    else:
-        plot_learning_curves(runs, args.out, title=title)
+    api.plot(
+        args.dirs, args.out, group_by=args.group_by, where=args.where, eval=args.eval,
+        title=args.title,
+    )  # fmt: skip
     print(f"wrote {args.out}")
     return 0
 
 
-def _unique(taken: dict, name: str, path: Path | None = None) -> str:
-    """A curve label not used yet: folders of the same name (seed_0) get their parents'."""
-    if name not in taken:
-        return name
-    if path is not None and f"{path.parent.name}/{name}" not in taken:
-        return f"{path.parent.name}/{name}"
-    i = 2
-    while f"{name} ({i})" in taken:
-        i += 1
-    return f"{name} ({i})"
-
-
 def cmd_export(args) -> int:
-    from bcrl.analysis.store_runs import long_table, train_folder_table
-    from bcrl.io import store
+    from bcrl import api
 
-    out = Path(args.out)
-    if out.suffix not in (".csv", ".parquet"):
-        raise ConfigError(f"--out {args.out!r}: write a .csv or a .parquet file")
-    folder = Path(args.dir)
-    is_store = (folder / store.RUNS).is_dir()
-    if not is_store and not (folder / "config.json").is_file():
-        raise ConfigError(
-            f"{args.dir} is neither a run store (no runs/) nor a train folder (no config.json)"
-        )
-    _check_out_file(out)
-    if args.table not in ("episodes", "eval"):
-        raise ConfigError(f"--table {args.table!r}: allowed: episodes, eval")
-    table = (long_table if is_store else train_folder_table)(folder, args.table)
-    if out.suffix == ".csv":
-        store.write_text(out, table.to_csv(index=False))
-    else:
-        store.write_parquet(out, table)
+    table = api.export(args.dir, args.out, table=args.table)
     runs = table.groupby(["config", "seed"]).ngroups
-    print(f"wrote {out}: {len(table)} rows ({runs} runs); columns: {', '.join(table.columns)}")
+    print(f"wrote {args.out}: {len(table)} rows ({runs} runs); columns: {', '.join(table.columns)}")
     return 0
 
 
