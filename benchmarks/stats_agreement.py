@@ -1,4 +1,4 @@
-"""Do the reports' statistics (bcrl.analysis.stats: scipy's vectorized percentile bootstrap) agree
+"""Do the reports' statistics (bcrl.stats: scipy's vectorized percentile bootstrap) agree
 with rliable's, and at what cost each?
 
 For every config of a store (default docs/reproduction) with >= 5 seeds: the IQM's 95% CI of the
@@ -52,7 +52,7 @@ def rliable_poi(x, y, reps):
 def main(argv=None) -> int:
     import warnings
 
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.analysis.store_runs import configs_in
 
     warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)

@@ -232,7 +232,7 @@ def test_plot_eval_of_a_run_without_evaluations_says_how_to_get_them(tmp_path, c
 
 
 def test_a_report_scores_evaluated_runs_on_their_final_evaluation(tmp_path):
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.experiments import spec
     from test_reproduce import SMALL
 

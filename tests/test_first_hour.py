@@ -196,7 +196,7 @@ def sweep_store(tmp_path_factory):
 def test_report_on_a_sweep_store(sweep_store):
     import pandas as pd
 
-    from bcrl.analysis import stats
+    from bcrl import stats
 
     assert main(["report", str(sweep_store)]) == 0
     text = (sweep_store / "report.md").read_text()

@@ -19,7 +19,7 @@ RANK = {
     "bcrl.errors": 0,
     "bcrl.cache": 0,  # where rebuildable files go (standard library only)
     "bcrl.core": 1,
-    "bcrl.analysis.stats": 1,  # pure statistics: used by tuning and plots as well as reports
+    "bcrl.stats": 1,  # pure statistics: used by tuning and plots as well as reports
     "bcrl": 2,  # the package's __init__: the config and the lazy API names
     "bcrl.config": 2,
     "bcrl.envs": 3,

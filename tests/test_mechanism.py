@@ -261,7 +261,7 @@ runs = [{ label = "forward", order = "forward", diagnostics = true },
 
 
 def test_mechanism_report_sections_from_the_store(tmp_path):
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.cli import main
 
     path = tmp_path / "m.toml"

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from bcrl.analysis import compare, stats
+from bcrl import stats
+from bcrl.analysis import compare
 from bcrl.cli import main
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec

@@ -80,7 +80,7 @@ def test_a_search_prunes_and_every_trial_is_stored_runs(uninterrupted):
         want = len(s.seeds) if r["state"] == "complete" else len(r["scores"])
         assert len(r["scores"]) == want and (r["state"] == "complete") == (want == 3)
     top = searches.best(rows)
-    from bcrl.analysis import stats
+    from bcrl import stats
 
     assert math.isclose(top["value"], stats.iqm(__import__("numpy").array(top["scores"])))
     assert all(top["value"] >= r["value"] for r in rows if r["state"] == "complete")

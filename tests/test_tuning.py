@@ -224,7 +224,8 @@ def test_the_two_solve_definitions_disagree_where_they_should():
 
 
 def test_better_falls_back_to_the_final_average_when_neither_solves():
-    from bcrl.analysis import claims, stats
+    from bcrl import stats
+    from bcrl.analysis import claims
 
     low = [np.full(300, 20.0 + s) for s in range(10)]
     high = [np.full(300, 200.0 + s) for s in range(10)]
@@ -254,7 +255,7 @@ def test_tuned_claims_read_the_tuned_figure():
 
 
 def test_plot_and_report_compute_the_same_iqm():
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.tools.plots import iqm_by_column
 
     x = np.array([1, 1, 2, 3, 5, 8, 13, 21, 34, 55], float)[:, None]
@@ -357,7 +358,7 @@ def test_a_panel_tuned_but_not_evaluated_does_not_hide_the_evaluated_ones(tmp_pa
 def test_an_iqm_mixing_solved_and_unsolved_seeds_is_not_printed_as_a_count():
     """The claims table printed 'IQM episodes-to-solve 666667395' when some seeds solved."""
     from bcrl.analysis.claims import _episodes
-    from bcrl.analysis.stats import NEVER, iqm
+    from bcrl.stats import NEVER, iqm
 
     mixed = iqm(np.array([900, 1500, 2000, 2500] + [NEVER] * 6))
     assert _episodes(mixed, 3000) == "> 3000"

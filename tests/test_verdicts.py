@@ -5,7 +5,8 @@ the two report bugs of the second look (ranking agreement, C3 over unequal budge
 import numpy as np
 import pandas as pd
 
-from bcrl.analysis import claims, compare, stats, tuning_report
+from bcrl import stats
+from bcrl.analysis import claims, compare, tuning_report
 from bcrl.analysis.data import PanelRun
 from bcrl.config import TrainConfig
 

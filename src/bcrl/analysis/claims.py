@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl import stats
 from bcrl.metrics import WINDOW
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl import stats
 from bcrl.config import TrainConfig
 
 ALPHA = 0.05

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from bcrl.analysis import compare, stats
+from bcrl import stats
+from bcrl.analysis import compare
 from bcrl.analysis.data import StoreData
 from bcrl.config import TrainConfig
 from bcrl.experiments.spec import Experiment, Run

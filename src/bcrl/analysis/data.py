@@ -130,7 +130,7 @@ class StoreData:
 
     def reference(self, figure: str, panel: str) -> PanelRun | None:
         """The one-step-per-episode reference at its best rate (highest final IQM)."""
-        from bcrl.analysis import stats
+        from bcrl import stats
 
         p = self._panel(figure, panel)
         best = None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl import stats
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Experiment
 from bcrl.metrics import moving_average, window_for

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bcrl.analysis import compare, stats
+from bcrl import stats
+from bcrl.analysis import compare
 from bcrl.metrics import moving_average, window_for
 
 TABLE = (  # (column, what the table calls it)

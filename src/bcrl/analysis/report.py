@@ -9,7 +9,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from bcrl.analysis import claims, compare, stats
+from bcrl import stats
+from bcrl.analysis import claims, compare
 from bcrl.analysis.compare import order_pair
 from bcrl.analysis.comparisons import (
     Comparison,

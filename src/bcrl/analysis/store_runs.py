@@ -129,7 +129,7 @@ def sweep_report(root: Path, title: str, dest: Path | None = None) -> Path:
     """report.md and report.png for a store without a figure spec (a sweep): a row per
     config, a table per varying field, and backward against the other orders where order
     varies, by the rule of the other reports."""
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.analysis.data import PanelRun
 
     _fmt = compare.fmt_ci

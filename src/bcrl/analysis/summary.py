@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl import stats
 from bcrl.metrics import WINDOW, solved_episode
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bcrl.analysis import stats
+from bcrl import stats
 from bcrl.experiments import tuning
 
 

@@ -26,9 +26,9 @@ from types import SimpleNamespace
 import pandas as pd
 import tomli_w
 
-from bcrl import envs
+from bcrl import envs, stats
 from bcrl.analysis import compare as rule
-from bcrl.analysis import comparisons, stats, summary, tuning_report
+from bcrl.analysis import comparisons, summary, tuning_report
 from bcrl.analysis.data import StoreData
 from bcrl.analysis.report import write_store_report
 from bcrl.config import TrainConfig

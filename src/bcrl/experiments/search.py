@@ -295,7 +295,7 @@ def run(
     seed)` trains one run into the store (default: the runner's run_config)."""
     import optuna
 
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.experiments.runner import run_config
 
     train_seed = train_seed or (lambda cfg, seed: run_config(root, cfg, [seed], None, seed_batch))
@@ -419,7 +419,7 @@ def report(root: Path, search: Search, eval_seeds=None) -> str:
     """DIR/report.md of a search: every finished trial (parameters, state, score over the
     tuning seeds it ran), the best one, the pruned ones, and the best trial's evaluation on the
     evaluation seeds where it was trained there."""
-    from bcrl.analysis import stats
+    from bcrl import stats
     from bcrl.analysis.compare import fmt_ci
 
     rows = trials(root, search)

@@ -136,7 +136,7 @@ class ArmTuning:
 
 
 def rate_score(per_seed: np.ndarray) -> float:
-    from bcrl.analysis.stats import iqm
+    from bcrl.stats import iqm
 
     return iqm(per_seed)
 
@@ -151,7 +151,7 @@ def runner_up_tie(t: ArmTuning) -> float | None:
     """The runner-up rate when it is not clearly apart from the chosen one on the tuning
     seeds (the 95% BCa interval of IQM(chosen) - IQM(runner-up) reaches 0), else None: a
     near-tie, where a verdict at the chosen rate may not hold at the runner-up's."""
-    from bcrl.analysis.stats import difference_ci
+    from bcrl.stats import difference_ci
 
     if t.chosen is None or len(t.scores) < 2:
         return None

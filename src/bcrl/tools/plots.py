@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl.analysis.stats import iqm, iqm_band
 from bcrl.metrics import WINDOW, moving_average, window_for
+from bcrl.stats import iqm, iqm_band
 
 
 def curves_by_episode(metrics: pd.DataFrame, window: int = WINDOW) -> np.ndarray:
