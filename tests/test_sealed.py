@@ -247,11 +247,13 @@ def test_missing_weights_are_one_line(agent_dir, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["agent.json", "seed_0/policy.msgpack"])
-def test_every_97th_bit_flipped_in_an_agent_file_is_refused(agent_dir, tmp_path, name):
+def test_bits_flipped_throughout_an_agent_file_are_refused(agent_dir, tmp_path, name):
+    """Every 97th bit of agent.json; about 300 bits spread over the weights (each flip there
+    meets the same SHA-256 check, and every 97th bit took 142 s)."""
     a = _copy(agent_dir, tmp_path)
     path = a / name
     original = path.read_bytes()
-    for bit in range(0, 8 * len(original), 97):
+    for bit in range(0, 8 * len(original), max(97, 8 * len(original) // 300)):
         flipped = bytearray(original)
         flipped[bit // 8] ^= 1 << (bit % 8)
         path.write_bytes(bytes(flipped))
