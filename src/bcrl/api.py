@@ -1,7 +1,14 @@
 """bcrl's Python API: each command is one call here (`train_to` is `bcrl train --out`,
 `compare`, `reproduce`, `report`, `sweep`, `search`, `plot`, `export`), and `train` is
 `bcrl.train`; the CLI only parses and prints. Bad input raises `bcrl.ConfigError` before
-anything is written."""
+anything is written.
+
+One job: the package's entry points. It is one module (~520 lines) because each function is
+a command's whole contract (its checks before any folder is made, the store lock, then one
+call into the runner, the reports or the training loop) and users find them in one place;
+the work itself lives below it (`training`, `experiments`, `analysis`, `io`), and `plot` and
+`train_to` are most of the length. Heavy modules are imported inside the functions so that
+`bcrl.api` loads only what a call needs."""
 
 from __future__ import annotations
 
@@ -9,20 +16,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from bcrl.errors import ConfigError
-from bcrl.experiments.comparison import compare
+from bcrl.experiments.comparison import compare as compare  # bcrl.compare
 from bcrl.io import paths
-
-__all__ = [
-    "compare",
-    "export",
-    "plot",
-    "report",
-    "reproduce",
-    "search",
-    "sweep",
-    "train",
-    "train_to",
-]
 
 
 def train(

@@ -1,14 +1,13 @@
 """`bcrl` command line: parsing and printing only; the work is in the Python API.
 
 One job: turning argv into calls of the Python API and results into lines. It is one module
-(~1,060 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
+(~870 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
 shared option helpers and the error contract (one line, exit 2, before any work), and must
 import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
 shared parser over files that each need all of it. The work itself (training, reproduce,
 report, sweep, export) lives in `bcrl.training`, `bcrl.api`, `bcrl.io` and
-`bcrl.analysis`. `compare` is one call (`bcrl.compare`); not yet thin: `train`'s
-orchestration (locks, loggers, resume, agents) still sits here; moving it into the API is
-issue #21's first item (open)."""
+`bcrl.analysis`; every subcommand is one call into `bcrl.api`. Most of the length is
+`build_parser` (~245 lines of options) and the printing of results."""
 
 from __future__ import annotations
 

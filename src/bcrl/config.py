@@ -1,6 +1,6 @@
 """Typed training configuration: the single source of the CLI's options and their checks.
 
-One job: what a training run is. It is one module (~535 lines) because each field's default,
+One job: what a training run is. It is one module (~560 lines) because each field's default,
 help, the algorithms it applies to and its validation belong together (the CLI, specs,
 sweeps, stored runs and agents all read them from here), and the store key's frozen field
 list (and KEY_DEFAULTS, the defaults stored runs were trained with) must sit beside the fields

@@ -20,6 +20,8 @@ from bcrl.analysis.comparisons import (
 )
 from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
+from bcrl.errors import ConfigError
+from bcrl.experiments import runner, spec
 from bcrl.experiments.spec import TUNED, Experiment
 from bcrl.io import store
 
@@ -371,9 +373,6 @@ def _dirty(v: dict) -> str:
 def write_store_report(root: Path, dest: Path | None = None) -> Path:
     """report.md of a store `bcrl reproduce` or `bcrl compare` wrote, from its manifest (the
     experiments it holds) and, for spec files, the copies it keeps of them."""
-    from bcrl.errors import ConfigError
-    from bcrl.experiments import runner, spec
-
     manifest = root / runner.MANIFEST
     try:
         m = store.read_json(manifest)
