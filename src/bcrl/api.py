@@ -98,11 +98,9 @@ def train_to(
         raise ConfigError("give --resume or --restart, not both")
     from bcrl import envs
     from bcrl.algos import make_algorithm
+    from bcrl.training import with_own_env
 
-    if env is not None:
-        if cfg.env == type(cfg)().env:
-            cfg = cfg.replace(env=envs.own_id(env))
-        envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
+    cfg = with_own_env(cfg, env)
     spec = envs.resolve(cfg.env)
     make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
     check_memory(cfg, spec)

@@ -156,10 +156,7 @@ def train(
     N episodes. `env`: your own env, registered under `cfg.env` first (`envs.register`: a
     gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
     Gymnasium env)."""
-    if env is not None:
-        if cfg.env == TrainConfig().env:  # the default id is Gymnasium's: name it after yours
-            cfg = cfg.replace(env=envs.own_id(env))
-        envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
+    cfg = with_own_env(cfg, env)
     cfg.check_intervals(
         checkpoint_every=checkpoint.every if checkpoint else None,
         save_every=snapshots.every if snapshots else None,
@@ -206,6 +203,17 @@ def train(
     return TrainResult(
         cfg, spec, metrics, state, time.perf_counter() - t0, status, evals, kernel_text(algo)
     )
+
+
+def with_own_env(cfg: TrainConfig, env) -> TrainConfig:
+    """`cfg` with your own `env` registered under `cfg.env` (the default id is Gymnasium's,
+    so it is then named after yours); `cfg` as it is without one."""
+    if env is None:
+        return cfg
+    if cfg.env == TrainConfig().env:
+        cfg = cfg.replace(env=envs.own_id(env))
+    envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
+    return cfg
 
 
 def kernel_text(algo) -> str:

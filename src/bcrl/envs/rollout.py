@@ -128,6 +128,8 @@ class GymnasiumRollout:
         `deterministic`: the distribution's mode instead of a sample (no random numbers).
         With num_envs N > 1 every field has a leading (seeds, N)."""
         n = len(self.envs)
+        if self.num_envs > 1:  # one row of parameters per env, once per episode
+            policy_params = jax.tree.map(lambda x: np.repeat(x, self.num_envs, 0), policy_params)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
         actions = np.zeros((n, self.max_len, *self.dist.action_shape), self.dist.action_dtype)
         rewards = np.zeros((n, self.max_len), np.float32)
@@ -145,8 +147,8 @@ class GymnasiumRollout:
         for t in range(self.max_len):
             params_active = (
                 policy_params
-                if len(active) == n and self.num_envs == 1
-                else jax.tree.map(lambda x, a=active // self.num_envs: x[a], policy_params)
+                if len(active) == n
+                else jax.tree.map(lambda x, a=active: x[a], policy_params)
             )
             logits = numpy_forward(params_active, current[active], self.activation)
             drawn = (

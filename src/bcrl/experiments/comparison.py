@@ -26,7 +26,7 @@ from types import SimpleNamespace
 import pandas as pd
 import tomli_w
 
-from bcrl import envs, stats
+from bcrl import stats
 from bcrl.analysis import compare as rule
 from bcrl.analysis import comparisons, summary, tuning_report
 from bcrl.analysis.data import StoreData
@@ -35,6 +35,7 @@ from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
 from bcrl.io import paths, store
+from bcrl.training import with_own_env
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -195,9 +196,7 @@ def compare(
                 "your own env object lives in this process, and workers > 1 train in others: "
                 "use workers=1, or register it in a module the workers import"
             )
-        env_id = envs.own_id(env) if cfg.env == TrainConfig().env else cfg.env
-        envs.register(env_id, *(env if isinstance(env, tuple) else (env,)))
-        cfg = cfg.replace(env=env_id)
+        cfg = with_own_env(cfg, env)
 
     exp, text = plan(
         cfg,
