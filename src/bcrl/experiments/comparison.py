@@ -31,7 +31,7 @@ from bcrl.analysis import compare as rule
 from bcrl.analysis import comparisons, summary, tuning_report
 from bcrl.analysis.data import StoreData
 from bcrl.analysis.report import write_store_report
-from bcrl.config import TrainConfig
+from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
 from bcrl.io import paths, store
@@ -212,7 +212,7 @@ def compare(
     )
     out = Path(out)
     seeds = list(cfg.seeds)
-    runner.check_parallelism(workers, cfg.seed_batch)
+    options = ExecOptions(workers=workers, seed_batch=cfg.seed_batch).check()
     paths.check_out_dir(out)
     if out.is_dir():
         _claim(out, text)
@@ -228,8 +228,7 @@ def compare(
             seeds,
             log=say,
             make_progress=make_progress,
-            workers=workers,
-            seed_batch=cfg.seed_batch,
+            options=options,
             lock=False,
         )
     write_store_report(out)

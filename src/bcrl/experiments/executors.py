@@ -13,7 +13,7 @@ import signal
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
-from bcrl.config import TrainConfig
+from bcrl.config import ExecOptions, TrainConfig
 from bcrl.io import store
 
 Task = tuple[TrainConfig, list[int]]
@@ -159,11 +159,11 @@ def _call(work, cfg, seeds):
     return work(cfg, seeds)
 
 
-def make(backend: str, workers: int, address: str | None = None, make_progress=None) -> Executor:
+def make(options: ExecOptions, make_progress=None) -> Executor:
     """The executor for a backend ('local' or 'ray') and a worker count."""
-    if backend == "ray":
-        return Ray(workers, address)
-    return Processes(workers) if workers > 1 else Serial(make_progress)
+    if options.backend == "ray":
+        return Ray(options.workers, options.address)
+    return Processes(options.workers) if options.workers > 1 else Serial(make_progress)
 
 
 def check_reachable(address: str | None, timeout_s: float = 5.0) -> None:

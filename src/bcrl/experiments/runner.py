@@ -13,7 +13,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from bcrl.config import TrainConfig
+from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import executors
 from bcrl.experiments.spec import Experiment
@@ -121,7 +121,6 @@ def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float
 def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     """What this store holds: which experiments, seeds and profile; `bcrl report` reads it.
     A store is either quick or full: mixing would mix episode budgets."""
-    from bcrl.errors import ConfigError
 
     if (root / "sweep.json").is_file():  # the sweep's manifest (sweep.MANIFEST)
         raise ConfigError(
@@ -169,10 +168,7 @@ def reproduce(
     seeds,
     log: Callable[[str], None] = lambda s: print(s, file=sys.stderr),
     make_progress=None,
-    workers: int = 1,
-    seed_batch: int | None = None,
-    backend: str = "local",
-    address: str | None = None,
+    options: ExecOptions | None = None,
     lock: bool = True,
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
@@ -190,34 +186,17 @@ def reproduce(
     """
     if lock:
         with store.StoreLock(root):
-            return reproduce(
-                experiments,
-                root,
-                seeds,
-                log,
-                make_progress,
-                workers,
-                seed_batch,
-                backend,
-                address,
-                lock=False,
-            )
+            return reproduce(experiments, root, seeds, log, make_progress, options, lock=False)
     from bcrl.experiments import tuning
 
     root = Path(root)
+    options = options or ExecOptions()
     tuned = [e for e in experiments if not e.resolved]
     for exp in tuned:
         assert exp.tune is not None  # unresolved: it has a [tune] table
         exp.tune.check_disjoint(seeds)
     store.remove_stale_temp_files(root)
-    opts = dict(
-        log=log,
-        make_progress=make_progress,
-        workers=workers,
-        seed_batch=seed_batch,
-        backend=backend,
-        address=address,
-    )
+    opts = dict(log=log, make_progress=make_progress, options=options)
     t0 = time.perf_counter()
     total: dict[str, Any] = {"runs": 0, "failures": {}}
 
@@ -266,18 +245,20 @@ def _duration(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
 
 
-def _execute(todo, root, log, make_progress, workers, seed_batch, backend, address) -> dict:
+def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
     """Train (config, missing seeds) tasks; a config that raises is recorded, the rest go on."""
     total = sum(len(s) for _, s in todo)
     log(
         f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"
-        + (f" with {workers} workers" if workers > 1 else "")
+        + (f" with {options.workers} workers" if options.workers > 1 else "")
     )
     done, t0 = 0, time.perf_counter()
     failures: dict[str, str] = {}
-    executor = executors.make(backend, workers, address, make_progress)
+    executor = executors.make(options, make_progress)
     # parallel executors take one task per seed batch, the serial one a config at a time
-    tasks = todo if isinstance(executor, executors.Serial) else _seed_batches(todo, seed_batch)
+    tasks = (
+        todo if isinstance(executor, executors.Serial) else _seed_batches(todo, options.seed_batch)
+    )
 
     def finished(i, cfg, missing, seconds):
         nonlocal done
@@ -301,17 +282,8 @@ def _execute(todo, root, log, make_progress, workers, seed_batch, backend, addre
         )
         log(f"[{i}/{len(tasks)}] {key}: FAILED ({failures[key]})")
 
-    executor.run(tasks, TrainTask(root, seed_batch), finished, failed)
+    executor.run(tasks, TrainTask(root, options.seed_batch), finished, failed)
     return {"runs": done, "failures": failures}
-
-
-def check_parallelism(workers: int, seed_batch: int | None) -> None:
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
-    if seed_batch is not None and (
-        isinstance(seed_batch, bool) or not isinstance(seed_batch, int) or seed_batch < 1
-    ):
-        raise ConfigError(f"--seed-batch must be at least 1, got {seed_batch}")
 
 
 def log_as(command: str) -> Callable[[str], None]:

@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 from bcrl import envs
-from bcrl.config import TrainConfig, check_fields
+from bcrl.config import MAX_SWEEP_CONFIGS, TrainConfig, check_fields
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Panel, Run, read_toml
 from bcrl.io import store
@@ -33,7 +33,9 @@ _NOT_RESULTS = {"episodes_per_call", "seed_batch"}
 MANIFEST = "sweep.json"
 
 
-def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
+def parse(
+    doc: dict, source: str, max_configs: int = MAX_SWEEP_CONFIGS
+) -> tuple[Experiment, tuple[int, ...]]:
     check_fields(source, doc, _TOP)
     for section in ("base", "grid"):
         if not isinstance(doc.get(section, {}), dict):
@@ -93,7 +95,9 @@ def parse(doc: dict, source: str, max_configs: int = 10_000) -> tuple[Experiment
     return exp, seeds
 
 
-def load(path: str | Path, max_configs: int = 10_000) -> tuple[Experiment, tuple[int, ...]]:
+def load(
+    path: str | Path, max_configs: int = MAX_SWEEP_CONFIGS
+) -> tuple[Experiment, tuple[int, ...]]:
     path = Path(path)
     doc = read_toml(path, "sweep")
     return parse(doc, path.name, max_configs)
