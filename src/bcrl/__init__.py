@@ -7,7 +7,7 @@
 
 import importlib
 
-from bcrl.config import TrainConfig
+from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 
 __version__ = "0.2.0"
@@ -26,6 +26,10 @@ _LAZY = {
     "report": "bcrl.api",
     "sweep": "bcrl.api",
     "search": "bcrl.api",
+    "evaluate_agent": "bcrl.api",
+    "render_agent": "bcrl.api",
+    "export_agent": "bcrl.api",
+    "TrainPlan": "bcrl.training",
 }
 
 
@@ -42,14 +46,19 @@ def __getattr__(name: str):
 
 __all__ = [
     "ConfigError",
+    "ExecOptions",
     "Policy",
     "TrainConfig",
+    "TrainPlan",
     "TrainResult",
     "compare",
+    "evaluate_agent",
     "export",
+    "export_agent",
     "load",
     "plot",
     "register_env",
+    "render_agent",
     "report",
     "reproduce",
     "search",

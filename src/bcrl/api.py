@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions
 from bcrl.errors import ConfigError
 from bcrl.experiments.comparison import compare as compare  # bcrl.compare
 from bcrl.io import paths
@@ -29,7 +30,8 @@ def train(
     snapshots=None,
     env=None,
 ):
-    """`bcrl.train`: `training.train` (the same arguments), with a progress bar where someone
+    """`bcrl.train`: `training.train` (the same arguments; `cfg` a TrainConfig or its
+    `training.make_plan`), with a progress bar where someone
     watches: progress=None shows one when stderr is a terminal or a notebook runs the code
     (tqdm.auto picks the widget), True always, False never; a callable(done, total, moving
     average) gets the progress instead. Returns the TrainResult."""
@@ -37,16 +39,16 @@ def train(
 
     from bcrl import training
 
+    plan = cfg if isinstance(cfg, training.TrainPlan) else training.make_plan(cfg, env)
     if progress is None:
         progress = sys.stderr.isatty() or "ipykernel" in sys.modules
     close = None
     if progress is True:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=None, desc=cfg.order, unit="ep", dynamic_ncols=True)
+        bar = tqdm(total=plan.episodes, desc=plan.cfg.order, unit="ep", dynamic_ncols=True)
 
         def show(done, total, ma):
-            bar.total = total
             bar.n = done
             bar.set_postfix_str(f"mean return of the last 100 episodes {ma:.1f}", refresh=False)
             bar.refresh()
@@ -55,7 +57,7 @@ def train(
     elif progress is False:
         progress = None
     try:
-        return training.train(cfg, progress, checkpoint, resume, log, snapshots, env)
+        return training.train(plan, progress, checkpoint, resume, log, snapshots)
     finally:
         if close is not None:
             close()
@@ -84,8 +86,6 @@ def train_to(
     (also with a larger budget), `restart` discards them. Every input is checked before any
     folder is made. Returns the TrainResult, or None where `out` already holds this finished
     run (resume). `say` gets the lines about resuming; `progress` is `train`'s."""
-    from bcrl.training import check_memory
-
     for name, v in (("--checkpoint-every", checkpoint_every), ("--save-every", save_every)):
         if v is not None and v < 1:
             raise ConfigError(f"{name} must be a positive integer, got {v}")
@@ -96,14 +96,10 @@ def train_to(
         raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
     if resume and restart:
         raise ConfigError("give --resume or --restart, not both")
-    from bcrl import envs
-    from bcrl.algos import make_algorithm
-    from bcrl.training import with_own_env
+    from bcrl.training import make_plan
 
-    cfg = with_own_env(cfg, env)
-    spec = envs.resolve(cfg.env)
-    make_algorithm(cfg, spec)  # an algorithm that does not fit the env fails here
-    check_memory(cfg, spec)
+    plan = make_plan(cfg, env)  # an algorithm that does not fit the env fails here
+    cfg, spec = plan.cfg, plan.spec
     if cfg.init_from is not None:  # the saved agent fits this config, for every seed
         from bcrl.io.agent import starting_policies
 
@@ -133,19 +129,18 @@ def train_to(
         for folder in dict.fromkeys(Path(f) for f in (out, save) if f):
             held.enter_context(StoreLock(folder))
         return _train_locked(
-            out, cfg, spec, save, save_every, (tensorboard, wandb, csv), checkpoint_every,
+            out, plan, save, save_every, (tensorboard, wandb, csv), checkpoint_every,
             resume, restart, progress, say,
         )  # fmt: skip
 
 
-def _train_locked(
-    out: Path, cfg, spec, save, save_every, logs, every, resume, restart, progress, say
-):
+def _train_locked(out: Path, plan, save, save_every, logs, every, resume, restart, progress, say):
     import shutil
 
     from bcrl.io.checkpoint import Checkpointer, checkpointed_episode, finished_run
     from bcrl.training import Snapshots
 
+    cfg, spec = plan.cfg, plan.spec
     saved = checkpointed_episode(out / "checkpoints")
     if saved is not None and not resume:
         if not restart:
@@ -179,7 +174,7 @@ def _train_locked(
         snapshots = Snapshots(save_every, snapshot)
     log = _loggers(cfg, logs, append=resume)
     try:
-        result = train(cfg, progress, checkpoint=ckpt, resume=resume, log=log, snapshots=snapshots)
+        result = train(plan, progress, checkpoint=ckpt, resume=resume, log=log, snapshots=snapshots)
     finally:
         if log:
             log.close()
@@ -335,7 +330,7 @@ def reproduce(
     if seeds is None:
         seeds = range(spec.QUICK["seeds"] if quick else spec.DEFAULT_SEEDS)
     seeds = list(seeds)
-    runner.check_parallelism(workers, seed_batch)
+    options = ExecOptions(workers=workers, seed_batch=seed_batch).check()
     for exp in exps:
         if exp.tune:
             exp.tune.check_disjoint(seeds)
@@ -349,8 +344,7 @@ def reproduce(
             out,
             seeds,
             make_progress=make_progress,
-            workers=workers,
-            seed_batch=seed_batch,
+            options=options,
             lock=False,
             **({} if log is None else {"log": log}),  # type: ignore[arg-type]
         )
@@ -404,7 +398,7 @@ def sweep(
     seed_batch: int | None = None,
     backend: str = "local",
     address: str | None = None,
-    max_configs: int | None = None,  # default: sweep.load's
+    max_configs: int = MAX_SWEEP_CONFIGS,
     make_progress: Callable | None = None,
 ) -> dict:
     """Train every config x seed of a sweep spec into the resumable store `out` (locally or
@@ -413,8 +407,7 @@ def sweep(
     from bcrl.experiments import sweep as sweeps
     from bcrl.io import store
 
-    if backend not in ("local", "ray"):
-        raise ConfigError(f"unknown backend {backend!r}; allowed: local, ray")
+    options = ExecOptions(workers, seed_batch, backend, address, max_configs).check()
     if backend == "ray":
         try:
             import ray  # noqa: F401
@@ -423,9 +416,7 @@ def sweep(
         from bcrl.experiments.executors import check_reachable
 
         check_reachable(address)  # before any work: ray.init retries a dead address for minutes
-    runner.check_parallelism(workers, seed_batch)
-    limit = {} if max_configs is None else {"max_configs": max_configs}
-    exp, seeds = sweeps.load(str(spec_path), **limit)
+    exp, seeds = sweeps.load(str(spec_path), max_configs)
     out = Path(out)
     paths.check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
     sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
@@ -437,10 +428,7 @@ def sweep(
             seeds,
             log=runner.log_as("bcrl sweep"),
             make_progress=make_progress,
-            workers=workers,
-            seed_batch=seed_batch,
-            backend=backend,
-            address=address,
+            options=options,
             lock=False,
         )
     summary["name"] = exp.name
@@ -469,7 +457,7 @@ def search(
     if eval_seeds:
         s.check_disjoint(eval_seeds)
     searches.check_available()
-    runner.check_parallelism(1, seed_batch)
+    ExecOptions(seed_batch=seed_batch).check()
     out = Path(out)
     paths.check_out_dir(out)
     text = read_spec_text(Path(spec_path))
@@ -508,3 +496,83 @@ def search_report(directory: Path, dest: Path | None = None) -> Path:
     path = (dest or directory) / "report.md"
     store.write_text(path, searches.report(directory, s, seeds))
     return path
+
+
+# evaluate plays its episodes one after another on the host; render keeps every frame
+MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
+
+
+def _check_agent_run(episodes: int, limit: int, seed: int) -> None:
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be a positive integer, got {episodes}")
+    if episodes > limit:
+        raise ConfigError(f"--episodes must be at most {limit:,}, got {episodes:,}")
+    if not 0 <= seed <= 2**31 - 1:
+        raise ConfigError(f"--seed must be an integer in [0, 2^31), got {seed}")
+
+
+def evaluate_agent(
+    path: str | Path,
+    *,
+    env: str | None = None,
+    episodes: int = 100,
+    deterministic: bool = False,
+    seed: int = 0,
+    agent_seed: int | None = None,
+):
+    """What `bcrl evaluate` does: play `episodes` episodes of a saved agent's policy (the
+    trained seed `agent_seed`, default the first) on `env` (default: the env it was trained
+    on), the episodes' RNG seeded by `seed`. Returns (policy, Evaluation)."""
+    _check_agent_run(episodes, MAX_EVAL_EPISODES, seed)
+    from bcrl.io.agent import load
+    from bcrl.tools.evaluate import evaluate
+
+    policy = load(path, seed=agent_seed)
+    return policy, evaluate(policy, env or policy.env.id, episodes, deterministic, seed)
+
+
+def render_agent(
+    path: str | Path,
+    out: str | Path,
+    *,
+    env: str | None = None,
+    episodes: int = 1,
+    deterministic: bool = False,
+    seed: int = 0,
+    agent_seed: int | None = None,
+    fps: int = 30,
+):
+    """What `bcrl render` does: record a saved agent's policy playing into a .gif or .mp4
+    file. Returns (policy, Recording)."""
+    _check_agent_run(episodes, MAX_RENDER_EPISODES, seed)
+    if fps < 1:
+        raise ConfigError(f"--fps must be a positive integer, got {fps}")
+    if Path(out).suffix.lower() not in (".gif", ".mp4"):
+        raise ConfigError(f"--out {str(out)!r}: write a .gif or an .mp4 file")
+    paths.check_out_file(out)
+    from bcrl.io.agent import load
+    from bcrl.tools.render import render
+
+    policy = load(path, seed=agent_seed)
+    env_id = env or policy.env.id
+    return policy, render(policy, env_id, out, episodes, deterministic, seed, fps)
+
+
+def export_agent(
+    path: str | Path, out: str | Path, *, format: str = "onnx", agent_seed: int | None = None
+):
+    """What `bcrl export-agent` does: a saved agent's policy as an ONNX model (input obs,
+    outputs the network's output and the greedy action). Returns the policy."""
+    from bcrl.tools import export_onnx
+
+    if format not in export_onnx.FORMATS:
+        raise ConfigError(f"--format {format!r}: allowed: {', '.join(export_onnx.FORMATS)}")
+    if Path(out).suffix.lower() != ".onnx":
+        raise ConfigError(f"--out {str(out)!r}: write an .onnx file")
+    paths.check_out_file(out)
+    export_onnx.check_available()
+    from bcrl.io.agent import load
+
+    policy = load(path, seed=agent_seed)
+    export_onnx.export(policy, out)
+    return policy

@@ -16,12 +16,11 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from bcrl.config import MAX_SEEDS, TrainConfig, parse_hidden, parse_seeds
+from bcrl.config import MAX_SEEDS, ExecOptions, TrainConfig, parse_hidden, parse_seeds
 from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
-MAX_SWEEP_CONFIGS = 10_000  # a larger grid is most likely a mistake: ask for --max-configs
 
 
 class _Help(argparse.HelpFormatter):
@@ -161,33 +160,8 @@ def _train_seeds(args) -> tuple[int, ...]:
     return _num_seeds(args.num_seeds)
 
 
-# evaluate plays its episodes one after another on the host; render keeps every frame
-MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
-
-
 def _count(n: int, noun: str) -> str:
     return f"{n:,} {noun}{'' if n == 1 else 's'}"
-
-
-def _at_most(flag: str, value: int, limit: int) -> None:
-    if value > limit:
-        raise ConfigError(f"{flag} must be at most {limit:,}, got {value:,}")
-
-
-def _check_out_file(path, option: str = "--out") -> None:
-    from bcrl.io.paths import check_out_file
-
-    check_out_file(path, option)
-
-
-def _positive(name: str, value) -> None:
-    if value is not None and value < 1:
-        raise ConfigError(f"{name} must be a positive integer, got {value}")
-
-
-def _non_negative(name: str, value) -> None:
-    if not 0 <= value <= 2**31 - 1:
-        raise ConfigError(f"{name} must be an integer in [0, 2^31), got {value}")
 
 
 def _solved_text(ep, threshold) -> str:
@@ -372,8 +346,7 @@ def cmd_reproduce(args) -> int:
         args.out,
         seeds,
         quick=args.quick,
-        workers=args.workers,
-        seed_batch=args.seed_batch,
+        **_exec(args, "workers", "seed_batch"),
         make_progress=None if args.no_progress else _progress_bar,
     )
     for name, t in summary["timings"].items():
@@ -393,17 +366,14 @@ def cmd_report(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from bcrl.io.agent import load
-    from bcrl.tools.evaluate import evaluate
+    from bcrl import api
 
-    _positive("--episodes", args.episodes)
-    _at_most("--episodes", args.episodes, MAX_EVAL_EPISODES)
-    agent_seed, rng_seed = _agent_seeds(args)
-    _non_negative("--seed", rng_seed)
-    policy = load(args.path, seed=agent_seed)
-    env_id = args.env or policy.env.id
-    ev = evaluate(policy, env_id, args.episodes, args.deterministic, rng_seed)
-    s = ev.summary()
+    agent_seed, seed = _agent_seeds(args)
+    policy, ev = api.evaluate_agent(
+        args.path, env=args.env, episodes=args.episodes, deterministic=args.deterministic,
+        seed=seed, agent_seed=agent_seed,
+    )  # fmt: skip
+    s, env_id = ev.summary(), args.env or policy.env.id
     ran = ev.env_id if ev.env_id == env_id else f"{ev.env_id} (Gymnasium's, for {env_id})"
     line = (
         f"{ran}, seed {policy.seed}'s policy, {s['episodes']} episodes"
@@ -417,41 +387,25 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from bcrl.io.agent import load
-    from bcrl.tools.render import render
+    from bcrl import api
 
-    _positive("--episodes", args.episodes)
-    _at_most("--episodes", args.episodes, MAX_RENDER_EPISODES)
-    _positive("--fps", args.fps)
-    agent_seed, rng_seed = _agent_seeds(args)
-    _non_negative("--seed", rng_seed)
-    if Path(args.out).suffix.lower() not in (".gif", ".mp4"):
-        raise ConfigError(f"--out {args.out!r}: write a .gif or an .mp4 file")
-    _check_out_file(args.out)
-    policy = load(args.path, seed=agent_seed)
-    env_id = args.env or policy.env.id
-    rec = render(policy, env_id, args.out, args.episodes, args.deterministic, rng_seed, args.fps)
+    agent_seed, seed = _agent_seeds(args)
+    policy, rec = api.render_agent(
+        args.path, args.out, env=args.env, episodes=args.episodes,
+        deterministic=args.deterministic, seed=seed, agent_seed=agent_seed, fps=args.fps,
+    )  # fmt: skip
     returns = ", ".join(f"{r:.1f}" for r in rec.returns)
     print(
         f"wrote {rec.path}: {sum(rec.steps)} frames, {len(rec.steps)} episode(s) of seed "
-        f"{policy.seed}'s policy on {env_id}, returns {returns}"
+        f"{policy.seed}'s policy on {args.env or policy.env.id}, returns {returns}"
     )
     return 0
 
 
 def cmd_export_agent(args) -> int:
-    from bcrl.tools import export_onnx
+    from bcrl import api
 
-    if args.format not in export_onnx.FORMATS:
-        raise ConfigError(f"--format {args.format!r}: allowed: {', '.join(export_onnx.FORMATS)}")
-    if Path(args.out).suffix.lower() != ".onnx":
-        raise ConfigError(f"--out {args.out!r}: write an .onnx file")
-    _check_out_file(args.out)
-    export_onnx.check_available()
-    from bcrl.io.agent import load
-
-    policy = load(args.path, seed=args.agent_seed)
-    export_onnx.export(policy, args.out)
+    policy = api.export_agent(args.path, args.out, format=args.format, agent_seed=args.agent_seed)
     print(
         f"wrote {args.out}: seed {policy.seed}'s {policy.config.algo} policy on {policy.env.id} "
         f"(input obs: batch x {policy.env.obs_dim} float32; outputs: output, action)"
@@ -485,11 +439,7 @@ def cmd_sweep(args) -> int:
     summary = api.sweep(
         args.spec,
         args.out,
-        workers=args.workers,
-        seed_batch=args.seed_batch,
-        backend=args.backend,
-        address=args.address,
-        max_configs=args.max_configs,
+        **_exec(args, *EXEC_SWEEP),
         make_progress=None if args.no_progress else _progress_bar,
     )
     print(
@@ -511,270 +461,172 @@ def cmd_search(args) -> int:
     return 0
 
 
+FLAG, REQUIRED, INT = {"action": "store_true"}, {"required": True}, {"type": int, "default": None}
+AGENT = ("path", "a folder given to `train --save`")
+AGENT_SEED = ("--agent-seed", "which trained seed's policy (default: first)", INT)
+EXEC_SWEEP = ("backend", "address", "workers", "max_configs", "seed_batch")
+
+
+def _add(p: argparse.ArgumentParser, *options: tuple) -> None:
+    """Options as (flags, help) or (flags, help, argparse keywords)."""
+    for flags, text, *kw in options:
+        p.add_argument(*flags.split(), help=text, **(kw[0] if kw else {}))
+
+
+def _add_exec_options(p: argparse.ArgumentParser, *names: str, **defaults) -> None:
+    """One option per named ExecOptions field, with its default (or the command's own) and
+    help; `seed_batch` also brings --no-progress."""
+    for f in dataclasses.fields(ExecOptions):
+        if f.name in names:
+            kind = str if f.name in ("backend", "address") else int
+            default = defaults.get(f.name, f.default)
+            text = defaults.get(f.name + "_help", ExecOptions.help(f.name))
+            p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=default, help=text)
+    if "seed_batch" in names:
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _exec(args, *names: str) -> dict:
+    return {n: getattr(args, n) for n in names}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    defaults = TrainConfig()
     parser = _Parser(prog="bcrl", description="Backward curriculum reinforcement learning")
-    parser.add_argument(
-        "--version", action="store_true", help="bcrl, its commit and its main libraries' versions"
-    )
+    _add(parser, ("--version", "bcrl, its commit and its main libraries' versions", FLAG))
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
-    p = sub.add_parser("train", help="train one config over a batch of seeds")
+    def command(name: str, text: str, func, *options: tuple, **defaults):
+        p = sub.add_parser(name, help=text)
+        _add(p, *options)
+        p.set_defaults(func=func, **defaults)
+        return p
+
+    p = command("train", "train one config over a batch of seeds", cmd_train)
     _add_train_options(p)
-    p.add_argument("--out", required=True, help="folder for metrics.parquet and config.json")
-    p.add_argument("--save", default=None, help="also save each seed's final policy in this folder")
-    p.add_argument(
-        "--save-every",
-        type=int,
-        default=None,
-        help="with --save: also save the policies every N episodes, in SAVE/episode_N",
+    _add(
+        p,
+        ("--out", "folder for metrics.parquet and config.json", REQUIRED),
+        ("--save", "also save each seed's final policy in this folder"),
+        ("--save-every", "with --save: also save the policies every N episodes, in "
+         "SAVE/episode_N", INT),
+        ("--tensorboard", "log per-episode return, length, losses and gradient norms here, "
+         "per seed"),
+        ("--wandb", "log the same per-episode keys to Weights & Biases, one run per seed "
+         "(WANDB_MODE=offline keeps them on disk)", {"metavar": "PROJECT"}),
+        ("--csv", "log the same keys to a CSV file, one row per seed, episode and metric (with "
+         "--tensorboard and --wandb or alone)", {"metavar": "FILE"}),
+        ("--checkpoint-every", "save parameters, optimizer state, RNG and metrics to "
+         "OUT/checkpoints every N episodes", INT),
+        ("--resume", "continue from OUT/checkpoints; the metrics equal an uninterrupted run; "
+         "with a larger --episodes, a finished run trains on", FLAG),
+        ("--restart", "discard OUT/checkpoints and train from the start", FLAG),
+    )  # fmt: skip
+    agent = (
+        ("--env", "default: the env it was trained on"),
+        ("--deterministic", "take the most likely action", FLAG),
+        AGENT_SEED,
+        ("--eval-seed", argparse.SUPPRESS, INT),  # the old name of --seed
     )
-    p.add_argument(
-        "--tensorboard",
-        default=None,
-        help="log per-episode return, length, losses and gradient norms here, per seed",
-    )
-    p.add_argument(
-        "--wandb",
-        default=None,
-        metavar="PROJECT",
-        help="log the same per-episode keys to Weights & Biases, one run per seed "
-        "(WANDB_MODE=offline keeps them on disk)",
-    )
-    p.add_argument(
-        "--csv",
-        default=None,
-        metavar="FILE",
-        help="log the same keys to a CSV file, one row per seed, episode and metric (with "
-        "--tensorboard and --wandb or alone)",
-    )
-    p.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=None,
-        help="save parameters, optimizer state, RNG and metrics to OUT/checkpoints "
-        "every N episodes",
-    )
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue from OUT/checkpoints; the metrics equal an uninterrupted run; with a "
-        "larger --episodes, a finished run trains on",
-    )
-    p.add_argument(
-        "--restart",
-        action="store_true",
-        help="discard OUT/checkpoints and train from the start",
-    )
-    p.set_defaults(func=cmd_train)
-
-    p = sub.add_parser("evaluate", help="evaluate a policy saved with `train --save`")
-    p.add_argument("path", help="a folder given to `train --save`")
-    _add_agent_options(p, episodes=100, what="evaluation episodes")
-    p.set_defaults(func=cmd_evaluate)
-
-    p = sub.add_parser("render", help="record a saved policy playing, as a GIF or MP4")
-    p.add_argument("path", help="a folder given to `train --save`")
-    p.add_argument("--out", default="agent.gif", help="a .gif or .mp4 file")
-    _add_agent_options(p, episodes=1, what="recorded episodes")
-    p.add_argument("--fps", type=int, default=30, help="frames per second of the video")
-    p.set_defaults(func=cmd_render)
-
-    p = sub.add_parser(
-        "export-agent", help="a saved policy as an ONNX model (obs -> output, greedy action)"
-    )
-    p.add_argument("path", help="a folder given to `train --save`")
-    p.add_argument("--out", required=True, help="the model file, FILE.onnx")
-    p.add_argument("--format", default="onnx", help="onnx (the only one; the `onnx` extra)")
-    p.add_argument(
-        "--agent-seed", type=int, default=None, help="which trained seed's policy (default: first)"
-    )
-    p.set_defaults(func=cmd_export_agent)
-
-    p = sub.add_parser("plot", help="learning curves of finished `train` runs")
-    p.add_argument(
-        "dirs", nargs="+", help="folders given to `bcrl train --out`, or run stores (runs/)"
-    )
-    p.add_argument(
-        "--group-by", default=None, help="a store: one curve per value of this config field"
-    )
-    p.add_argument(
-        "--where",
-        action="append",
-        default=[],
-        help="a store: only configs with FIELD=VALUE (repeatable)",
-    )
-    p.add_argument("--out", default="curves.png", help="the figure (.png, .pdf, .svg, .jpg)")
-    p.add_argument("--title", default="", help="the figure's title")
-    p.add_argument(
-        "--eval",
-        default=None,
-        help="draw the evaluation returns of runs trained with --eval-every instead: "
-        "sampled | deterministic",
-    )
-    p.set_defaults(func=cmd_plot)
-
-    p = sub.add_parser(
-        "compare", help="the orders side by side, at given rates or each at its own tuned rate"
-    )
+    command(
+        "evaluate", "evaluate a policy saved with `train --save`", cmd_evaluate, AGENT, *agent,
+        ("--episodes", "number of evaluation episodes", {"type": int, "default": 100}),
+        ("--seed", "seed of the evaluation episodes (default: 0)", INT),
+    )  # fmt: skip
+    command(
+        "render", "record a saved policy playing, as a GIF or MP4", cmd_render, AGENT, *agent,
+        ("--out", "a .gif or .mp4 file", {"default": "agent.gif"}),
+        ("--episodes", "number of recorded episodes", {"type": int, "default": 1}),
+        ("--seed", "seed of the recorded episodes (default: 0)", INT),
+        ("--fps", "frames per second of the video", {"type": int, "default": 30}),
+    )  # fmt: skip
+    command(
+        "export-agent", "a saved policy as an ONNX model (obs -> output, greedy action)",
+        cmd_export_agent, AGENT, ("--out", "the model file, FILE.onnx", REQUIRED),
+        ("--format", "onnx (the only one; the `onnx` extra)", {"default": "onnx"}), AGENT_SEED,
+    )  # fmt: skip
+    command(
+        "plot", "learning curves of finished `train` runs", cmd_plot,
+        ("dirs", "folders given to `bcrl train --out`, or run stores (runs/)", {"nargs": "+"}),
+        ("--group-by", "a store: one curve per value of this config field"),
+        ("--where", "a store: only configs with FIELD=VALUE (repeatable)",
+         {"action": "append", "default": []}),
+        ("--out", "the figure (.png, .pdf, .svg, .jpg)", {"default": "curves.png"}),
+        ("--title", "the figure's title", {"default": ""}),
+        ("--eval", "draw the evaluation returns of runs trained with --eval-every instead: "
+         "sampled | deterministic"),
+    )  # fmt: skip
+    p = command(
+        "compare", "the orders side by side, at given rates or each at its own tuned rate",
+        cmd_compare,
+        ("--orders", "the orders to compare, comma-separated (default: forward,backward; with "
+         "--tune forward,backward,random)"),
+        ("--tune", "tune every arm's rate on its own (tuning seeds, grid, extension at an "
+         "edge, as the reports' [tune] tables), then evaluate each at its chosen rate on "
+         "--seeds (default with --tune: 0-9)", FLAG),
+        ("--tune-lrs", "--tune's grid, comma-separated (default: the 1-3-10 grid around --lr: "
+         "3e-5,1e-4,3e-4)"),
+        ("--tune-seeds", "--tune's seeds, never --seeds", {"default": "100-104"}),
+        ("--tune-extend", "--tune: grid steps an arm may add where its best rate is at an "
+         "edge", {"type": int, "default": 3}),
+        ("--reference-lr", "also compare with the standard update (one optimizer step per "
+         "episode) at this rate (--tune: tuned, for reinforce and reinforce-baseline, unless "
+         "--no-reference)", {"type": _float, "default": None}),
+        ("--no-reference", "--tune: leave the standard update out", FLAG),
+        ("--out", "the comparison's run store (resumable; report.md and compare.png in it)",
+         REQUIRED),
+        order=TrainConfig().order,
+    )  # fmt: skip
     _add_train_options(p, with_order=False)
-    p.add_argument(
-        "--orders",
-        default=None,
-        help="the orders to compare, comma-separated (default: forward,backward; with --tune "
-        "forward,backward,random)",
-    )
-    p.add_argument(
-        "--tune",
-        action="store_true",
-        help="tune every arm's rate on its own (tuning seeds, grid, extension at an edge, as "
-        "the reports' [tune] tables), then evaluate each at its chosen rate on --seeds "
-        "(default with --tune: 0-9)",
-    )
-    p.add_argument(
-        "--tune-lrs",
-        default=None,
-        help="--tune's grid, comma-separated (default: the 1-3-10 grid around --lr: "
-        "3e-5,1e-4,3e-4)",
-    )
-    p.add_argument("--tune-seeds", default="100-104", help="--tune's seeds, never --seeds")
-    p.add_argument(
-        "--tune-extend",
-        type=int,
-        default=3,
-        help="--tune: grid steps an arm may add where its best rate is at an edge",
-    )
-    p.add_argument(
-        "--reference-lr",
-        type=_float,
-        default=None,
-        help="also compare with the standard update (one optimizer step per episode) at this "
-        "rate (--tune: tuned, for reinforce and reinforce-baseline, unless --no-reference)",
-    )
-    p.add_argument(
-        "--no-reference", action="store_true", help="--tune: leave the standard update out"
-    )
-    p.add_argument(
-        "--workers", type=int, default=1, help="seed batches trained at once (2 uses both cores)"
-    )
-    p.add_argument(
-        "--out",
-        required=True,
-        help="the comparison's run store (resumable; report.md and compare.png in it)",
-    )
-    p.set_defaults(func=cmd_compare, order=defaults.order)
-
-    p = sub.add_parser("reproduce", help="run the paper's figures into a resumable run store")
-    p.add_argument(
-        "figure",
-        help="fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | "
-        "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | mechanism-tuned | "
-        "mechanism-lunarlander | beyond | "
-        "beyond-algorithms | beyond-sparse | beyond-schedules | beyond-sac | beyond-navix | "
-        "beyond-num-envs | a spec file",
-    )
-    p.add_argument(
-        "--seeds",
-        default=None,
-        help="evaluation seeds: a range or list (0-9, 0,4,7); a bare number N is the old "
-        "count form, seeds 0 .. N-1 (default: 0-9; --quick: 0-1)",
-    )
-    p.add_argument("--num-seeds", type=int, default=None, help="N evaluation seeds, 0 .. N-1")
-    p.add_argument("--quick", action="store_true", help="tiny profile: 2 seeds, 12 episodes")
-    _add_batch_options(p, 2, "seeds per vmapped batch (results do not depend on it)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=1,
-        help="seed batches trained at once in separate processes (2 uses both cores)",
-    )
-    p.add_argument("--out", required=True, help="the run store")
-    p.set_defaults(func=cmd_reproduce)
-
-    p = sub.add_parser("sweep", help="run a grid of configs x seeds from a TOML spec")
-    p.add_argument("spec", help="a sweep TOML file ([base], [grid], seeds)")
-    p.add_argument("--out", required=True, help="the run store")
-    p.add_argument("--backend", default="local", help="local | ray")
-    p.add_argument(
-        "--address",
-        default=None,
-        help="ray: a cluster to join ('auto': the running one); none starts a local one",
-    )
-    p.add_argument(
-        "--workers", type=int, default=1, help="seed batches trained at once (2 uses both cores)"
-    )
-    p.add_argument(
-        "--max-configs",
-        type=int,
-        default=MAX_SWEEP_CONFIGS,
-        help="refuse a grid of more configs than this",
-    )
-    _add_batch_options(
-        p, None, "seeds per vmapped batch (default: 2 for gymnax and navix envs on a CPU, else all)"
-    )
-    p.set_defaults(func=cmd_sweep)
-
-    p = sub.add_parser(
-        "search", help="search over any config fields with pruning, from a [search] spec (Optuna)"
-    )
-    p.add_argument(
-        "spec", help="a TOML file with [base] and [search] (see bcrl.experiments.search)"
-    )
-    p.add_argument("--out", required=True, help="the run store (its study: OUT/search.db)")
-    p.add_argument(
-        "--seeds", default="0-9", help="evaluation seeds of the best trial (default: 0-9)"
-    )
-    p.add_argument("--no-evaluate", action="store_true", help="do not train the best trial on them")
-    p.add_argument("--seed-batch", type=int, default=None, help="seeds per vmapped batch")
-    p.set_defaults(func=cmd_search)
-
-    p = sub.add_parser(
-        "export", help="one long table of a store's (or a train folder's) runs, as CSV or Parquet"
-    )
-    p.add_argument(
-        "dir",
-        help="a run store (`bcrl sweep`, `reproduce`, `compare`) or a `bcrl train --out` folder",
-    )
-    p.add_argument("--out", required=True, help="FILE.csv or FILE.parquet")
-    p.add_argument(
-        "--table",
-        default="episodes",
-        help="episodes (one row per training episode) | eval (one row per evaluation point "
-        "and mode, of runs trained with --eval-every)",
-    )
-    p.set_defaults(func=cmd_export)
-
-    p = sub.add_parser("report", help="write DIR/report.md and its figures, for any run store")
-    p.add_argument("dir", help="a run store written by `bcrl reproduce` or `bcrl sweep`")
-    p.add_argument(
-        "--out",
-        default=None,
-        help="write report.md and its figures here instead (a store you cannot write)",
-    )
-    p.set_defaults(func=cmd_report)
+    _add_exec_options(p, "workers")
+    p = command(
+        "reproduce", "run the paper's figures into a resumable run store", cmd_reproduce,
+        ("figure", "fig2 | fig3 | fig4 | fig5 | all (the paper) | fig2-tuned | fig3-tuned | "
+         "fig5-tuned | tuned (every arm at its own tuned rate) | mechanism | mechanism-tuned | "
+         "mechanism-lunarlander | beyond | beyond-algorithms | beyond-sparse | "
+         "beyond-schedules | beyond-sac | beyond-navix | beyond-num-envs | a spec file"),
+        ("--seeds", "evaluation seeds: a range or list (0-9, 0,4,7); a bare number N is the "
+         "old count form, seeds 0 .. N-1 (default: 0-9; --quick: 0-1)"),
+        ("--num-seeds", "N evaluation seeds, 0 .. N-1", INT),
+        ("--quick", "tiny profile: 2 seeds, 12 episodes", FLAG),
+        ("--out", "the run store", REQUIRED),
+    )  # fmt: skip
+    _add_exec_options(
+        p, "workers", "seed_batch", seed_batch=2,
+        seed_batch_help="seeds per vmapped batch (results do not depend on it)",
+    )  # fmt: skip
+    p = command(
+        "sweep", "run a grid of configs x seeds from a TOML spec", cmd_sweep,
+        ("spec", "a sweep TOML file ([base], [grid], seeds)"), ("--out", "the run store", REQUIRED),
+    )  # fmt: skip
+    _add_exec_options(p, *EXEC_SWEEP)
+    command(
+        "search", "search over any config fields with pruning, from a [search] spec (Optuna)",
+        cmd_search, ("spec", "a TOML file with [base] and [search] (see bcrl.experiments.search)"),
+        ("--out", "the run store (its study: OUT/search.db)", REQUIRED),
+        ("--seeds", "evaluation seeds of the best trial (default: 0-9)", {"default": "0-9"}),
+        ("--no-evaluate", "do not train the best trial on them", FLAG),
+        ("--seed-batch", "seeds per vmapped batch", INT),
+    )  # fmt: skip
+    command(
+        "export", "one long table of a store's (or a train folder's) runs, as CSV or Parquet",
+        cmd_export,
+        ("dir", "a run store (`bcrl sweep`, `reproduce`, `compare`) or a `bcrl train --out` "
+         "folder"),
+        ("--out", "FILE.csv or FILE.parquet", REQUIRED),
+        ("--table", "episodes (one row per training episode) | eval (one row per evaluation "
+         "point and mode, of runs trained with --eval-every)", {"default": "episodes"}),
+    )  # fmt: skip
+    command(
+        "report", "write DIR/report.md and its figures, for any run store", cmd_report,
+        ("dir", "a run store written by `bcrl reproduce` or `bcrl sweep`"),
+        ("--out", "write report.md and its figures here instead (a store you cannot write)"),
+    )  # fmt: skip
     return parser
 
 
 def _commands(parser) -> list[tuple[str, str]]:
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     return [(c.dest, c.help or "") for c in sub._choices_actions]
-
-
-def _add_batch_options(p, default: int | None, help_text: str) -> None:
-    """--seed-batch and --no-progress, shared by train, compare, reproduce and sweep."""
-    p.add_argument("--seed-batch", type=int, default=default, help=help_text)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _add_agent_options(p, episodes: int, what: str) -> None:
-    p.add_argument("--env", default=None, help="default: the env it was trained on")
-    p.add_argument("--episodes", type=int, default=episodes, help=f"number of {what}")
-    p.add_argument("--deterministic", action="store_true", help="take the most likely action")
-    p.add_argument(
-        "--agent-seed", type=int, default=None, help="which trained seed's policy (default: first)"
-    )
-    p.add_argument("--seed", type=int, default=None, help=f"seed of the {what} (default: 0)")
-    p.add_argument("--eval-seed", type=int, default=None, help=argparse.SUPPRESS)  # old name
 
 
 def _agent_seeds(args) -> tuple[int | None, int]:

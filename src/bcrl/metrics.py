@@ -19,6 +19,19 @@ def moving_average(returns, window: int = WINDOW) -> np.ndarray:
     return out
 
 
+def seed_curves(returns_per_seed, window: int, length: int) -> np.ndarray:
+    """(seeds, length) moving averages of each seed's returns: the one curve builder of the
+    reports' figures and `bcrl plot`. A seed that stopped early (diverged) holds its last
+    value, so an aggregate over seeds does not turn into one over the survivors."""
+    out = np.full((len(returns_per_seed), length), np.nan)
+    for i, r in enumerate(returns_per_seed):
+        ma = moving_average(r, window)[:length]
+        out[i, : len(ma)] = ma
+        if 0 < len(ma) < length:
+            out[i, len(ma) :] = ma[-1]
+    return out
+
+
 def solved_episode(returns, threshold: float | None, window: int = WINDOW) -> int | None:
     """Number of episodes after which the moving average first reached `threshold` (1-based),
     or None if it never did (or the env has no threshold)."""

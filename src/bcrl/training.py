@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl import envs
-from bcrl.algos import TrainState, make_algorithm
+from bcrl.algos import Algorithm, TrainState, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 from bcrl.errors import ConfigError
@@ -137,8 +137,38 @@ def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
     return k[0], k[1]
 
 
+@dataclass(frozen=True)
+class TrainPlan:
+    """What a training call works out once, before any episode: the config (your own env
+    registered under its id), its env, the algorithm and the seed batches. `bcrl.train_to`
+    makes it to check a config before any folder exists, then hands it to `train`."""
+
+    cfg: TrainConfig
+    spec: envs.EnvSpec
+    algo: Algorithm
+    batches: tuple[tuple[int, ...], ...]
+
+    @property
+    def episodes(self) -> int:
+        """Episodes the whole call plays (what a progress bar counts to)."""
+        return self.cfg.episodes * len(self.batches)
+
+
+def make_plan(cfg: TrainConfig, env=None) -> TrainPlan:
+    """The plan of `cfg`; an env the algorithm does not fit, or parameters that do not fit in
+    memory, fail here."""
+    cfg = with_own_env(cfg, env)
+    _enable_compile_cache()
+    spec = envs.resolve(cfg.env)
+    check_memory(cfg, spec)
+    algo = make_algorithm(cfg, spec)
+    k = seeds_per_batch(cfg, spec)
+    batches = tuple(tuple(cfg.seeds[i : i + k]) for i in range(0, len(cfg.seeds), k))
+    return TrainPlan(cfg, spec, algo, batches)
+
+
 def train(
-    cfg: TrainConfig,
+    cfg: TrainConfig | TrainPlan,
     progress: Progress | None = None,
     checkpoint: Checkpointer | None = None,
     resume: bool = False,
@@ -146,8 +176,9 @@ def train(
     snapshots: Snapshots | None = None,
     env=None,
 ) -> TrainResult:
-    """Train every seed of `cfg`, in vmapped batches of `seeds_per_batch` seeds; returns
-    metrics and the final states. Results do not depend on the batching.
+    """Train every seed of `cfg` (a config, or its `make_plan`), in vmapped batches of
+    `seeds_per_batch` seeds; returns metrics and the final states. Results do not depend on
+    the batching.
 
     With a `checkpoint`, each batch saves every `checkpoint.every` episodes; `resume=True`
     continues from the saved checkpoints and gives the same metrics as an uninterrupted run.
@@ -156,17 +187,12 @@ def train(
     N episodes. `env`: your own env, registered under `cfg.env` first (`envs.register`: a
     gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
     Gymnasium env)."""
-    cfg = with_own_env(cfg, env)
+    the_plan = cfg if isinstance(cfg, TrainPlan) else make_plan(cfg, env)
+    cfg, spec, algo, groups = the_plan.cfg, the_plan.spec, the_plan.algo, the_plan.batches
     cfg.check_intervals(
         checkpoint_every=checkpoint.every if checkpoint else None,
         save_every=snapshots.every if snapshots else None,
     )
-    _enable_compile_cache()
-    spec = envs.resolve(cfg.env)
-    check_memory(cfg, spec)
-    algo = make_algorithm(cfg, spec)
-    k = seeds_per_batch(cfg, spec)
-    groups = [cfg.seeds[i : i + k] for i in range(0, len(cfg.seeds), k)]
     t0 = time.perf_counter()
     parts, evaluations = [], []
     if checkpoint:

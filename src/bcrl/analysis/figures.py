@@ -10,7 +10,7 @@ import numpy as np
 from bcrl import stats
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Experiment
-from bcrl.metrics import moving_average, window_for
+from bcrl.metrics import moving_average, seed_curves, window_for
 
 
 def episode_curves(run: PanelRun, n_points: int = 300):
@@ -19,12 +19,8 @@ def episode_curves(run: PanelRun, n_points: int = 300):
     n = run.config.episodes
     w = window_for(n)
     x = np.unique(np.linspace(w, n, min(n_points, n - w + 1)).astype(int))
-    rows = []
-    for m in run.metrics:
-        ma = moving_average(m["return"].to_numpy(), w)
-        ma = np.concatenate([ma, np.full(max(0, n - len(ma)), ma[-1] if len(ma) else np.nan)])
-        rows.append(ma[x - 1])
-    return x, np.array(rows)
+    curves = seed_curves([m["return"].to_numpy() for m in run.metrics], w, n)
+    return x, curves[:, x - 1]
 
 
 def step_curves(run: PanelRun, n_points: int = 300):

@@ -4,6 +4,7 @@ Gymnasium env of the same name where there is one, else its gymnax env (DeepSea,
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -66,27 +67,38 @@ def playing_spec(env_id: str) -> envs.EnvSpec:
         return envs.resolve(env_id)
 
 
-def _gymnax_returns(policy, spec, episodes, deterministic, seed) -> list[float]:
-    """Episodes on the gymnax env, stepped from the host (the policy acts in NumPy)."""
-    import jax
+class _GymnaxEnv:
+    """A gymnax env behind the Gymnasium calls `play` makes (reset, step, close), its steps
+    compiled. gymnax's own GymnaxToGymWrapper steps uncompiled (milliseconds a step) and
+    resets inside `step`."""
 
-    env, params = envs.make_gymnax(spec)
-    reset, step = jax.jit(env.reset_env), jax.jit(env.step_env)
-    truncated = jax.jit(env.is_truncated)
-    rng, key = np.random.default_rng(seed), jax.random.PRNGKey(seed)
-    returns = []
-    for _ in range(episodes):
-        key, k = jax.random.split(key)
-        obs, state = reset(k, params)
-        total, done = 0.0, False
-        while not done:
-            key, k = jax.random.split(key)
-            action = policy.act(np.asarray(obs, np.float32).ravel(), deterministic, rng)
-            obs, state, r, term, _ = step(k, state, action, params)
-            total += float(r)
-            done = bool(term) or bool(truncated(state, params))
-        returns.append(total)
-    return returns
+    def __init__(self, spec: envs.EnvSpec):
+        import jax
+
+        self._env, self._params = envs.make_gymnax(spec)
+        self._reset, self._step = jax.jit(self._env.reset_env), jax.jit(self._env.step_env)
+        self._truncated = jax.jit(self._env.is_truncated)
+        self._split = jax.random.split
+        self._key: Any = None  # set by the first reset
+        self._state: Any = None
+
+    def reset(self, seed=None):
+        import jax
+
+        if seed is not None or self._key is None:
+            self._key = jax.random.PRNGKey(0 if seed is None else seed)
+        self._key, k = self._split(self._key)
+        obs, self._state = self._reset(k, self._params)
+        return np.asarray(obs, np.float32).ravel(), {}
+
+    def step(self, action):
+        self._key, k = self._split(self._key)
+        obs, self._state, r, term, _ = self._step(k, self._state, action, self._params)
+        trunc = bool(self._truncated(self._state, self._params))
+        return np.asarray(obs, np.float32).ravel(), float(r), bool(term), trunc, {}
+
+    def close(self) -> None:
+        pass
 
 
 def evaluate(
@@ -94,10 +106,7 @@ def evaluate(
 ) -> Evaluation:
     spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
-    if spec.backend == "gymnax":
-        returns = _gymnax_returns(policy, spec, episodes, deterministic, seed)
-        return Evaluation(np.array(returns), spec.solve_threshold, spec.id)
-    env = envs.make_gymnasium(spec)
+    env = _GymnaxEnv(spec) if spec.backend == "gymnax" else envs.make_gymnasium(spec)
     try:
         returns, _ = play(policy, env, episodes, deterministic, seed)
     finally:
@@ -106,8 +115,8 @@ def evaluate(
 
 
 def play(policy: Policy, env, episodes: int, deterministic: bool, seed: int, before_step=None):
-    """The one way a saved agent plays a Gymnasium env (evaluate, render): `episodes`
-    episodes, the first reset with `seed`, actions drawn from an RNG seeded with it.
+    """The one way a saved agent plays (evaluate, render; a gymnax env through `_GymnaxEnv`):
+    `episodes` episodes, the first reset with `seed`, actions drawn from an RNG seeded with it.
     before_step(ep, step, return so far) runs before each step (render draws a frame).
     Returns (the episodes' returns, their lengths)."""
     rng = np.random.default_rng(seed)

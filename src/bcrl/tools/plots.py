@@ -10,18 +10,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bcrl.metrics import WINDOW, moving_average, window_for
+from bcrl.metrics import WINDOW, seed_curves, window_for
 from bcrl.stats import iqm, iqm_band
 
 
 def curves_by_episode(metrics: pd.DataFrame, window: int = WINDOW) -> np.ndarray:
-    """(seeds, episodes) moving averages; a seed that stopped early is NaN after its end."""
+    """(seeds, episodes) moving averages (`metrics.seed_curves`: a seed that stopped early
+    holds its last value)."""
     groups = [g.sort_values("episode")["return"].to_numpy() for _, g in metrics.groupby("seed")]
-    n = max(len(g) for g in groups)
-    out = np.full((len(groups), n), np.nan)
-    for i, g in enumerate(groups):
-        out[i, : len(g)] = moving_average(g, window)
-    return out
+    return seed_curves(groups, window, max(len(g) for g in groups))
 
 
 def iqm_by_column(x: np.ndarray) -> np.ndarray:
