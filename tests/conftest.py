@@ -86,3 +86,35 @@ def _free_compiled_programs():
     training._BUNDLES.clear()
     training._batched_update.cache_clear()
     jax.clear_caches()
+
+
+# a two-arm spec of 6 episodes, for tests that need a tiny reproduction
+SMALL = """
+name = "small"
+env = "gymnax:CartPole-v1"
+[defaults]
+hidden = [8]
+[[panels]]
+id = "a"
+episodes = 6
+runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
+"""
+
+
+def read_scalars(event_dir):
+    """tag -> [(step, value)] from tensorboardX event files (TFRecord framing)."""
+    import struct
+
+    from tensorboardX.proto import event_pb2
+
+    out = {}
+    for path in sorted(event_dir.glob("events.out.tfevents.*")):
+        data = path.read_bytes()
+        i = 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i : i + 8])
+            event = event_pb2.Event.FromString(data[i + 12 : i + 12 + n])
+            i += 12 + n + 4
+            for v in event.summary.value:
+                out.setdefault(v.tag, []).append((event.step, v.simple_value))
+    return out

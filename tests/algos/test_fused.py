@@ -322,7 +322,7 @@ def test_the_kernel_replays_the_first_episodes_of_stored_jax_runs(store, folder)
 
     import bcrl
 
-    run = Path(__file__).resolve().parents[1] / "docs" / store / "runs" / folder / "seed_0"
+    run = Path(__file__).resolve().parents[2] / "docs" / store / "runs" / folder / "seed_0"
     cfg = TrainConfig.from_dict(json.loads((run / "run.json").read_text())["config"])
     assert cfg.kernel == "jax"
     stored = pd.read_parquet(run / "metrics.parquet").iloc[:3]

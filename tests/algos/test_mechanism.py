@@ -4,12 +4,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_reinforce_update import KEY, algo, backprop, forward, numpy_params, sgd
 
 from bcrl.config import ADDED_FIELDS, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.io import store
 from conftest import make_traj, random_episode, tree_equal, tree_max_diff
-from test_reinforce_update import KEY, algo, backprop, forward, numpy_params, sgd
 
 LR, GAMMA = 0.1, 0.9
 

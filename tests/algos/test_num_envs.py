@@ -2,7 +2,7 @@
 
 A2C and PPO train on the round's N episodes at once, stepped through side by side (backward:
 aligned at their ends); the other algorithms train on each episode in the order they finished.
-One env per seed is what it always was (tests/test_pinned.py pins it)."""
+One env per seed is what it always was (tests/e2e/test_pinned.py pins it)."""
 
 import subprocess
 import sys

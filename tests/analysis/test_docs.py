@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "api.md"
 
 
 def test_the_custom_env_example_runs(capsys):
@@ -26,7 +26,7 @@ def test_the_gymnax_instance_example_runs(capsys):
     assert len(ev) == 2 * 2 * 2 and "deterministic" in capsys.readouterr().out
 
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 STORES = sorted(p.parent.relative_to(ROOT) for p in ROOT.glob("docs/*/reproduce.json"))
 
 

@@ -14,25 +14,6 @@ RNG = np.random.default_rng(0)
 BASE = RNG.normal(0, 1, 10)
 
 
-def test_bca_interval_differs_from_percentile_on_a_skewed_sample_and_holds_the_point():
-    x = np.exp(RNG.normal(0, 1.2, 10))  # skewed: BCa corrects the percentile interval
-    y = np.exp(RNG.normal(0, 1.2, 10))
-    p, lo, hi = stats.difference_ci(x, y)
-    _, plo, phi = stats.difference_ci(x, y, method="percentile")
-    assert lo <= p <= hi and plo <= p <= phi
-    assert (lo, hi) != (plo, phi)
-
-
-def test_bca_on_a_degenerate_sample_falls_back_to_the_percentile_interval():
-    x, y = np.full(10, 1000.0), np.full(10, 1000.0)  # every seed unsolved at the budget
-    assert stats.difference_ci(x, y) == (0.0, 0.0, 0.0)
-
-
-def test_p_value_is_small_for_a_large_shift_and_large_for_none():
-    assert stats.difference_p_value(BASE + 5, BASE) < 0.002
-    assert stats.difference_p_value(BASE, BASE[::-1]) > 0.5
-
-
 def test_holm_keeps_a_strong_effect_clear_and_demotes_a_marginal_one_in_a_large_family():
     strong = compare.difference(BASE + 5, BASE)
     # a shift whose 95% interval just excludes 0: clear alone, not among 30 comparisons

@@ -4,7 +4,7 @@ test that failed before its fix."""
 import pytest
 
 from bcrl.cli import main
-from test_reproduce import SMALL
+from conftest import SMALL
 
 
 def test_reproduce_on_a_store_of_two_experiments_writes_the_report_bcrl_report_writes(tmp_path):
@@ -202,7 +202,7 @@ def test_a_checkpointed_command_rerun_without_resume_refuses_to_discard(tmp_path
 def test_the_readme_test_command_runs_what_ci_runs():
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     readme = root.joinpath("README.md").read_text()
     line = next(x for x in readme.splitlines() if "pip install -e '.[test,bench]'" in x)
     steps = [s.strip() for s in line.split("&&")][3:]  # after the venv and the install

@@ -66,7 +66,7 @@ def test_the_current_table_in_docs_is_the_committed_results_file():
     there that the results file does not hold fails here."""
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     results = json.loads((root / "benchmarks" / "results.json").read_text())
     doc = (root / "docs" / "benchmarks.md").read_text()
     table = "\n".join(run.markdown_table(results))

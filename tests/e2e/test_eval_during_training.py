@@ -145,7 +145,7 @@ def test_the_run_store_keeps_and_verifies_evaluations(tmp_path):
 
 
 def test_cli_writes_eval_parquet_and_tensorboard_eval_tags(tmp_path):
-    from test_agent import read_scalars
+    from conftest import read_scalars
 
     out = tmp_path / "run"
     args = [
@@ -234,7 +234,7 @@ def test_plot_eval_of_a_run_without_evaluations_says_how_to_get_them(tmp_path, c
 def test_a_report_scores_evaluated_runs_on_their_final_evaluation(tmp_path):
     from bcrl import stats
     from bcrl.experiments import spec
-    from test_reproduce import SMALL
+    from conftest import SMALL
 
     path = tmp_path / "small.toml"
     path.write_text(

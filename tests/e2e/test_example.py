@@ -9,7 +9,7 @@ import numpy as np
 
 import bcrl
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "backward_reinforce.py"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "backward_reinforce.py"
 
 
 def _example():

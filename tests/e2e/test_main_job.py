@@ -11,7 +11,7 @@ from bcrl.cli import _rates
 from bcrl.config import TrainConfig, parse_seeds
 from bcrl.experiments import comparison
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _readme() -> str:

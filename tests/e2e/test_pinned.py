@@ -18,7 +18,7 @@ import pytest
 from bcrl import TrainConfig
 from bcrl.io.store import config_key
 
-DOCS = Path(__file__).resolve().parent.parent / "docs"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 RUN_DIRS = sorted(p for p in DOCS.glob("*/runs/*") if any(p.glob("seed_*/run.json")))
 
 

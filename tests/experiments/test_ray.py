@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from bcrl.config import ExecOptions
+
 pytest.importorskip("ray")
 
 from bcrl.experiments import runner, sweep  # noqa: E402
@@ -56,7 +58,11 @@ def test_ray_backend_gives_the_local_metrics_and_survives_a_dying_worker(tmp_pat
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         summary = runner.reproduce(
-            [exp], tmp_path / "ray", seeds, log=lambda s: None, backend="ray", workers=2
+            [exp],
+            tmp_path / "ray",
+            seeds,
+            log=lambda s: None,
+            options=ExecOptions(workers=2, backend="ray"),
         )
     killer.join()
     # JAX's 'os.fork() was called' warnings are noise under Ray (it execs its workers): #25

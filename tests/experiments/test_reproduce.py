@@ -8,9 +8,11 @@ import pytest
 from bcrl import stats
 from bcrl.analysis import compare
 from bcrl.cli import main
+from bcrl.config import ExecOptions
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
 from bcrl.io import store
+from conftest import SMALL
 
 
 @pytest.fixture(autouse=True)
@@ -39,18 +41,6 @@ def test_every_panel_with_forward_and_backward_has_the_one_step_reference():
             labels = {r.label for r in p.runs}
             if {"forward", "backward"} <= labels:
                 assert p.reference and all(r.config.granularity == "episode" for r in p.reference)
-
-
-SMALL = """
-name = "small"
-env = "gymnax:CartPole-v1"
-[defaults]
-hidden = [8]
-[[panels]]
-id = "a"
-episodes = 6
-runs = [{ label = "forward", order = "forward" }, { label = "backward", order = "backward" }]
-"""
 
 
 @pytest.mark.parametrize(
@@ -102,7 +92,7 @@ def test_figure_timings_sum_each_seed_batch_once_from_the_run_records(tmp_path):
     path.write_text(SMALL)
     exp = [spec.load(str(path))]
     root = tmp_path / "store"
-    runner.reproduce(exp, root, [0, 1, 2], log=lambda s: None, seed_batch=2)
+    runner.reproduce(exp, root, [0, 1, 2], log=lambda s: None, options=ExecOptions(seed_batch=2))
     batches = {}
     for cfg in exp[0].configs():
         for seed in (0, 1, 2):
@@ -242,7 +232,13 @@ def test_two_workers_give_the_same_store_as_one(tmp_path):
     exp = [spec.load(str(path))]
     runner.reproduce(exp, tmp_path / "one", [0, 1], log=lambda s: None)
     lines = []
-    runner.reproduce(exp, tmp_path / "two", [0, 1], log=lines.append, workers=2, seed_batch=1)
+    runner.reproduce(
+        exp,
+        tmp_path / "two",
+        [0, 1],
+        log=lines.append,
+        options=ExecOptions(workers=2, seed_batch=1),
+    )
     # one task per seed batch: 2 configs x 2 batches, so a config's seeds use both workers
     assert sum(line.startswith("[") for line in lines) == 4 and "[4/4]" in "".join(lines)
     for cfg in exp[0].configs():

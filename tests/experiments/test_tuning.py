@@ -11,7 +11,7 @@ from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
 from bcrl.io import store
-from test_reproduce import SMALL
+from conftest import SMALL
 
 TUNED = (
     SMALL.replace('name = "small"', 'name = "tiny-tuned"')
@@ -471,3 +471,16 @@ def test_ranking_check_keeps_a_group_whose_rates_ran_on_other_seeds_too(tmp_path
     assert list(by_seeds[(0, 1, 2)]["lrs"]) == [1e-4, 1e-3, 1e-2]
     assert list(by_seeds[(100, 101, 102)]["lrs"]) == [1e-5, 1e-4, 1e-3]
     assert by_seeds[(100, 101, 102)]["same_best"]
+
+
+def test_a_tuning_kernel_trains_the_tuning_runs_only():
+    from bcrl.experiments.tuning import ArmTuning, Tune
+
+    t = Tune.parse("spec", {"lrs": [1e-4, 3e-4], "kernel": "fused"})
+    arm = TrainConfig(env="gymnax:CartPole-v1", lr=1e-4, kernel="jax")
+    assert t.run_config(arm, 3e-4) == arm.replace(lr=3e-4, kernel="fused")
+    chosen = ArmTuning(arm, (1e-4, 3e-4), {}, {}, (), 3e-4).config()
+    assert chosen.kernel == "jax" and chosen.lr == 3e-4  # the evaluation: the arm's kernel
+    assert Tune.parse("spec", {"lrs": [1e-4]}).run_config(arm, 1e-4) == arm
+    with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: auto, jax, fused"):
+        Tune.parse("spec", {"lrs": [1e-4], "kernel": "cuda"})

@@ -10,6 +10,7 @@ from scipy.stats import mannwhitneyu
 import bcrl
 from bcrl.algos import make_algorithm
 from bcrl.cli import main
+from conftest import read_scalars
 
 
 @pytest.fixture(scope="module")
@@ -85,25 +86,6 @@ def test_save_every_writes_loadable_intermediate_agents(trained):
     assert main(["train", "--save-every", "5", "--out", "x", "--no-progress"]) == 2
 
 
-def read_scalars(event_dir):
-    """tag -> [(step, value)] from tensorboardX event files (TFRecord framing)."""
-    import struct
-
-    from tensorboardX.proto import event_pb2
-
-    out = {}
-    for path in sorted(event_dir.glob("events.out.tfevents.*")):
-        data = path.read_bytes()
-        i = 0
-        while i < len(data):
-            (n,) = struct.unpack("<Q", data[i : i + 8])
-            event = event_pb2.Event.FromString(data[i + 12 : i + 12 + n])
-            i += 12 + n + 4
-            for v in event.summary.value:
-                out.setdefault(v.tag, []).append((event.step, v.simple_value))
-    return out
-
-
 def test_tensorboard_logs_every_episode_per_seed(trained):
     import pandas as pd
 
@@ -141,3 +123,33 @@ def test_snapshots_of_seed_batches_share_one_agent_folder(tmp_path):
             "seed_0",
             "seed_1",
         }
+
+
+def test_a_gymnax_only_env_is_played_by_the_one_player_as_by_hand(tmp_path):
+    """evaluate on a gymnax env goes through `play` (as Gymnasium envs do); the returns are
+    those of a hand loop over gymnax's own reset and step."""
+    import jax
+    import numpy as np
+
+    from bcrl import envs
+    from bcrl.tools.evaluate import evaluate
+
+    env_id = "gymnax:DeepSea-bsuite"  # Gymnasium has no DeepSea: it plays on gymnax
+    bcrl.train(bcrl.TrainConfig(env=env_id, episodes=3), progress=False).save_agent(tmp_path / "a")
+    policy = bcrl.load(tmp_path / "a")
+    got = evaluate(policy, env_id, episodes=6, seed=5)
+    assert got.env_id == env_id
+    env, params = envs.make_gymnax(envs.resolve(env_id))
+    rng, key, want = np.random.default_rng(5), jax.random.PRNGKey(5), []
+    for _ in range(6):
+        key, k = jax.random.split(key)
+        obs, state = env.reset_env(k, params)
+        total, done = 0.0, False
+        while not done:
+            key, k = jax.random.split(key)
+            action = policy.act(np.asarray(obs, np.float32).ravel(), False, rng)
+            obs, state, r, term, _ = env.step_env(k, state, action, params)
+            total += float(r)
+            done = bool(term) or bool(env.is_truncated(state, params))
+        want.append(total)
+    np.testing.assert_array_equal(got.returns, want)

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from bcrl.cli import main
-from test_agent import read_scalars
+from conftest import read_scalars
 
 TRAIN = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "4", "--hidden", "8"]
 

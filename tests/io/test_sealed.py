@@ -267,8 +267,9 @@ def test_bits_flipped_throughout_an_agent_file_are_refused(agent_dir, tmp_path, 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     """A checkpoint at episode 4 of 8, as a run killed right after it would leave."""
-    import bcrl
     from test_integrity import _interrupted
+
+    import bcrl
 
     root = tmp_path_factory.mktemp("ckpt")
     cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=8, seeds=(0,))
