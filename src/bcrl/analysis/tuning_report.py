@@ -29,8 +29,14 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
         f"### Tuning ({exp.name})",
         "",
         f"Every arm trained at each rate of {', '.join(f'{lr:g}' for lr in t.lrs)} on tuning "
-        f"seeds {', '.join(map(str, t.seeds))} (never scored on), {budget}. "
-        f"Score of a run: `{t.score}` "
+        f"seeds {', '.join(map(str, t.seeds))} (never scored on), {budget}"
+        + (
+            f", on the {t.kernel} kernel (the evaluation runs on the arm's own; the two compute "
+            "the same updates to float32 rounding). "
+            if t.kernel is not None
+            else ". "
+        )
+        + f"Score of a run: `{t.score}` "
         + (
             "(mean return over all episodes, the area under the learning curve)"
             if t.score == "mean_return"

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from bcrl.config import TrainConfig, check_fields, parse_seeds
+from bcrl.config import KERNELS, TrainConfig, check_fields, parse_seeds
 from bcrl.errors import ConfigError
 from bcrl.io import store
 
@@ -48,10 +48,13 @@ class Tune:
     score: str = "mean_return"
     extend: int = 1  # grid steps an arm may add at an edge of the grid
     episodes: int | None = None  # the tuning runs' budget; None: the panel's
+    kernel: str | None = None  # the tuning runs' kernel; None: the arm's
 
     @classmethod
     def parse(cls, where: str, d: dict) -> Tune:
-        check_fields(f"{where} [tune]", d, {"lrs", "seeds", "score", "extend", "episodes"})
+        check_fields(
+            f"{where} [tune]", d, {"lrs", "seeds", "score", "extend", "episodes", "kernel"}
+        )
         lrs = d.get("lrs")
         if not isinstance(lrs, list) or not lrs:
             raise ConfigError(f"{where} [tune]: lrs must be a non-empty list of rates, got {lrs!r}")
@@ -84,13 +87,23 @@ class Tune:
                 f"{where} [tune]: episodes must be a positive integer (the tuning runs' "
                 f"budget), got {episodes!r}"
             )
-        return cls(tuple(float(x) for x in sorted(lrs)), tuple(seeds), score, extend, episodes)
+        kernel = d.get("kernel")
+        if kernel is not None and kernel not in KERNELS:
+            raise ConfigError(
+                f"{where} [tune]: unknown kernel {kernel!r}; allowed: {', '.join(KERNELS)}"
+            )
+        lrs_ = tuple(float(x) for x in sorted(lrs))
+        return cls(lrs_, tuple(seeds), score, extend, episodes, kernel)
 
     def run_config(self, arm: TrainConfig, lr: float) -> TrainConfig:
-        """The tuning run of an arm at a rate: the rate, and the tuning budget if shorter."""
+        """The tuning run of an arm at a rate: the rate, the tuning budget if shorter, and the
+        tuning kernel if one is set (the fused kernel computes what the JAX path does, to
+        float32 rounding; only the chosen rate carries over to the evaluation runs)."""
         cfg = with_lr(arm, lr)
         if self.episodes is not None and self.episodes < cfg.episodes:
             cfg = cfg.replace(episodes=self.episodes)
+        if self.kernel is not None:
+            cfg = cfg.replace(kernel=self.kernel)
         return cfg
 
     def check_disjoint(self, eval_seeds) -> None:
