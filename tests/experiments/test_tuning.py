@@ -443,7 +443,7 @@ def test_tuning_scores_of_returns_below_one_keep_their_digits():
     runs = [types.SimpleNamespace(label="backward", config="b")]
     panel = types.SimpleNamespace(id="a", title="(a)", runs=runs, reference=[])
     t = types.SimpleNamespace(lrs=[1e-4, 3e-4], seeds=[100, 101, 102], score="", extend=0)
-    t.episodes = None
+    t.episodes = t.kernel = None
     exp = types.SimpleNamespace(name="x", tune=t, panels=[panel])
     tunings = {"b": arm({1e-4: [0.81, 0.83, 0.85], 3e-4: [0.12, 0.1, 0.14]})}
     row = next(r for r in tuning_lines(exp, tunings, None) if r.startswith("| backward"))
