@@ -1,13 +1,10 @@
 """`bcrl` command line: parsing and printing only; the work is in the Python API.
 
-One job: turning argv into calls of the Python API and results into lines. It is one module
-(~870 lines) because the subcommands share one parser built from `TrainConfig`'s fields, the
-shared option helpers and the error contract (one line, exit 2, before any work), and must
-import nothing heavy (`bcrl --help` in 0.06 s); a module per subcommand would spread that
-shared parser over files that each need all of it. The work itself (training, reproduce,
-report, sweep, export) lives in `bcrl.training`, `bcrl.api`, `bcrl.io` and
-`bcrl.analysis`; every subcommand is one call into `bcrl.api`. Most of the length is
-`build_parser` (~245 lines of options) and the printing of results."""
+One job: turning argv into calls of `bcrl.api` and results into lines. It is one module
+(~720 lines for 12 subcommands) because they share one parser built from `TrainConfig`'s and
+`ExecOptions`' fields, the option tables and the error contract (one line, exit 2, before any
+work), and must import nothing heavy (`bcrl --help` in 0.06 s). Every subcommand is one call
+into `bcrl.api`; what is left here is argparse, the old forms' notices and the printing."""
 
 from __future__ import annotations
 
