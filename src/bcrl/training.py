@@ -4,7 +4,8 @@ Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of epis
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
 one compiled call updates all seeds.
 
-One job: the training loop of `bcrl.train`. It is one module (~640 lines) because the one
+One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
+seed batches, worked out once) to its result. It is one module (~675 lines) because the one
 episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
 Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
 and the batch bookkeeping that makes results independent of batching and resumable bit for

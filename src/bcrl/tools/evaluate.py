@@ -78,15 +78,13 @@ class _GymnaxEnv:
         self._env, self._params = envs.make_gymnax(spec)
         self._reset, self._step = jax.jit(self._env.reset_env), jax.jit(self._env.step_env)
         self._truncated = jax.jit(self._env.is_truncated)
-        self._split = jax.random.split
+        self._split, self._prng_key = jax.random.split, jax.random.PRNGKey
         self._key: Any = None  # set by the first reset
         self._state: Any = None
 
     def reset(self, seed=None):
-        import jax
-
         if seed is not None or self._key is None:
-            self._key = jax.random.PRNGKey(0 if seed is None else seed)
+            self._key = self._prng_key(0 if seed is None else seed)
         self._key, k = self._split(self._key)
         obs, self._state = self._reset(k, self._params)
         return np.asarray(obs, np.float32).ravel(), {}
