@@ -444,7 +444,7 @@ def test_tuning_scores_of_returns_below_one_keep_their_digits():
     panel = types.SimpleNamespace(id="a", title="(a)", runs=runs, reference=[])
     t = types.SimpleNamespace(lrs=[1e-4, 3e-4], seeds=[100, 101, 102], score="", extend=0)
     t.episodes = t.kernel = None
-    exp = types.SimpleNamespace(name="x", tune=t, panels=[panel])
+    exp = types.SimpleNamespace(name="x", tune=t, panels=[panel], tune_of=lambda p: t)
     tunings = {"b": arm({1e-4: [0.81, 0.83, 0.85], 3e-4: [0.12, 0.1, 0.14]})}
     row = next(r for r in tuning_lines(exp, tunings, None) if r.startswith("| backward"))
     assert "**0.830 [" in row and "0.120 [" in row
@@ -484,3 +484,93 @@ def test_a_tuning_kernel_trains_the_tuning_runs_only():
     assert Tune.parse("spec", {"lrs": [1e-4]}).run_config(arm, 1e-4) == arm
     with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: auto, jax, fused"):
         Tune.parse("spec", {"lrs": [1e-4], "kernel": "cuda"})
+
+
+TWO_PANELS = """
+name = "two-panels"
+env = "gymnax:CartPole-v1"
+[tune]
+lrs = [1e-3, 1e-2]
+seeds = [100, 101]
+extend = 0
+kernel = "fused"
+[defaults]
+hidden = [8]
+kernel = "jax"
+[[panels]]
+id = "a"
+episodes = 4
+tune = { kernel = "jax" }
+runs = [{ label = "forward", order = "forward" }]
+[[panels]]
+id = "b"
+episodes = 4
+runs = [{ label = "forward", order = "forward", baseline = "frozen", algo = "reinforce-baseline" }]
+"""
+
+
+def test_a_panels_tune_table_sets_its_tuning_kernel_only(tmp_path):
+    import tomllib
+
+    exp = spec.parse(tomllib.loads(TWO_PANELS), "two.toml")
+    a, b = exp.panels
+    assert exp.tune_of(a).kernel == "jax" and exp.tune_of(b).kernel == "fused"
+    assert exp.tune_of(a).lrs == exp.tune_of(b).lrs  # one grid for the whole spec
+    root = tmp_path / "store"
+    runner.reproduce([exp], root, [0], log=lambda s: None)
+    tunings = tuning.tune_experiment(root, exp)
+    kernels = {arm.baseline: {c.kernel for c in _tuning_configs(t)} for arm, t in tunings.items()}
+    assert kernels == {"live": {"jax"}, "frozen": {"fused"}}
+    for t in tunings.values():
+        for cfg in _tuning_configs(t):
+            # panel a tunes on its arm's own kernel, so its evaluated rates hold seed 0 too
+            want = [100, 101] if cfg.kernel == "fused" else [0, 100, 101]
+            assert _finished(root, cfg) in (want, [100, 101])
+        assert 0 in _finished(root, t.config())  # the evaluation: the arm's own kernel
+        assert t.config().kernel == "jax"
+    assert set(tuning.stored_configs(root, exp)) >= {
+        c for t in tunings.values() for c in _tuning_configs(t)
+    }
+    from bcrl.analysis import tuning_report
+
+    text = "\n".join(tuning_report.tuning_lines(exp, tunings, None))
+    assert (
+        "This panel's own tune table: its tuning runs trained with the panel's budget, on "
+        "the jax kernel" in text
+    )
+
+
+def _tuning_configs(t):
+    return [t.tune.run_config(t.arm, lr) for lr in t.rates]
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ('tune = { kernel = "jax" }', None),
+        ("tune = { lrs = [1e-4] }", "unknown field 'lrs'"),
+        ('tune = { kernel = "cuda" }', "unknown kernel 'cuda'"),
+        ('tune = "jax"', "tune must be a table"),
+    ],
+)
+def test_a_panels_tune_table_is_checked(change, message):
+    import tomllib
+
+    text = TWO_PANELS.replace('tune = { kernel = "jax" }', change)
+    if message is None:
+        spec.parse(tomllib.loads(text), "two.toml")
+        return
+    with pytest.raises(ConfigError, match=message):
+        spec.parse(tomllib.loads(text), "two.toml")
+
+
+def test_a_panels_tune_table_needs_the_specs_and_agrees_across_shared_arms():
+    import tomllib
+
+    no_spec_tune = TWO_PANELS.split("[tune]")[0] + "[defaults]" + TWO_PANELS.split("[defaults]")[1]
+    with pytest.raises(ConfigError, match="needs the spec's \\[tune\\] table"):
+        spec.parse(tomllib.loads(no_spec_tune), "two.toml")
+    # panel b's arm is panel a's, tuned on another kernel
+    shared = TWO_PANELS.replace(', baseline = "frozen", algo = "reinforce-baseline"', "")
+    with pytest.raises(ConfigError, match="panels a and b share the arm 'forward'"):
+        spec.parse(tomllib.loads(shared), "two.toml")

@@ -18,13 +18,17 @@ def _arm_rows(panel, tunings: dict):
     return rows
 
 
-def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None) -> list[str]:
-    t = exp.tune
-    budget = (
+def _budget(t) -> str:
+    return (
         "with the panel's budget"
         if t.episodes is None
         else f"for {t.episodes} episodes each (or the panel's budget where shorter)"
     )
+
+
+def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None) -> list[str]:
+    t = exp.tune
+    budget = _budget(t)
     out = [
         f"### Tuning ({exp.name})",
         "",
@@ -64,9 +68,16 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
         rates = sorted(set(table.lr))
         # returns within [-1, 1] (navix, DeepSea) need decimals to tell rates apart
         digits = _digits(table)
+        out += [f"**{panel.title}**", ""]
+        own = exp.tune_of(panel)
+        if own != t:
+            kernel = own.kernel or "arm's own"
+            out += [
+                f"This panel's own tune table: its tuning runs trained {_budget(own)}, on the "
+                f"{kernel} kernel (same grid, seeds and score).",
+                "",
+            ]
         out += [
-            f"**{panel.title}**",
-            "",
             "| arm | " + " | ".join(f"lr {r:g}" for r in rates) + " | chosen |",
             "|---|" + "---|" * (len(rates) + 1),
         ]
@@ -74,8 +85,10 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
             cells = [_cell(arm[arm.lr == r], digits, "**") for r in rates]
             out.append(f"| {label} | " + " | ".join(cells) + f" | {_chosen(arm, '**')} |")
         out.append("")
-    if t.episodes is not None and root is not None:
-        out += ranking_check_lines(root, exp, t.episodes)
+    shorts = sorted({exp.tune_of(p).episodes for p in exp.panels} - {None})
+    if root is not None:
+        for short in shorts:
+            out += ranking_check_lines(root, exp, short)
     return out
 
 

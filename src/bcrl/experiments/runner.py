@@ -207,11 +207,12 @@ def reproduce(
     for exp in tuned:  # panel by panel, so a cheap panel is evaluated before the next tunes
         for panel in exp.panels:
             arms = list(dict.fromkeys(r.config for r in panel.runs + panel.reference))
+            tune = exp.tune_of(panel)
+            assert tune is not None  # unresolved: it has a [tune] table
             while True:  # each pass trains what the store says is missing, extensions included
                 todo, later = [], []
                 for arm in arms:
-                    assert exp.tune is not None
-                    t = tuning.tune_arm(root, arm, exp.tune)
+                    t = tuning.tune_arm(root, arm, tune)
                     todo += [(c, list(m)) for c, m in t.missing]
                     if t.chosen is not None:
                         cfg = t.config()

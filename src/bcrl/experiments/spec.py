@@ -67,6 +67,9 @@ class Panel:
     # the reference is one arm (tuned, or at the one rate the spec gives), so backward is
     # compared with it; at REFERENCE_LRS it is only drawn
     compared_reference: bool = False
+    # the panel's own tuning protocol where its `tune` table sets the tuning runs' budget or
+    # kernel (grid, seeds and score are the spec's); None: the spec's [tune]
+    tune: Tune | None = None
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,20 @@ class Experiment:
     # which report it belongs to: "paper" (the reproduction), "beyond", or None (a report
     # titled by its specs)
     section: str | None = None
+
+    def tune_of(self, panel: Panel) -> Tune | None:
+        """The tuning protocol of a panel's arms: its own `tune` table over the spec's."""
+        return panel.tune or self.tune
+
+    def arm_tunes(self) -> dict[TrainConfig, Tune]:
+        """Each arm of a tuned spec once, with its panel's tuning protocol."""
+        out: dict[TrainConfig, Tune] = {}
+        for p in self.panels:
+            t = self.tune_of(p)
+            assert t is not None, "arm_tunes needs a [tune] table"
+            for r in p.runs + p.reference:
+                out.setdefault(r.config, t)
+        return out
 
     def arms(self) -> list[TrainConfig]:
         """Each distinct run config once (a tuned spec: at its grid's first rate)."""
@@ -143,9 +160,10 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
     panels = []
     for i, p in enumerate(doc["panels"]):
         where = f"{source} panel {p.get('id', i)}"
-        check_fields(where, p, {"id", "title", "env", "episodes", "runs", "reference"})
+        check_fields(where, p, {"id", "title", "env", "episodes", "runs", "reference", "tune"})
         if not p.get("runs"):
             raise ConfigError(f"{where}: no runs")
+        panel_tune = _panel_tune(where, p.get("tune"), tune, doc.get("tune"), quick)
         episodes = p.get("episodes", 1000)
         base = {"env": p.get("env", doc["env"]), **defaults}
         runs: list[Run] = []
@@ -184,8 +202,16 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
             runs = [Run(r.label, with_lr(r.config, tune.lrs[0])) for r in runs]
         one_arm = bool(reference) and (tune is not None or "lr" in p["reference"])
         panels.append(
-            Panel(str(p.get("id", i)), p.get("title", ""), tuple(runs), tuple(reference), one_arm)
+            Panel(
+                str(p.get("id", i)),
+                p.get("title", ""),
+                tuple(runs),
+                tuple(reference),
+                one_arm,
+                panel_tune,
+            )
         )
+    _check_arm_tunes(source, panels, tune)
     tunes, switches_from, section = _roles(doc, source, tune, panels)
     return Experiment(
         doc["name"],
@@ -198,6 +224,38 @@ def parse(doc: dict, source: str, quick: bool = False) -> Experiment:
         switches_from=switches_from,
         section=section,
     )
+
+
+# what a panel's `tune` table may set: the cost of its tuning runs, never the grid, seeds or
+# score every arm of the spec is tuned on
+PANEL_TUNE_FIELDS = {"episodes", "kernel"}
+
+
+def _panel_tune(where: str, own, tune: Tune | None, spec_table, quick: bool) -> Tune | None:
+    """A panel's tuning protocol: the spec's [tune] with the panel's budget or kernel."""
+    if own is None:
+        return None
+    if tune is None:
+        raise ConfigError(f"{where}: a panel's tune table needs the spec's [tune] table")
+    if not isinstance(own, dict):
+        raise ConfigError(f"{where}: tune must be a table, got {own!r}")
+    check_fields(f"{where} tune", own, PANEL_TUNE_FIELDS)
+    t = Tune.parse(where, {**spec_table, **own})
+    return replace(t, lrs=tune.lrs, seeds=tune.seeds) if quick else t
+
+
+def _check_arm_tunes(source: str, panels, tune: Tune | None) -> None:
+    """An arm in two panels is one set of runs: its panels must tune it alike."""
+    seen: dict[TrainConfig, tuple[str, Tune | None]] = {}
+    for p in panels:
+        t = p.tune or tune
+        for r in p.runs + p.reference:
+            first = seen.setdefault(r.config, (p.id, t))
+            if first[1] != t:
+                raise ConfigError(
+                    f"{source}: panels {first[0]} and {p.id} share the arm {r.label!r} but "
+                    "tune it differently (their tune tables); give them the same one"
+                )
 
 
 def _roles(doc: dict, source: str, tune, panels) -> tuple:

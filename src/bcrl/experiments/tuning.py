@@ -141,6 +141,7 @@ class ArmTuning:
     diverged: dict  # rate -> any tuning seed diverged
     missing: tuple[tuple[TrainConfig, tuple[int, ...]], ...]  # tuning runs still to train
     chosen: float | None  # None while runs are missing or an extension is due
+    tune: Tune | None = None  # the protocol it was tuned by (its panel's)
 
     def config(self) -> TrainConfig:
         if self.chosen is None:
@@ -211,19 +212,20 @@ def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
             scores[lr] = np.array([done[s][0] for s in tune.seeds])
             diverged[lr] = any(done[s][1] for s in tune.seeds)
         if missing:
-            return ArmTuning(arm, tuple(rates), scores, diverged, tuple(missing), None)
+            return ArmTuning(arm, tuple(rates), scores, diverged, tuple(missing), None, tune)
         best = choose(rates, scores, diverged)
         edge = best == rates[-1] or best == rates[0]
         if edge and len(rates) > 1 and extensions < tune.extend:
             rates = sorted([*rates, ladder_step(best, up=best == rates[-1])])
             extensions += 1
             continue
-        return ArmTuning(arm, tuple(rates), scores, diverged, (), best)
+        return ArmTuning(arm, tuple(rates), scores, diverged, (), best, tune)
 
 
 def tune_experiment(root, exp) -> dict:
-    """arm config -> its ArmTuning, for every arm of a tuned experiment (each arm once)."""
-    return {arm: tune_arm(root, arm, exp.tune) for arm in exp.arms()}
+    """arm config -> its ArmTuning, for every arm of a tuned experiment (each arm once, by
+    its panel's protocol)."""
+    return {arm: tune_arm(root, arm, t) for arm, t in exp.arm_tunes().items()}
 
 
 def resolve(exp, tunings: dict):
@@ -253,7 +255,7 @@ def stored_configs(root, exp) -> list[TrainConfig]:
     tunings = tune_experiment(root, exp)
     for t in tunings.values():
         for lr in t.rates:
-            out.setdefault(exp.tune.run_config(t.arm, lr), None)
+            out.setdefault((t.tune or exp.tune).run_config(t.arm, lr), None)
         if t.chosen is not None:
             out.setdefault(t.config(), None)
     for cfg in runner_ups(tunings).values():
