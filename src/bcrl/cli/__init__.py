@@ -1,0 +1,95 @@
+"""`bcrl` command line: parsing and printing only; the work is in the Python API.
+
+One job: turning argv into calls of `bcrl.api` and results into lines, importing nothing
+heavy (`bcrl --help` in 0.06 s). `options` holds argparse, the option tables built from
+`TrainConfig`'s and `ExecOptions`' fields and the error contract (one line, exit 2, before any
+work); `commands` the subcommands, each one call into `bcrl.api` and its printing; `parser`
+the table of subcommands; this module `main`, with Ctrl-C, full disks and skipped runs."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from bcrl.cli.commands import _INTERRUPT, _progress_bar
+from bcrl.cli.options import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    _agent_seeds,
+    _rates,
+    _seed_list,
+    _train_seeds,
+    _version,
+)
+from bcrl.cli.parser import _commands, build_parser
+from bcrl.errors import ConfigError
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_INTERRUPTED",
+    "_agent_seeds",
+    "_progress_bar",
+    "_rates",
+    "_seed_list",
+    "_train_seeds",
+    "build_parser",
+    "main",
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.version:
+        print(_version())
+        return 0
+    if args.command is None:
+        print("usage: bcrl COMMAND [options]   (bcrl COMMAND --help for each)\n\ncommands:")
+        for name, help_text in _commands(parser):
+            print(f"  {name:<10} {help_text}")
+        return 0
+    if (st := sys.modules.get("bcrl.io.store")) is not None:
+        st.SKIPPED.clear()  # what an earlier call in this process skipped is not this one's
+    try:
+        return args.func(args)
+    except ConfigError as e:
+        print(f"bcrl: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(_interrupted_line(), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as e:
+        import errno
+
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+            raise
+        where = f" writing {e.filename}" if e.filename else ""
+        print(
+            f"bcrl: error: {e.strerror}{where}; files are written whole or not at all, so "
+            "what was stored before is intact",
+            file=sys.stderr,
+        )
+        return 1
+    finally:
+        _say_skipped()
+
+
+def _say_skipped() -> None:
+    """One closing line on the runs skipped as damaged (each was also named as it was met)."""
+    st = sys.modules.get("bcrl.io.store")  # never imported just for this
+    line = st.skipped_summary() if st is not None else None
+    if line:
+        print(line, file=sys.stderr)
+    if st is not None:
+        st.SKIPPED.clear()  # per command, where main is called more than once
+
+
+def _interrupted_line() -> str:
+    where = f" at episode {_INTERRUPT['episode']}" if _INTERRUPT["episode"] is not None else ""
+    ckpt = _INTERRUPT["checkpoint"]
+    if ckpt is not None and Path(ckpt).is_dir() and any(Path(ckpt).iterdir()):
+        return (
+            f"bcrl: interrupted{where}; checkpoint in {ckpt}; rerun the same command with "
+            "--resume to go on"
+        )
+    return f"bcrl: interrupted{where}; nothing was saved (--checkpoint-every N saves as it goes)"
