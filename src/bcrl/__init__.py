@@ -6,9 +6,29 @@
 """
 
 import importlib
+from typing import TYPE_CHECKING
 
 from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
+
+if TYPE_CHECKING:  # what a user's type checker sees; at run time these load on first use
+    from bcrl.api import (
+        compare,
+        evaluate_agent,
+        export,
+        export_agent,
+        plot,
+        render_agent,
+        report,
+        reproduce,
+        search,
+        sweep,
+        train,
+        train_to,
+    )
+    from bcrl.envs import register_env
+    from bcrl.io.agent import Policy, load
+    from bcrl.training import TrainPlan, TrainResult
 
 __version__ = "0.2.0"
 # JAX-backed names load on first use, so `import bcrl` (and `bcrl --help`) stays fast.

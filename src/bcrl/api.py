@@ -14,22 +14,31 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions
+from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.comparison import compare as compare  # bcrl.compare
 from bcrl.io import paths
 
+if TYPE_CHECKING:  # for the signatures only: these modules load inside the functions
+    import pandas as pd
+
+    from bcrl.io.agent import Policy
+    from bcrl.tools.evaluate import Evaluation
+    from bcrl.tools.render import Recording
+    from bcrl.training import TrainPlan, TrainResult
+
 
 def train(
-    cfg,
+    cfg: TrainConfig | TrainPlan,
     progress=None,
     checkpoint=None,
     resume: bool = False,
     log=None,
     snapshots=None,
     env=None,
-):
+) -> TrainResult:
     """`bcrl.train`: `training.train` (the same arguments; `cfg` a TrainConfig or its
     `training.make_plan`), with a progress bar where someone
     watches: progress=None shows one when stderr is a terminal or a notebook runs the code
@@ -65,7 +74,7 @@ def train(
 
 def train_to(
     out: str | Path,
-    cfg,
+    cfg: TrainConfig,
     *,
     save: str | Path | None = None,
     save_every: int | None = None,
@@ -78,7 +87,7 @@ def train_to(
     progress=None,
     env=None,
     say: Callable[[str], None] = print,
-):
+) -> TrainResult | None:
     """What `bcrl train --out OUT` does: train `cfg` into the folder `out` (metrics.parquet,
     config.json, eval.parquet), each seed's policy into `save` (and every `save_every`
     episodes into save/episode_N/), with any of the loggers (TensorBoard folder, W&B project,
@@ -281,7 +290,7 @@ def _unique(taken: dict, name: str, path: Path | None = None) -> str:
     return f"{name} ({i})"
 
 
-def export(directory: str | Path, out: str | Path, *, table: str = "episodes"):
+def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -> pd.DataFrame:
     """What `bcrl export` writes: one long table of a run store's (or a train folder's) runs,
     `table` "episodes" (every metric per episode) or "eval" (the evaluation rows), as CSV or
     Parquet by `out`'s suffix. Returns the table (a DataFrame)."""
@@ -519,7 +528,7 @@ def evaluate_agent(
     deterministic: bool = False,
     seed: int = 0,
     agent_seed: int | None = None,
-):
+) -> tuple[Policy, Evaluation]:
     """What `bcrl evaluate` does: play `episodes` episodes of a saved agent's policy (the
     trained seed `agent_seed`, default the first) on `env` (default: the env it was trained
     on), the episodes' RNG seeded by `seed`. Returns (policy, Evaluation)."""
@@ -541,7 +550,7 @@ def render_agent(
     seed: int = 0,
     agent_seed: int | None = None,
     fps: int = 30,
-):
+) -> tuple[Policy, Recording]:
     """What `bcrl render` does: record a saved agent's policy playing into a .gif or .mp4
     file. Returns (policy, Recording)."""
     _check_agent_run(episodes, MAX_RENDER_EPISODES, seed)
@@ -560,7 +569,7 @@ def render_agent(
 
 def export_agent(
     path: str | Path, out: str | Path, *, format: str = "onnx", agent_seed: int | None = None
-):
+) -> Policy:
     """What `bcrl export-agent` does: a saved agent's policy as an ONNX model (input obs,
     outputs the network's output and the greedy action). Returns the policy."""
     from bcrl.tools import export_onnx

@@ -51,8 +51,21 @@ def _modules():
         yield name, ast.parse(path.read_text())
 
 
+def _runtime_nodes(tree):
+    """Every node but those under `if TYPE_CHECKING:`, which never import at run time."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        yield node
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and ast.unparse(child.test) == "TYPE_CHECKING":
+                todo.extend(child.orelse)
+            else:
+                todo.append(child)
+
+
 def _imports(tree):
-    for node in ast.walk(tree):
+    for node in _runtime_nodes(tree):
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bcrl"):
             if node.module == "bcrl":
                 yield from (f"bcrl.{a.name}" for a in node.names)
@@ -111,7 +124,7 @@ def _import_graph() -> dict[str, set[str]]:
     trees = dict(_modules())
     graph: dict[str, set[str]] = {name: set() for name in trees}
     for name, tree in trees.items():
-        for node in ast.walk(tree):
+        for node in _runtime_nodes(tree):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bcrl"):
                 for a in node.names:
                     sub = f"{node.module}.{a.name}"
