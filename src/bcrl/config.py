@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import struct
 from dataclasses import dataclass
 
 from bcrl.core.order import Granularity, Order
@@ -49,7 +50,6 @@ def _option(default, help: str, applies: tuple[str, ...] = ALGOS):
 
 def _float32(v: float) -> float:
     """v rounded to float32 (what JAX and the fused kernel compute with), without NumPy."""
-    import struct
 
     try:
         return struct.unpack("f", struct.pack("f", v))[0]

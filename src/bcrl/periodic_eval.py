@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from bcrl import envs
 from bcrl.config import EVAL_MODES, VALUE_BASED
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
 
@@ -106,8 +107,6 @@ class Evaluator:
         return new
 
     def _gymnasium(self, policy_params, deterministic):
-        from bcrl import envs
-
         params = jax.tree.map(np.asarray, policy_params)
         b, m = len(jax.tree.leaves(params)[0]), self.cfg.eval_episodes
         returns, lengths = np.zeros((b, m)), np.zeros((b, m))

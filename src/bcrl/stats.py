@@ -9,6 +9,8 @@ interval, which made `bcrl report` take minutes per store."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 # Read at call time (reps=None), so tests may lower it in one place.
@@ -40,7 +42,6 @@ def _bootstrap(
     independently: a seeded, reproducible bootstrap (the same resamples for either method). A
     sample of one seed gives no interval: lo = hi = point. BCa on a degenerate sample (every
     resample equal) has no interval either; the percentile one is used there."""
-    import warnings
 
     from scipy.stats import bootstrap
 
@@ -78,7 +79,6 @@ def iqm_ci(scores: np.ndarray, reps: int | None = None, k: int = 0) -> tuple[flo
 
 def iqm_band(curves: np.ndarray, reps: int = 300, k: int = 0):
     """IQM across seeds (rows) at each column of `curves`, with its 95% bootstrap band."""
-    import warnings
 
     with warnings.catch_warnings():  # a column of NaNs (no seed got that far) stays NaN
         warnings.simplefilter("ignore", RuntimeWarning)

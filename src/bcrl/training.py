@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from bcrl import envs
+from bcrl import cache, envs
 from bcrl.algos import Algorithm, TrainState, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
@@ -274,7 +274,6 @@ def seeds_per_batch(cfg: TrainConfig, spec: envs.EnvSpec) -> int:
 def compile_cache_dir() -> Path | None:
     """Where compiled programs are kept between processes: $BCRL_CACHE_DIR, else
     $XDG_CACHE_HOME/bcrl, else ~/.cache/bcrl; None when BCRL_COMPILE_CACHE=0. Safe to delete."""
-    from bcrl import cache
 
     if os.environ.get("BCRL_COMPILE_CACHE", "1") == "0":
         return None

@@ -169,3 +169,67 @@ def test_no_import_circles_even_through_function_level_imports():
         if v not in index:
             visit(v)
     assert not circles, circles
+
+
+# What a module may import inside a function: the heavy libraries (loading them costs seconds,
+# so `bcrl --help` and refusals come before them) and the bcrl modules that load one at import.
+# Everything else is imported at the top, where a reader sees a module's dependencies. This is
+# ruff's import-outside-top-level rule (PLC0415), with the exemption it cannot express.
+HEAVY = {
+    "jax", "jaxlib", "flax", "optax", "gymnax", "gymnasium", "navix", "numpy", "scipy",
+    "pandas", "pyarrow", "matplotlib", "ray", "wandb", "tensorboardX", "tqdm", "optuna",
+    "imageio", "PIL", "jax2onnx", "onnx", "onnxruntime", "tomli_w",
+}  # fmt: skip
+LAZY_ANYTHING = ("bcrl", "bcrl.api", "bcrl.__main__", "bcrl.cli")  # the entry points
+
+
+def _top_level_imports(tree, trees) -> set[str]:
+    out: set[str] = set()
+    for stmt in tree.body:
+        if isinstance(stmt, ast.If) and ast.unparse(stmt.test) == "TYPE_CHECKING":
+            continue
+        for node in ast.walk(stmt) if isinstance(stmt, ast.If | ast.Try) else [stmt]:
+            if isinstance(node, ast.Import):
+                out |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                out.add(node.module)
+                out |= {f"{node.module}.{a.name}" for a in node.names} & set(trees)
+    return out
+
+
+def test_function_level_imports_are_of_heavy_modules_only():
+    trees = dict(_modules())
+    memo: dict[str, bool] = {}
+
+    def heavy(module: str, seen=frozenset()) -> bool:
+        if not module.startswith("bcrl"):
+            return module.split(".")[0] in HEAVY
+        if module not in trees or module in seen:
+            return False
+        if module not in memo:
+            parts = module.split(".")
+            parents = {".".join(parts[:i]) for i in range(2, len(parts))}
+            deps = _top_level_imports(trees[module], trees) | parents
+            memo[module] = any(heavy(d, seen | {module}) for d in deps)
+        return memo[module]
+
+    light = []
+    for name, tree in trees.items():
+        if any(name == e or name.startswith(e + ".") for e in LAZY_ANYTHING[1:]) or name == "bcrl":
+            continue
+        for fn in ast.walk(tree):
+            if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Import):
+                    targets = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                    targets = [
+                        f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in trees
+                        else node.module
+                        for a in node.names
+                    ]  # fmt: skip
+                else:
+                    continue
+                light += [f"{name}:{node.lineno} imports {t}" for t in targets if not heavy(t)]
+    assert not light, "import these at the top:\n" + "\n".join(sorted(set(light)))

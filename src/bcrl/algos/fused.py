@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from bcrl import cache
 from bcrl.errors import ConfigError
 
 SOURCE = Path(__file__).with_name("fused_episode.cc")
@@ -71,8 +72,6 @@ def choose(cfg, algo) -> tuple[str, str | None]:
 
 
 def _library_path() -> Path:
-    from bcrl import cache
-
     made_from = SOURCE.read_bytes() + jax.__version__.encode() + " ".join(FLAGS).encode()
     digest = hashlib.sha256(made_from).hexdigest()[:16]
     return cache.root() / "fused" / f"episode-{digest}.so"

@@ -3,6 +3,7 @@ bands, by episode and by environment steps."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +92,6 @@ def plot_profiles(data: StoreData, exp: Experiment, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    import textwrap
 
     import matplotlib.pyplot as plt
 

@@ -5,6 +5,7 @@ mean-return lead over forward in that panel and under each switch, with CIs."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,8 +74,6 @@ def diagnostics_lines(data, exp, root: Path) -> list[str]:
 
 
 def plot_diagnostics(runs: dict, title: str, path: Path) -> None:
-    import warnings
-
     import matplotlib
 
     matplotlib.use("Agg")

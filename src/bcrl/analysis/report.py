@@ -7,6 +7,8 @@ sweep reports `store_runs.py`'s. One job: assembling the report's text (~370 lin
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 from bcrl import stats
@@ -288,7 +290,6 @@ def _claim_cells(claim, view, data, seeds) -> tuple[str, str]:
 def _evaluated(root: Path, exp: Experiment | None, seeds) -> Experiment | None:
     """A resolved tuned experiment cut to the panels whose every run has an evaluation seed
     stored (a panel tuned but not yet evaluated waits), or None when no panel has."""
-    from dataclasses import replace
 
     if exp is None:
         return None
@@ -318,7 +319,6 @@ def _budgets(panel) -> str:
 def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> list[str]:
     """Where the numbers come from, read from the run records: code commits, library
     versions, machines, and the summed training time."""
-    from collections import Counter
 
     commits: Counter[str] = Counter()
     libs: Counter[str] = Counter()

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -256,7 +257,6 @@ def train_folder_table(folder: Path, table: str = "episodes") -> pd.DataFrame:
     """long_table's columns for one `bcrl train --out` folder: its config key, then its
     metrics (or evaluation rows), one row per seed and episode, with each seed's status.
     The folder's config.json must parse as a config and its table hold seed and episode."""
-    import json
 
     name = store.METRICS if table == "episodes" else store.EVAL
     try:

@@ -17,10 +17,14 @@ Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a g
 
 from __future__ import annotations
 
+import copy
+import difflib
 import sys
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
+from bcrl.envs import navix, sparse
 from bcrl.envs.gymnax_import import gymnax as _gymnax
 from bcrl.errors import ConfigError
 
@@ -127,7 +131,6 @@ _COPIED: dict[int, object] = {}  # id(instance) -> its factory: registering it a
 def _factory_of(env_id: str, env):
     """A Gymnasium env instance (wrapped or not), as users hold one, becomes a factory of deep
     copies (one per seed, so seeds share no state); one that cannot be copied is an error."""
-    import copy
 
     import gymnasium as gym
 
@@ -239,7 +242,6 @@ def _register_gymnasium(env_id, factory, max_episode_steps, threshold) -> None:
 
 def check_gymnasium_env(env_id: str, factory) -> None:
     """Gymnasium's env checker on a fresh env of `factory`; its message as a ConfigError."""
-    import warnings
 
     from gymnasium.utils.env_checker import check_env
 
@@ -264,7 +266,6 @@ def check_gymnasium_env(env_id: str, factory) -> None:
 @lru_cache(maxsize=64)
 def resolve(env_id: str) -> EnvSpec:
     """Check an env id and describe it; raises ConfigError naming what is wrong."""
-    from bcrl.envs import navix
 
     env_id = canonical_id(env_id)
     if env_id.startswith(GYMNAX_PREFIX):
@@ -298,7 +299,6 @@ def _registered_gymnasium_id(env_id: str) -> str:
 def _hint(env_id: str, known: list[str]) -> str:
     """' (Gymnasium has Taxi-v3's newer version Taxi-v4)', ' (did you mean CartPole-v1?)',
     or '': what Gymnasium's own error would have said, or the closest registered id."""
-    import difflib
 
     base, _, version = env_id.rpartition("-v")
     if base and version.isascii() and version.isdigit():
@@ -390,8 +390,6 @@ def make_gymnax(spec: EnvSpec):
     """(env, params) for a gymnax id: registered gymnax envs, with options, or bcrl's sparse
     variants."""
     gymnax = _gymnax()
-
-    from bcrl.envs import navix, sparse
 
     if spec.id.startswith(navix.NAVIX_PREFIX):
         return navix.make(spec.name)

@@ -9,6 +9,8 @@ randomness in the timestep (seeded by the reset key), so the step keys of the ro
 
 from __future__ import annotations
 
+from bcrl.errors import ConfigError
+
 NAVIX_PREFIX = "navix:"
 EXAMPLES = ("Navix-Empty-5x5-v0", "Navix-DoorKey-5x5-v0", "Navix-Empty-8x8-v0")
 
@@ -43,7 +45,6 @@ def make(name: str):
 
 def describe(env_id: str) -> dict:
     """EnvSpec fields of a navix id; raises ConfigError naming what is wrong."""
-    from bcrl.errors import ConfigError
 
     try:
         import jax

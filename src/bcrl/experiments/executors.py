@@ -8,12 +8,18 @@ once per task (i counts from 1); one failed task never stops the others.
 
 from __future__ import annotations
 
+import ctypes
+import multiprocessing
 import os
 import signal
+import socket
+import warnings
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Protocol
 
 from bcrl.config import ExecOptions, TrainConfig
+from bcrl.errors import ConfigError
 from bcrl.io import store
 
 Task = tuple[TrainConfig, list[int]]
@@ -53,7 +59,6 @@ class Serial:
 def _die_with_parent(parent: int) -> None:
     """A worker whose parent is killed (even kill -9) is killed too, not left training
     (Linux's PR_SET_PDEATHSIG; elsewhere a no-op)."""
-    import ctypes
 
     try:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
@@ -79,9 +84,6 @@ class Processes:
         self.workers = workers
 
     def run(self, tasks, work, done, failed) -> None:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
         ctx = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(
             self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
@@ -123,7 +125,6 @@ class Ray:
         started = not ray.is_initialized()
         if started:
             check_reachable(self.address)
-            import warnings
 
             # JAX warns at every os.fork of a process that imported it; Ray's forks exec its
             # own workers at once (they start fresh), so the deadlock warned of cannot occur
@@ -169,9 +170,6 @@ def make(options: ExecOptions, make_progress=None) -> Executor:
 def check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
     """A Ray address given as host:port must answer within `timeout_s`: ray.init retries a
     dead one for minutes without a word. ('auto' and ray:// addresses are Ray's to find.)"""
-    import socket
-
-    from bcrl.errors import ConfigError
 
     if not address or address == "auto" or "://" in address:
         return

@@ -289,7 +289,6 @@ def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
 
 def log_as(command: str) -> Callable[[str], None]:
     """The runner's progress lines under the command that runs it (it says 'bcrl reproduce')."""
-    import sys
 
     def log(line: str) -> None:
         print(line.replace("bcrl reproduce:", f"{command}:", 1), file=sys.stderr)

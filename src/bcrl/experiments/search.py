@@ -35,12 +35,14 @@ study's encoding of choices (indices), which a split would spread over three fil
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from bcrl import envs
 from bcrl.config import TrainConfig, check_fields, parse_seeds
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import read_toml
@@ -150,7 +152,6 @@ def parse(doc: dict, source: str) -> Search:
         raise ConfigError(f"{where}: seed must be an integer in [0, 2^31), got {seed!r}")
     name = str(doc.get("name", Path(source).stem))
     out = Search(name, dict(base), fields, sampler, trials, tuple(seeds), score, pruner, seed)
-    from bcrl import envs
 
     probe = {k: v[0] if isinstance(v, tuple) else v.low for k, v in fields.items()}
     probe = {
@@ -223,7 +224,6 @@ def _next_grid_point(search: Search, study) -> dict | None:
     """The grid sampler: every point once, in an order shuffled by `seed`. Written here, not
     Optuna's GridSampler, which calls Study.stop, allowed only inside Study.optimize, while a
     resumable search asks and tells one trial at a time."""
-    import itertools
 
     import optuna
 

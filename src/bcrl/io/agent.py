@@ -16,6 +16,8 @@ on load, not obeyed. Agents saved before sealing load with a one-line warning.
 
 from __future__ import annotations
 
+import hashlib
+import sys
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -25,8 +27,8 @@ import jax
 import numpy as np
 from flax import serialization
 
-from bcrl import envs
-from bcrl.config import VALUE_BASED, TrainConfig
+from bcrl import __version__, envs
+from bcrl.config import MAX_SEED, VALUE_BASED, TrainConfig
 from bcrl.core import policies
 from bcrl.core.networks import init_mlp, numpy_forward, policy_network
 from bcrl.errors import ConfigError
@@ -50,7 +52,6 @@ def save(
     cfg.seeds). Seeds of the same config saved into the folder earlier are kept. A model card,
     README.md, goes beside (`model_card`): the training run's `metrics` and `evaluations`
     (seed, episode, ...) give what each seed reached; `episodes`: how many it was trained."""
-    import hashlib
 
     out = Path(out)
     seeds = list(cfg.seeds if seeds is None else seeds)
@@ -88,7 +89,6 @@ def model_card(folder, cfg, spec, seeds, metrics=None, evaluations=None, episode
     seeds, what each seed reached in training (mean return over its last 100 episodes, and the
     last evaluation during training where there was one), and how to load, evaluate, render
     and export it. Documentation only: nothing reads it back."""
-    from bcrl import __version__
 
     episodes = cfg.episodes if episodes is None else episodes
     rates = f"lr {cfg.lr:g}" + (f", value lr {cfg.value_lr:g}" if cfg.value_lr else "")
@@ -247,8 +247,6 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
         raise ConfigError(f"{weights_path} is missing or unreadable ({e.strerror})") from None
     want_hash = meta.get("weights", {}).get(str(seed))
     if want_hash is not None:
-        import hashlib
-
         if hashlib.sha256(raw).hexdigest() != want_hash:
             raise ConfigError(
                 f"{weights_path} does not match its SHA-256 in agent.json: the file was changed, "
@@ -276,9 +274,6 @@ AGENT_FIELDS = {"format", "config", "env", "seeds", "weights", store.SEAL}  # ag
 def _read_meta(meta_path: Path) -> dict:
     """agent.json, verified: a JSON object with a matching seal (older agents: unsealed, with
     a warning), this format, and a non-empty list of seeds."""
-    import sys
-
-    from bcrl.config import MAX_SEED
 
     try:
         meta = store.read_json(meta_path)

@@ -8,6 +8,7 @@ written last, so a kill mid-save leaves the previous checkpoint valid.
 
 from __future__ import annotations
 
+import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -268,7 +269,6 @@ def finished_run(out: Path, cfg: TrainConfig) -> bool:
 def checkpointed_episode(folder: Path) -> int | None:
     """The episode the checkpoints in FOLDER reached (the least over their seed batches), or
     None where there are none. Read only to say so: loading verifies them."""
-    import json
 
     done = []
     for meta in folder.glob("seeds_*/meta.json"):

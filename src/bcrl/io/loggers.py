@@ -5,6 +5,8 @@ file (one row per point); one point per episode, written as each block of episod
 from __future__ import annotations
 
 import csv
+import netrc
+import os
 from pathlib import Path
 
 import numpy as np
@@ -98,8 +100,6 @@ def wandb_usable() -> str | None:
     """Why a W&B run cannot start here, or None: online mode needs a login (WANDB_API_KEY or
     a `wandb login` entry in ~/.netrc); WANDB_MODE=offline or disabled needs none. Checked
     before training: wandb.init raises UsageError only once the first episode is logged."""
-    import netrc
-    import os
 
     if os.environ.get("WANDB_MODE", "").lower() in ("offline", "disabled", "dryrun"):
         return None

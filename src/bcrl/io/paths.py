@@ -3,6 +3,8 @@ library only, so the CLI refuses fast)."""
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 from bcrl.errors import ConfigError
@@ -11,7 +13,6 @@ from bcrl.errors import ConfigError
 def check_out_dir(path) -> None:
     """An output folder must be creatable and writable before any training starts. Nothing is
     created here: a command refused later leaves no folder behind."""
-    import os
 
     p = Path(path)
     name = str(p) if len(str(p)) <= 60 else str(p)[:57] + "..."
@@ -40,7 +41,6 @@ def check_out_dir(path) -> None:
 def check_out_file(path, option: str = "--out") -> None:
     """An output file (a figure, a table, a video) must be writable before any work: not a
     folder, in a folder that can be written (tried with a temp file where it exists)."""
-    import tempfile
 
     p = Path(path)
     if p.is_dir():

@@ -8,15 +8,18 @@ readers and writers share its layout and seal rules, which one file keeps in ste
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
 import pandas as pd
 
+from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 
 
@@ -110,7 +113,6 @@ RUNS = "runs"
 
 def config_key(cfg) -> str:
     """A readable, stable folder name for a config (its seeds excluded)."""
-    import hashlib
 
     d = cfg.key_fields()
     d.pop("seeds")
@@ -162,8 +164,6 @@ RECORD_FIELDS = {
 def _record_problem(rec: dict, cfg, seed: int) -> str | None:
     """Why a record whose files verified is still not this run's: a broken seal, a status or
     seed that is not one, or a config that does not parse or names another folder."""
-    from bcrl.config import TrainConfig
-    from bcrl.errors import ConfigError
 
     seal = seal_problem(rec, RECORD_FIELDS)
     if seal not in (None, "unsealed"):
@@ -243,7 +243,6 @@ SKIPPED: list[tuple[str, str]] = []
 def quarantine(root: Path, d: Path, reason: str) -> Path | None:
     """Move a damaged run folder out of the store, with the reason beside it; in a store that
     cannot be written (read-only), leave it and skip it. Either way, say so in one line."""
-    import sys
 
     SKIPPED.append((str(d), reason))
     dest = Path(root) / QUARANTINE / d.parent.name / d.name
@@ -278,7 +277,6 @@ def skipped_summary() -> str | None:
 def reseal(root: Path) -> tuple[int, int]:
     """Seal every verified record of a store written before records were sealed (its metrics
     files verified by hash or row count first); returns (resealed, already sealed)."""
-    from bcrl.config import TrainConfig
 
     done = already = 0
     for path in sorted(Path(root).glob(f"{RUNS}/*/seed_*/run.json")):
@@ -380,10 +378,6 @@ class StoreLock:
         self.fd: int | None = None
 
     def __enter__(self):
-        import fcntl
-
-        from bcrl.errors import ConfigError
-
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
         try:
@@ -400,8 +394,6 @@ class StoreLock:
         return self
 
     def __exit__(self, *exc):
-        import fcntl
-
         assert self.fd is not None  # entered
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)

@@ -5,6 +5,7 @@ with the range between the 25th and 75th percentile as a band."""
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,6 @@ def plot_learning_curves(
     import matplotlib
 
     matplotlib.use("Agg")
-    import warnings
 
     import matplotlib.pyplot as plt
 
