@@ -217,6 +217,30 @@ def test_whole_fused_runs_follow_the_same_episodes_with_their_own_store_key():
     assert "kernel" not in store.config_key(cfg)
 
 
+def test_a_batchs_seeds_over_any_number_of_threads_give_the_same_bits(monkeypatch):
+    """The kernel takes a vmapped batch's seeds in one call and splits them over threads:
+    each seed's arithmetic is its own, so one thread, three, and each seed alone agree bit
+    for bit (--baseline frozen and chunks too)."""
+    import bcrl
+
+    cfg = TrainConfig(
+        env="gymnax:CartPole-v1", algo="reinforce-baseline", episodes=5, seeds=(0, 1, 2, 3),
+        lr=1e-3, kernel="fused", baseline="frozen", granularity="chunk:3", hidden=(16, 16),
+    )  # fmt: skip
+    runs = {}
+    for n in ("1", "3"):
+        monkeypatch.setenv("BCRL_FUSED_THREADS", n)
+        runs[n] = bcrl.train(cfg).metrics.drop(columns="wall_time_s")
+    pd.testing.assert_frame_equal(runs["1"], runs["3"])
+    alone = bcrl.train(cfg.replace(seeds=(2,))).metrics.drop(columns="wall_time_s")
+    pd.testing.assert_frame_equal(
+        runs["3"][runs["3"].seed == 2].reset_index(drop=True), alone.reset_index(drop=True)
+    )
+    monkeypatch.setenv("BCRL_FUSED_THREADS", "0")
+    with pytest.raises(ConfigError, match="BCRL_FUSED_THREADS must be a positive integer"):
+        fused.threads()
+
+
 def test_whole_gaussian_runs_follow_the_jax_path_and_auto_takes_the_kernel():
     import bcrl
 

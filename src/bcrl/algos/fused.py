@@ -3,7 +3,8 @@
 a categorical or diagonal Gaussian policy, 1-3 ReLU or tanh hidden layers, Adam or SGD
 (clipped or not), one optimizer step per step or per chunk of K steps, the live or the frozen
 baseline, gradients at the current parameters or at the episode's start. Same math as
-`Reinforce.update`; results agree with it to float32 rounding (about 1e-6 after a 500-step
+`Reinforce.update`; a vmapped seed batch is one call, its seeds split over threads
+(`threads`); results agree with it to float32 rounding (about 1e-6 after a 500-step
 sweep; not bit for bit, so fused runs get their own store keys). The JAX path stays the
 reference; `--kernel auto`, the default, takes the kernel wherever it applies (`choose`).
 
@@ -142,6 +143,17 @@ def _with_adam(state, new):
     return state
 
 
+def threads() -> int:
+    """Threads the kernel splits a batch's seeds over: $BCRL_FUSED_THREADS, else the cores
+    this process may run on. Results do not depend on it (each seed is computed alone)."""
+    text = os.environ.get("BCRL_FUSED_THREADS")
+    if text is not None:
+        if not (text.isascii() and text.isdigit() and int(text) >= 1):
+            raise ConfigError(f"BCRL_FUSED_THREADS must be a positive integer, got {text!r}")
+        return int(text)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length, frozen_v=None):
     """The episode's per-step updates in `order` (time indices, the first `length` real):
     returns (params, opt_state, (policy loss, value loss, policy grad norm, value grad norm)
@@ -178,7 +190,7 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         TARGET,
         shapes,
         input_output_aliases={i: i - 7 for i in range(7, 14)},
-        vmap_method="sequential",  # seeds of a batch one after another
+        vmap_method="broadcast_all",  # a batch's seeds in one call, over `threads` threads
     )
     h1, h2, h3 = (*cfg.hidden, 0, 0)[:3]
     p, pm, pv, q, qm, qv, counts, stats = call(
@@ -200,6 +212,7 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         b2=np.float32(0.999),
         eps=np.float32(1e-8),
         max_norm=np.float32(cfg.max_grad_norm or 0.0),
+        threads=np.int64(threads()),
     )
     new_params = {"policy": _unflat(p, pol)}
     new_opt = dict(opt_state)

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <thread>
 #include <vector>
 
 #include "xla/ffi/api/ffi.h"
@@ -197,13 +198,141 @@ Step step_at(bool adam, float lr, float b1, float b2, float eps, int32_t count, 
   return Step{adam, lr, b1, b2, eps, 1.0f - std::pow(b1, c), 1.0f - std::pow(b2, c), clip};
 }
 
+// What every seed of a call shares: the two MLPs' layouts and the attributes.
+struct Setup {
+  Layout lp, lv;
+  int64_t in, n_actions, n_std, np_all, nv, nm_p, nm_v, act_w;
+  bool gaussian, with_value, adam, frozen, at_start;
+  int64_t activation, chunk;
+  float lr_pi, lr_v, b1, b2, eps, max_norm;
+};
+
+// One seed's buffers: its episode (T steps) in, its parameters and Adam moments updated in
+// place, its 4 summed statistics out.
+struct Seed {
+  const float *obs, *actions, *returns, *weights, *frozen_v;
+  const int32_t* order;
+  int32_t n;  // the episode's real length (the rest is padding)
+  float *p, *pm, *pv, *q, *qm, *qv;
+  int32_t* counts;
+  float* stats;
+};
+
+void Episode(const Setup& u, const Seed& e) {
+  const Layout &lp = u.lp, &lv = u.lv;
+  const int64_t in = u.in, n_actions = u.n_actions, n_std = u.n_std;
+  float *p = e.p, *pm = e.pm, *pv = e.pv, *q = e.q, *qm = e.qm, *qv = e.qv;
+  // --gradient-at episode-start: every gradient at the parameters the episode began with
+  std::vector<float> p0, q0;
+  if (u.at_start) {
+    p0.assign(p, p + u.np_all);
+    q0.assign(q, q + u.nv);
+  }
+  const float* gp = u.at_start ? p0.data() : p;
+  const float* gq = u.at_start ? q0.data() : q;
+  int32_t count_pi = e.counts[0], count_v = e.counts[1];
+  Pass sp(lp), sv(lv);
+  std::vector<float> d_std(n_std);  // d(policy loss)/d log_std of the current step
+  const float half_log_2pi = 0.5f * std::log(2.0f * static_cast<float>(M_PI));
+  double sums[4] = {0, 0, 0, 0};
+  const bool with_value = u.with_value;
+  // the gradient of step `t` at the parameters (gp, gq): deltas in sp, sv; the losses summed
+  auto gradients = [&](int32_t t, float* n_pi, float* n_v) {
+    const float* x = e.obs + t * in;
+    forward(lp, gp, x, sp, u.activation);
+    if (with_value) forward(lv, gq, x, sv, u.activation);
+    const float g_t = e.returns[t];
+    const float delta = g_t - (with_value ? sv.y[0] : 0.0f);
+    // --baseline frozen: the policy's advantage from the value net of the episode's start
+    const float advantage = u.frozen ? g_t - e.frozen_v[t] : delta;
+    const float coef = e.weights[t] * advantage;
+    float logp = 0.0f;
+    if (u.gaussian) {  // log N(a; mu, exp(ls)^2) = sum -z^2/2 - ls - log(2 pi)/2, z = (a - mu) e^-ls
+      const float* a = e.actions + t * n_actions;
+      const float* ls = gp + lp.size;
+      for (int64_t i = 0; i < n_actions; ++i) {
+        const float inv = std::exp(-ls[i]);
+        const float zi = (a[i] - sp.y[i]) * inv;
+        logp += -0.5f * zi * zi - ls[i] - half_log_2pi;
+        sp.dy[i] = -coef * zi * inv;        // d(-coef logp)/d mu = -coef z / sigma
+        d_std[i] = -coef * (zi * zi - 1.0f);  // d(-coef logp)/d ls = -coef (z^2 - 1)
+      }
+    } else {
+      float mx = sp.y[0];
+      for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
+      float z = 0.0f;
+      for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
+      const int32_t act = static_cast<int32_t>(e.actions[t]);
+      logp = sp.y[act] - mx - std::log(z);
+      for (int64_t a = 0; a < n_actions; ++a)  // d(-coef logp)/dlogits = coef (p - 1_a)
+        sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
+    }
+    *n_pi = backward(lp, gp, x, sp, u.activation) + sq(d_std.data(), n_std);
+    sums[0] += -coef * logp;
+    if (with_value) {
+      sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
+      *n_v = backward(lv, gq, x, sv, u.activation);
+      sums[1] += 0.5f * delta * delta;
+    }
+    return x;
+  };
+  const float b1 = u.b1, b2 = u.b2, eps = u.eps, max_norm = u.max_norm;
+  const int32_t n = e.n;
+  if (u.chunk <= 1) {  // one optimizer step per step, applied as the gradient is formed
+    for (int32_t k = 0; k < n; ++k) {
+      float n_pi = 0.0f, n_v = 0.0f;
+      const float* x = gradients(e.order[k], &n_pi, &n_v);
+      const Step st = step_at(u.adam, u.lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi);
+      st.apply(lp, p, pm, pv, x, sp);
+      if (n_std) st.row(p + lp.size, pm + lp.size, pv + lp.size, d_std.data(), 1.0f, n_std);
+      sums[2] += std::sqrt(n_pi);
+      if (with_value) {
+        step_at(u.adam, u.lr_v, b1, b2, eps, ++count_v, max_norm, n_v)
+            .apply(lv, q, qm, qv, x, sv);
+        sums[3] += std::sqrt(n_v);
+      }
+    }
+  } else {  // --granularity chunk:K: one step per K consecutive steps of the order
+    const int32_t chunk = static_cast<int32_t>(u.chunk);
+    std::vector<float> acc_p(u.np_all), acc_v(u.nv);
+    for (int32_t c0 = 0; c0 < n; c0 += chunk) {
+      std::fill(acc_p.begin(), acc_p.end(), 0.0f);
+      std::fill(acc_v.begin(), acc_v.end(), 0.0f);
+      const int32_t c1 = std::min<int32_t>(n, c0 + chunk);
+      for (int32_t k = c0; k < c1; ++k) {
+        float n_pi = 0.0f, n_v = 0.0f;
+        const float* x = gradients(e.order[k], &n_pi, &n_v);
+        accumulate(lp, acc_p.data(), x, sp);
+        for (int64_t i = 0; i < n_std; ++i) acc_p[lp.size + i] += d_std[i];
+        if (with_value) accumulate(lv, acc_v.data(), x, sv);
+      }
+      const float n_pi = sq(acc_p.data(), u.np_all);
+      step_at(u.adam, u.lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi)
+          .apply_flat(p, pm, pv, acc_p.data(), u.np_all);
+      sums[2] += std::sqrt(n_pi);
+      if (with_value) {
+        const float n_v = sq(acc_v.data(), u.nv);
+        step_at(u.adam, u.lr_v, b1, b2, eps, ++count_v, max_norm, n_v)
+            .apply_flat(q, qm, qv, acc_v.data(), u.nv);
+        sums[3] += std::sqrt(n_v);
+      }
+    }
+  }
+  e.counts[0] = count_pi;
+  e.counts[1] = count_v;
+  for (int i = 0; i < 4; ++i) e.stats[i] = static_cast<float>(sums[i]);
+}
+
 template <typename R, typename A>
-float* into(R& out, const A& in, int64_t n) {  // results alias their inputs where XLA allows
+float* into(R& out, const A& in) {  // results alias their inputs where XLA allows
   float* o = out->typed_data();
-  if (o != in.typed_data()) std::memcpy(o, in.typed_data(), n * sizeof(float));
+  if (o != in.typed_data()) std::memcpy(o, in.typed_data(), in.element_count() * sizeof(float));
   return o;
 }
 
+// The seeds of a vmapped batch arrive together (vmap_method="broadcast_all": every buffer
+// with the same leading batch dimensions); they are independent, so `threads` threads take
+// them in turn, each seed's arithmetic the same as alone (results do not depend on threads).
 ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
                        ffi::Buffer<ffi::F32> returns, ffi::Buffer<ffi::F32> weights,
                        ffi::Buffer<ffi::S32> order, ffi::Buffer<ffi::S32> length,
@@ -220,8 +349,9 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
                        int64_t with_value,
                        int64_t activation, int64_t adam, int64_t frozen, int64_t at_start,
                        int64_t chunk,
-                       float lr_pi, float lr_v, float b1, float b2, float eps, float max_norm) {
-  const int64_t in = obs.dimensions()[1];
+                       float lr_pi, float lr_v, float b1, float b2, float eps, float max_norm,
+                       int64_t threads) {
+  const int64_t in = obs.dimensions().back();
   std::vector<int64_t> hidden;
   for (int64_t h : {h1, h2, h3})
     if (h > 0) hidden.push_back(h);
@@ -229,114 +359,49 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
   const Layout lp(in, hidden, n_actions), lv(in, hidden, 1);
   const int64_t n_std = gaussian ? n_actions : 0;  // log_std after the dense layers
   const int64_t np_all = lp.size + n_std;
-  const int64_t nm_p = adam ? np_all : 0, nm_v = adam && with_value ? lv.size : 0;
-  if (static_cast<int64_t>(pol.element_count()) != np_all ||
-      (with_value && static_cast<int64_t>(val.element_count()) != lv.size) ||
-      static_cast<int64_t>(pol_m.element_count()) != nm_p ||
-      static_cast<int64_t>(val_m.element_count()) != nm_v)
-    return ffi::Error::InvalidArgument("parameter vectors do not fit the layout");
-  float* p = into(pol_out, pol, np_all);
-  float* pm = into(pol_m_out, pol_m, nm_p);
-  float* pv = into(pol_v_out, pol_v, nm_p);
   const int64_t nv = with_value ? lv.size : 0;
-  float* q = into(val_out, val, nv);
-  float* qm = into(val_m_out, val_m, nm_v);
-  float* qv = into(val_v_out, val_v, nm_v);
-  // --gradient-at episode-start: every gradient at the parameters the episode began with
-  std::vector<float> p0, q0;
-  if (at_start) {
-    p0.assign(p, p + np_all);
-    q0.assign(q, q + nv);
-  }
-  const float* gp = at_start ? p0.data() : p;
-  const float* gq = at_start ? q0.data() : q;
-  int32_t count_pi = counts.typed_data()[0], count_v = counts.typed_data()[1];
-  Pass sp(lp), sv(lv);
-  std::vector<float> d_std(n_std);  // d(policy loss)/d log_std of the current step
-  const float half_log_2pi = 0.5f * std::log(2.0f * static_cast<float>(M_PI));
-  double sums[4] = {0, 0, 0, 0};
-  const int32_t n = length.typed_data()[0];
-  // the gradient of step `t` at the parameters (gp, gq): deltas in sp, sv; the losses summed
-  auto gradients = [&](int32_t t, float* n_pi, float* n_v) {
-    const float* x = obs.typed_data() + t * in;
-    forward(lp, gp, x, sp, activation);
-    if (with_value) forward(lv, gq, x, sv, activation);
-    const float g_t = returns.typed_data()[t];
-    const float delta = g_t - (with_value ? sv.y[0] : 0.0f);
-    // --baseline frozen: the policy's advantage from the value net of the episode's start
-    const float advantage = frozen ? g_t - frozen_v.typed_data()[t] : delta;
-    const float coef = weights.typed_data()[t] * advantage;
-    float logp = 0.0f;
-    if (gaussian) {  // log N(a; mu, exp(ls)^2) = sum -z^2/2 - ls - log(2 pi)/2, z = (a - mu) e^-ls
-      const float* a = actions.typed_data() + t * n_actions;
-      const float* ls = gp + lp.size;
-      for (int64_t i = 0; i < n_actions; ++i) {
-        const float inv = std::exp(-ls[i]);
-        const float zi = (a[i] - sp.y[i]) * inv;
-        logp += -0.5f * zi * zi - ls[i] - half_log_2pi;
-        sp.dy[i] = -coef * zi * inv;        // d(-coef logp)/d mu = -coef z / sigma
-        d_std[i] = -coef * (zi * zi - 1.0f);  // d(-coef logp)/d ls = -coef (z^2 - 1)
-      }
-    } else {
-      float mx = sp.y[0];
-      for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
-      float z = 0.0f;
-      for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
-      const int32_t act = static_cast<int32_t>(actions.typed_data()[t]);
-      logp = sp.y[act] - mx - std::log(z);
-      for (int64_t a = 0; a < n_actions; ++a)  // d(-coef logp)/dlogits = coef (p - 1_a)
-        sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
-    }
-    *n_pi = backward(lp, gp, x, sp, activation) + sq(d_std.data(), n_std);
-    sums[0] += -coef * logp;
-    if (with_value) {
-      sv.dy[0] = -delta;  // d(0.5 (G - v)^2)/dv
-      *n_v = backward(lv, gq, x, sv, activation);
-      sums[1] += 0.5f * delta * delta;
-    }
-    return x;
+  const Setup u{lp, lv, in, n_actions, n_std, np_all, nv,
+                adam ? np_all : 0, adam && with_value ? lv.size : 0, gaussian ? n_actions : 1,
+                gaussian != 0, with_value != 0, adam != 0, frozen != 0, at_start != 0,
+                activation, chunk, lr_pi, lr_v, b1, b2, eps, max_norm};
+  const int64_t batch = static_cast<int64_t>(length.element_count());
+  const int64_t T = static_cast<int64_t>(returns.dimensions().back());
+  if (static_cast<int64_t>(pol.element_count()) != batch * np_all ||
+      (with_value && static_cast<int64_t>(val.element_count()) != batch * lv.size) ||
+      static_cast<int64_t>(pol_m.element_count()) != batch * u.nm_p ||
+      static_cast<int64_t>(val_m.element_count()) != batch * u.nm_v ||
+      static_cast<int64_t>(obs.element_count()) != batch * T * in ||
+      static_cast<int64_t>(actions.element_count()) != batch * T * u.act_w)
+    return ffi::Error::InvalidArgument("parameter vectors do not fit the layout");
+  float* p = into(pol_out, pol);
+  float* pm = into(pol_m_out, pol_m);
+  float* pv = into(pol_v_out, pol_v);
+  float* q = into(val_out, val);
+  float* qm = into(val_m_out, val_m);
+  float* qv = into(val_v_out, val_v);
+  int32_t* c = counts_out->typed_data();
+  if (c != counts.typed_data()) std::memcpy(c, counts.typed_data(), batch * 2 * sizeof(int32_t));
+  auto seed = [&](int64_t i) {
+    return Seed{obs.typed_data() + i * T * in, actions.typed_data() + i * T * u.act_w,
+                returns.typed_data() + i * T,  weights.typed_data() + i * T,
+                frozen_v.typed_data() + i * T, order.typed_data() + i * T,
+                length.typed_data()[i],        p + i * np_all,
+                pm + i * u.nm_p,               pv + i * u.nm_p,
+                q + i * nv,                    qm + i * u.nm_v,
+                qv + i * u.nm_v,               c + 2 * i,
+                stats->typed_data() + 4 * i};
   };
-  if (chunk <= 1) {  // one optimizer step per step, applied as the gradient is formed
-    for (int32_t k = 0; k < n; ++k) {
-      float n_pi = 0.0f, n_v = 0.0f;
-      const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
-      const Step st = step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi);
-      st.apply(lp, p, pm, pv, x, sp);
-      if (n_std) st.row(p + lp.size, pm + lp.size, pv + lp.size, d_std.data(), 1.0f, n_std);
-      sums[2] += std::sqrt(n_pi);
-      if (with_value) {
-        step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v).apply(lv, q, qm, qv, x, sv);
-        sums[3] += std::sqrt(n_v);
-      }
-    }
-  } else {  // --granularity chunk:K: one step per K consecutive steps of the order
-    std::vector<float> acc_p(np_all), acc_v(nv);
-    for (int32_t c0 = 0; c0 < n; c0 += static_cast<int32_t>(chunk)) {
-      std::fill(acc_p.begin(), acc_p.end(), 0.0f);
-      std::fill(acc_v.begin(), acc_v.end(), 0.0f);
-      const int32_t c1 = std::min<int32_t>(n, c0 + static_cast<int32_t>(chunk));
-      for (int32_t k = c0; k < c1; ++k) {
-        float n_pi = 0.0f, n_v = 0.0f;
-        const float* x = gradients(order.typed_data()[k], &n_pi, &n_v);
-        accumulate(lp, acc_p.data(), x, sp);
-        for (int64_t i = 0; i < n_std; ++i) acc_p[lp.size + i] += d_std[i];
-        if (with_value) accumulate(lv, acc_v.data(), x, sv);
-      }
-      const float n_pi = sq(acc_p.data(), np_all);
-      step_at(adam, lr_pi, b1, b2, eps, ++count_pi, max_norm, n_pi)
-          .apply_flat(p, pm, pv, acc_p.data(), np_all);
-      sums[2] += std::sqrt(n_pi);
-      if (with_value) {
-        const float n_v = sq(acc_v.data(), nv);
-        step_at(adam, lr_v, b1, b2, eps, ++count_v, max_norm, n_v)
-            .apply_flat(q, qm, qv, acc_v.data(), nv);
-        sums[3] += std::sqrt(n_v);
-      }
-    }
+  const int64_t n_threads = std::max<int64_t>(1, std::min(threads, batch));
+  if (n_threads == 1) {
+    for (int64_t i = 0; i < batch; ++i) Episode(u, seed(i));
+    return ffi::Error::Success();
   }
-  counts_out->typed_data()[0] = count_pi;
-  counts_out->typed_data()[1] = count_v;
-  for (int i = 0; i < 4; ++i) stats->typed_data()[i] = static_cast<float>(sums[i]);
+  std::vector<std::thread> pool;
+  for (int64_t k = 0; k < n_threads; ++k)
+    pool.emplace_back([&, k] {
+      for (int64_t i = k; i < batch; i += n_threads) Episode(u, seed(i));
+    });
+  for (auto& t : pool) t.join();
   return ffi::Error::Success();
 }
 
@@ -382,4 +447,5 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Attr<float>("b1")
                                   .Attr<float>("b2")
                                   .Attr<float>("eps")
-                                  .Attr<float>("max_norm"));
+                                  .Attr<float>("max_norm")
+                                  .Attr<int64_t>("threads"));

@@ -74,6 +74,7 @@ def _init_worker(parent: int) -> None:
     # workers), so a worker does not take it as its task's error and start the next task.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + ONE_THREAD).strip()
+    os.environ.setdefault("BCRL_FUSED_THREADS", "1")  # the fused kernel too: a core per worker
 
 
 class Processes:
@@ -121,7 +122,7 @@ class Ray:
     def run(self, tasks, work, done, failed) -> None:
         import ray
 
-        env = {"XLA_FLAGS": ONE_THREAD}
+        env = {"XLA_FLAGS": ONE_THREAD, "BCRL_FUSED_THREADS": "1"}
         started = not ray.is_initialized()
         if started:
             check_reachable(self.address)
