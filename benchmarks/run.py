@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import resource
 import statistics
@@ -120,6 +121,23 @@ def bcrl_e2e(env_id: str, seeds: int, episodes: int, kernel: str = "jax"):
         return int(r.metrics["length"].sum()) / r.wall_time_s
 
     return run
+
+
+def one_thread(run):
+    """`run` with the fused kernel's seeds on one thread (BCRL_FUSED_THREADS=1)."""
+
+    def wrapped():
+        old = os.environ.get("BCRL_FUSED_THREADS")
+        os.environ["BCRL_FUSED_THREADS"] = "1"
+        try:
+            return run()
+        finally:
+            if old is None:
+                del os.environ["BCRL_FUSED_THREADS"]
+            else:
+                os.environ["BCRL_FUSED_THREADS"] = old
+
+    return wrapped
 
 
 def env_floor(env_id: str):
@@ -337,7 +355,11 @@ def main(argv=None) -> dict:
                         (
                             "bcrl gymnasium, fused kernel",
                             lambda: bcrl_e2e("LunarLander-v3", n, e, "fused"),
-                        )
+                        ),
+                        (  # the seeds' updates on one thread, as before they were split
+                            "bcrl gymnasium, fused kernel, 1 thread",
+                            lambda: one_thread(bcrl_e2e("LunarLander-v3", n, e, "fused")),
+                        ),
                     ]
                     if fused
                     else []
