@@ -197,21 +197,45 @@ def _top_level_imports(tree, trees) -> set[str]:
     return out
 
 
+def _loading_heavy(deps: dict[str, set[str]]) -> set[str]:
+    """The modules of `deps` (module -> what it imports at its top, parents included) that load
+    a heavy library: a fixed point, so cycles and the order of iteration change nothing."""
+    out: set[str] = set()
+    grew = True
+    while grew:
+        grew = False
+        for module, imported in deps.items():
+            if module not in out and any(
+                d in out or (not d.startswith("bcrl") and d.split(".")[0] in HEAVY)
+                for d in imported
+            ):
+                out.add(module)
+                grew = True
+    return out
+
+
+def test_loading_heavy_does_not_depend_on_the_order_of_a_cycle():
+    # A package and its submodule import each other; only the submodule imports jax. The old
+    # memoised recursion called the package light when it met the cycle first (set order, so
+    # PYTHONHASHSEED, decided it: CI failed where this machine passed).
+    deps = {"bcrl.p": {"bcrl.p.m"}, "bcrl.p.m": {"bcrl.p", "abc", "jax"}, "bcrl.q": {"abc"}}
+    for order in (list(deps), list(reversed(deps))):
+        assert _loading_heavy({k: deps[k] for k in order}) == {"bcrl.p", "bcrl.p.m"}
+
+
 def test_function_level_imports_are_of_heavy_modules_only():
     trees = dict(_modules())
-    memo: dict[str, bool] = {}
+    deps = {
+        name: _top_level_imports(tree, trees)
+        | {".".join(name.split(".")[:i]) for i in range(2, len(name.split(".")))}
+        for name, tree in trees.items()
+    }
+    loading = _loading_heavy(deps)
 
-    def heavy(module: str, seen=frozenset()) -> bool:
+    def heavy(module: str) -> bool:
         if not module.startswith("bcrl"):
             return module.split(".")[0] in HEAVY
-        if module not in trees or module in seen:
-            return False
-        if module not in memo:
-            parts = module.split(".")
-            parents = {".".join(parts[:i]) for i in range(2, len(parts))}
-            deps = _top_level_imports(trees[module], trees) | parents
-            memo[module] = any(heavy(d, seen | {module}) for d in deps)
-        return memo[module]
+        return module in loading
 
     light = []
     for name, tree in trees.items():
