@@ -56,3 +56,19 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
     import bcrl
 
     assert bcrl.load(tmp_path / "runs" / "agent").act([0.0, 0.0, 0.0, 0.0]) in (0, 1)
+
+
+def _relative_links(page: Path) -> list[str]:
+    """The targets of the page's relative Markdown links, without anchors."""
+    targets = re.findall(r"\]\(([^)\s]+)\)", page.read_text())
+    return [t.split("#")[0] for t in targets if "://" not in t and not t.startswith("#")]
+
+
+@pytest.mark.parametrize(
+    "page", ["README.md", "docs/reproduction/README.md", "docs/beyond/README.md"]
+)
+def test_every_relative_link_of_a_page_outside_the_site_resolves(page):
+    # mkdocs --strict checks the site's pages; these are read on GitHub, outside it
+    path = ROOT / page
+    bad = [t for t in _relative_links(path) if t and not (path.parent / t).exists()]
+    assert not bad, f"{page} links to missing files: {bad}"
