@@ -574,3 +574,26 @@ def test_a_panels_tune_table_needs_the_specs_and_agrees_across_shared_arms():
     shared = TWO_PANELS.replace(', baseline = "frozen", algo = "reinforce-baseline"', "")
     with pytest.raises(ConfigError, match="panels a and b share the arm 'forward'"):
         spec.parse(tomllib.loads(shared), "two.toml")
+
+
+def test_a_near_tie_at_the_full_budget_counts_where_the_tuning_budget_was_shorter(tmp_path):
+    """A short tuning budget that sets two rates clearly apart does not settle a near-tie the
+    stored full-budget runs on the same tuning seeds (the ranking check's) show: there the
+    verdict at the chosen rate can still hang on the rate."""
+    arm = TrainConfig(env="gymnax:CartPole-v1", episodes=4, hidden=(8,))
+    tune = tuning.Tune(lrs=(1e-4, 3e-4, 1e-3), seeds=(100, 101, 102, 103, 104), episodes=2)
+    spread = {100: 0.0, 101: 3.0, 102: -2.0, 103: 5.0, 104: -4.0}
+    for lr, short, full in ((1e-4, 10, 20), (3e-4, 50, 21), (1e-3, 30, 0)):
+        for s, d in spread.items():
+            _fake_run(tmp_path, tune.run_config(arm, lr), s, short + d / 10)
+            _fake_run(tmp_path, tuning.with_lr(arm, lr), s, full + d)
+    t = tuning.tune_arm(tmp_path, arm, tune)
+    assert t.chosen == 3e-4  # by the short budget, 20 clear of the runner-up
+    assert tuning.near_tie(t) == (1e-4, "full budget")
+    assert tuning.runner_up_tie(t) == 1e-4
+    # without the full-budget runs the short budget's verdict stands: no near-tie
+    bare = tmp_path / "bare"
+    for lr, short in ((1e-4, 10), (3e-4, 50), (1e-3, 30)):
+        for s, d in spread.items():
+            _fake_run(bare, tune.run_config(arm, lr), s, short + d / 10)
+    assert tuning.runner_up_tie(tuning.tune_arm(bare, arm, tune)) is None

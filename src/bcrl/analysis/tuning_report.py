@@ -52,7 +52,14 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
         f"{t.extend} per arm); **edge** marks a choice still at an edge; *near-tie with R*: the "
         "runner-up R is not clearly apart (the 95% BCa interval of the two rates' IQM "
         "difference over the tuning seeds reaches 0), so a verdict at the chosen rate may not "
-        f"hold at R. {len(t.seeds)} tuning seeds"
+        "hold at R"
+        + (
+            "; *at the full budget*: so by the stored full-budget runs on the tuning seeds (the "
+            "ranking check's), the tuning budget's scores setting the two apart"
+            if t.episodes is not None
+            else ""
+        )
+        + f". {len(t.seeds)} tuning seeds"
         + (
             " (fewer than 5: the IQM is the mean, and near-ties are the rule)."
             if len(t.seeds) < 5
@@ -103,7 +110,7 @@ def tuning_frame(exp, tunings: dict):
         arms = _arm_rows(panel, tunings)
         for label, a in arms:
             edge = a.chosen in (a.rates[0], a.rates[-1]) and len(a.rates) > 1
-            tie = tuning.runner_up_tie(a)
+            tie = tuning.near_tie(a)
             for r in sorted({r for _, b in arms for r in b.rates}):
                 p, lo, hi = stats.iqm_ci(a.scores[r]) if r in a.scores else (np.nan,) * 3
                 rows.append(
@@ -121,7 +128,8 @@ def tuning_frame(exp, tunings: dict):
                         "chosen": r == a.chosen,
                         "chosen_lr": a.chosen,
                         "edge": bool(edge),
-                        "near_tie_with": tie,
+                        "near_tie_with": None if tie is None else tie[0],
+                        "near_tie_full_budget": tie is not None and tie[1] == "full budget",
                     }
                 )
     return pd.DataFrame(rows)
@@ -150,6 +158,7 @@ def _chosen(arm, bold: str) -> str:
         f"{r.chosen_lr:g}"
         + (f" {bold}edge{bold}" if r.edge else "")
         + (f" near-tie with {tie:g}" if has_tie else "")
+        + (" at the full budget" if has_tie and r.get("near_tie_full_budget", False) else "")
     )
 
 

@@ -16,7 +16,9 @@ Protocol (one definition, used by the runner and the report):
   4. the arm trains at its chosen rate on the evaluation seeds, which the tuning seeds never
      overlap;
   5. where the runner-up rate is not clearly apart from the chosen one on the tuning seeds
-     (`runner_up_tie`), the report flags a near-tie: a verdict at the chosen rate is fragile
+     (`near_tie`; at the tuning budget, or at the full budget where the tuning budget was
+     shorter and the full-budget runs on the tuning seeds are stored), the report flags a
+     near-tie: a verdict at the chosen rate is fragile
      until the runner-up is evaluated too: the runner trains it on the evaluation seeds after
      the panel's chosen configs, and the report gives each verdict at the runner-up as well.
 Every step reads the store only, so a killed tuning resumes where it stopped.
@@ -25,7 +27,7 @@ Every step reads the store only, so a killed tuning resumes where it stopped.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -142,6 +144,9 @@ class ArmTuning:
     missing: tuple[tuple[TrainConfig, tuple[int, ...]], ...]  # tuning runs still to train
     chosen: float | None  # None while runs are missing or an extension is due
     tune: Tune | None = None  # the protocol it was tuned by (its panel's)
+    # rate -> per-seed scores at the arm's own budget, where the tuning budget was shorter
+    # and those runs are stored for every tuning seed without a divergence (the ranking check's)
+    full: dict = field(default_factory=dict)
 
     def config(self) -> TrainConfig:
         if self.chosen is None:
@@ -161,20 +166,35 @@ def choose(rates, scores: dict, diverged: dict) -> float:
     return max(sorted(ok), key=lambda r: (rate_score(scores[r]), -r))
 
 
-def runner_up_tie(t: ArmTuning) -> float | None:
-    """The runner-up rate when it is not clearly apart from the chosen one on the tuning
-    seeds (the 95% BCa interval of IQM(chosen) - IQM(runner-up) reaches 0), else None: a
-    near-tie, where a verdict at the chosen rate may not hold at the runner-up's."""
+def near_tie(t: ArmTuning) -> tuple[float, str] | None:
+    """(the runner-up rate, "tuning budget" or "full budget") when the runner-up is not clearly
+    apart from the chosen rate on the tuning seeds (the 95% BCa interval of IQM(chosen) -
+    IQM(runner-up) reaches 0), at the tuning budget or, where that was shorter, at the full
+    budget's stored runs; else None. A near-tie: a verdict at the chosen rate may not hold at
+    the runner-up's."""
     from bcrl.stats import difference_ci
 
-    if t.chosen is None or len(t.scores) < 2:
+    if t.chosen is None:
         return None
-    ok = [r for r in t.scores if r != t.chosen and not t.diverged[r]]
-    if not ok:
-        return None
-    second = max(sorted(ok), key=lambda r: (rate_score(t.scores[r]), -r))
-    _, lo, _ = difference_ci(t.scores[t.chosen], t.scores[second])
-    return second if lo <= 0 else None
+    budgets: tuple[tuple[dict, dict, str], ...] = (
+        (t.scores, t.diverged, "tuning budget"),
+        (t.full, {}, "full budget"),
+    )
+    for scores, diverged, budget in budgets:
+        ok = [r for r in scores if r != t.chosen and not diverged.get(r, False)]
+        if t.chosen not in scores or not ok:
+            continue
+        second = max(sorted(ok), key=lambda r: (rate_score(scores[r]), -r))
+        _, lo, _ = difference_ci(scores[t.chosen], scores[second])
+        if lo <= 0:
+            return second, budget
+    return None
+
+
+def runner_up_tie(t: ArmTuning) -> float | None:
+    """The near-tie runner-up rate (`near_tie`), or None."""
+    tie = near_tie(t)
+    return None if tie is None else tie[0]
 
 
 def runner_ups(tunings: dict) -> dict[TrainConfig, TrainConfig]:
@@ -219,7 +239,22 @@ def tune_arm(root, arm: TrainConfig, tune: Tune) -> ArmTuning:
             rates = sorted([*rates, ladder_step(best, up=best == rates[-1])])
             extensions += 1
             continue
-        return ArmTuning(arm, tuple(rates), scores, diverged, (), best, tune)
+        full = _full_budget_scores(root, arm, tune, rates)
+        return ArmTuning(arm, tuple(rates), scores, diverged, (), best, tune, full)
+
+
+def _full_budget_scores(root, arm: TrainConfig, tune: Tune, rates) -> dict:
+    """rate -> per-seed scores of the arm's tuning runs at its own budget, where the tuning
+    budget is shorter, for the rates stored on every tuning seed with no divergence."""
+    if tune.episodes is None or tune.episodes >= arm.episodes:
+        return {}
+    out = {}
+    for lr in rates:
+        cfg = tune.run_config(arm, lr).replace(episodes=arm.episodes)
+        got = [run_score(root, cfg, s, tune.score) for s in tune.seeds]
+        if all(g is not None and not g[1] for g in got):
+            out[lr] = np.array([g[0] for g in got if g is not None])
+    return out
 
 
 def tune_experiment(root, exp) -> dict:
