@@ -438,6 +438,7 @@ def test_tuning_scores_of_returns_below_one_keep_their_digits():
             rates=sorted(scores),
             chosen=max(scores, key=lambda r: np.mean(scores[r])),
             diverged=dict.fromkeys(scores, False),
+            full={},
         )
 
     runs = [types.SimpleNamespace(label="backward", config="b")]
