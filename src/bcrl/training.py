@@ -546,6 +546,18 @@ def _batched_update(algo):
     return jax.jit(jax.vmap(algo.update_round, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
 
 
+@partial(jax.jit, static_argnums=1)
+def _split_seeds(state, at: int):
+    """The state's seeds [:at] and [at:] in one compiled call: slicing leaf by leaf dispatched
+    two ops per leaf every episode, about a tenth of a 10-seed LunarLander run."""
+    return jax.tree.map(lambda x: x[:at], state), jax.tree.map(lambda x: x[at:], state)
+
+
+@jax.jit
+def _join_seeds(first, second):
+    return jax.tree.map(lambda x, y: jnp.concatenate([x, y]), first, second)
+
+
 class _GymnasiumEpisodes:
     """One episode at a time: the seeds' envs step on the host, then a batched update.
 
@@ -611,7 +623,7 @@ class _GymnasiumEpisodes:
         halves = (
             [state]  # one batch: no copy per episode
             if len(self.parts) == 1
-            else [jax.tree.map(lambda x, p=p: x[p], state) for p in self.parts]
+            else list(_split_seeds(state, self.parts[0].stop))
         )
         done = []
         for rollout, part, half in zip(self.rollouts, self.parts, halves, strict=True):
@@ -622,7 +634,7 @@ class _GymnasiumEpisodes:
         if len(done) == 1:
             state = done[0][1]
         else:
-            state = jax.tree.map(lambda *x: jnp.concatenate(x), *(d[1] for d in done))
+            state = _join_seeds(done[0][1], done[1][1])
         if self.num_envs == 1:  # a row per seed and episode: (seeds,) -> (seeds, 1)
             parts = [
                 [x[:, None] for x in (t.rewards.sum(1), t.length, *map(np.asarray, i.columns()))]
