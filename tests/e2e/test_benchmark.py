@@ -76,12 +76,13 @@ def test_the_current_table_in_docs_is_the_committed_results_file():
     assert {"bcrl gymnax, fused kernel", "env only (random actions, no policy)"} <= contenders
 
 
-def test_the_thread_split_table_in_docs_is_its_results_file():
-    """The LunarLander thread-split measurement in docs/benchmarks.md is the table
-    `benchmarks.run` makes of benchmarks/lunar_threads.json."""
+@pytest.mark.parametrize("name", ["lunar_threads", "lunar_split"])
+def test_each_lunarlander_table_in_docs_is_its_results_file(name):
+    """Each LunarLander-only measurement in docs/benchmarks.md (the thread split, the state
+    split) is the table `benchmarks.run` makes of its results file."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    results = json.loads((root / "benchmarks" / "lunar_threads.json").read_text())
+    results = json.loads((root / "benchmarks" / f"{name}.json").read_text())
     doc = (root / "docs" / "benchmarks.md").read_text()
     assert "\n".join(run.markdown_table(results)) in doc.split("## History")[0]
