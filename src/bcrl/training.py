@@ -5,7 +5,7 @@ and updates) is one compiled call; for Gymnasium envs the host plays one episode
 one compiled call updates all seeds.
 
 One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
-seed batches, worked out once) to its result. It is one module (~675 lines) because the one
+seed batches, worked out once) to its result. It is one module (~690 lines) because the one
 episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
 Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
 and the batch bookkeeping that makes results independent of batching and resumable bit for

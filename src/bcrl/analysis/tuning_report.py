@@ -158,7 +158,7 @@ def _chosen(arm, bold: str) -> str:
         f"{r.chosen_lr:g}"
         + (f" {bold}edge{bold}" if r.edge else "")
         + (f" near-tie with {tie:g}" if has_tie else "")
-        + (" at the full budget" if has_tie and r.get("near_tie_full_budget", False) else "")
+        + (" at the full budget" if has_tie and r.near_tie_full_budget else "")
     )
 
 
