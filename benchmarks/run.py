@@ -3,7 +3,10 @@
     python -m benchmarks.run [--size tiny|full] [--repeats 3] [--out benchmarks/results.json]
 
 Contenders alternate within one process; each figure is the median of the repeats (min-max
-shown). Rates are steady-state: compilation happens in a warm-up before the timed repeats.
+shown). Rates are steady-state: compilation happens in a warm-up before the timed repeats,
+except in the whole-process section, where each repeat is a fresh process timed from the shell
+(start-up, imports and loading the compiled programs included; a warm-up run fills the
+compilation cache it then reads, as a user's second run finds it).
 Needs the `bench` extra (torch==2.13.0, the CPU build).
 """
 
@@ -34,10 +37,18 @@ from bcrl.io.provenance import versions
 
 SIZES = {
     # episode length of the update benchmark, e2e episodes (CartPole, LunarLander), seeds
-    "tiny": {"T": 20, "cartpole_episodes": 4, "lunar_episodes": 1, "seeds": 2, "memory_seeds": 2},
+    "tiny": {
+        "T": 20,
+        "cartpole_episodes": 4,
+        "whole_episodes": 3,
+        "lunar_episodes": 1,
+        "seeds": 2,
+        "memory_seeds": 2,
+    },
     "full": {
         "T": 500,
         "cartpole_episodes": 60,
+        "whole_episodes": 400,
         "lunar_episodes": 6,
         "seeds": 10,
         "memory_seeds": 32,
@@ -123,6 +134,29 @@ def bcrl_e2e(env_id: str, seeds: int, episodes: int, kernel: str = "jax"):
     return run
 
 
+def whole_process(seeds: int, episodes: int, cache_env: dict, *extra: str):
+    """A fresh `bcrl train` process (gymnax CartPole, backward REINFORCE with baseline, default
+    options plus `extra`): its env steps/s timed from the shell; refuses to count a run whose
+    kernel is not the one asked for (`--kernel auto` must take the fused kernel here)."""
+    from benchmarks.startup import bcrl_process
+
+    want = extra[-1] if extra else "fused"
+
+    def run():
+        out = bcrl_process(episodes, seeds, cache_env, extra)
+        if out["kernel"] != want:
+            raise RuntimeError(f"expected kernel {want!r}, the run said {out['kernel']!r}")
+        return out["steps_per_s"]
+
+    return run
+
+
+def torch_whole_process(seeds: int, episodes: int):
+    from benchmarks.startup import torch_process
+
+    return lambda: torch_process(episodes, seeds)["steps_per_s"]
+
+
 def one_thread(run):
     """`run` with the fused kernel's seeds on one thread (BCRL_FUSED_THREADS=1)."""
 
@@ -144,7 +178,8 @@ def env_floor(env_id: str):
     """The env's own step rate (random actions, no policy, no learning): the floor."""
     from benchmarks.floor import raw_step_rate
 
-    return lambda: raw_step_rate(env_id, steps=5_000)
+    steps = 200_000 if env_id.startswith("gymnax:") else 5_000  # compiled: more to time
+    return lambda: raw_step_rate(env_id, steps=steps)
 
 
 def rollout_floor(env_id: str, seeds: int, episodes: int):
@@ -267,7 +302,9 @@ def main(argv=None) -> dict:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--out", default="benchmarks/results.json")
     p.add_argument(
-        "--skip", default="", help="comma-separated sections to skip: updates,cartpole,lunar,memory"
+        "--skip",
+        default="",
+        help="comma-separated sections to skip: updates,cartpole,whole,lunar,memory",
     )
     args = p.parse_args(argv)
     size, skip = SIZES[args.size], set(filter(None, args.skip.split(",")))
@@ -278,14 +315,19 @@ def main(argv=None) -> dict:
         "rows": [],
     }
 
-    def section(name, contenders, unit, baseline):
+    def section(name, contenders, unit, baseline, cold=()):
+        """`cold`: contenders run without a warm-up (fresh processes with nothing to warm)."""
         runs = {label: make() for label, make in contenders}
-        for run in runs.values():
-            run()  # warm-up: compilation, lazy initialisation, caches
+        for label, run in runs.items():
+            if label not in cold:
+                run()  # warm-up: compilation, lazy initialisation, caches
         rates = {label: [] for label in runs}
-        for _ in range(args.repeats):  # alternate the contenders
+        for i in range(args.repeats):  # alternate the contenders
             for label, run in runs.items():
                 rates[label].append(run())
+            partial = Path(args.out).with_suffix(".partial.json")  # a long section's progress
+            partial.parent.mkdir(parents=True, exist_ok=True)
+            partial.write_text(json.dumps({"section": name, "repeats": i + 1, **rates}) + "\n")
         base = statistics.median(rates[baseline])
         for label, rs in rates.items():
             row = {
@@ -343,6 +385,40 @@ def main(argv=None) -> dict:
             "env steps/s",
             "pytorch + gymnasium",
         )
+    if "whole" not in skip:
+        import tempfile
+
+        e = size["whole_episodes"]
+        with tempfile.TemporaryDirectory() as d:
+            cache_env = {**os.environ, "BCRL_CACHE_DIR": str(Path(d) / "cache")}
+            torch_label = f"pytorch + gymnasium, {n} seeds one after another"
+            section(
+                f"whole process, gymnax CartPole-v1, {n} seeds, {e} episodes",
+                [
+                    (torch_label, lambda: torch_whole_process(n, e)),
+                    *(
+                        [
+                            (
+                                "bcrl train (kernel auto: fused)",
+                                lambda: whole_process(n, e, cache_env),
+                            )
+                        ]
+                        if fused
+                        else []
+                    ),
+                    (
+                        "bcrl train --kernel jax",
+                        lambda: whole_process(n, e, cache_env, "--kernel", "jax"),
+                    ),
+                    (  # the env's own rate, compiled: a reference, not a whole process
+                        "env only (compiled, random actions, 10 envs)",
+                        lambda: env_floor("gymnax:CartPole-v1"),
+                    ),
+                ],
+                "env steps/s",
+                torch_label,
+                cold=(torch_label,),
+            )
     if "lunar" not in skip:
         e = size["lunar_episodes"]
         section(
@@ -417,9 +493,9 @@ def print_table(results: dict) -> None:
         if row["section"] != section:
             section = row["section"]
             print(f"\n{section}")
-            print(f"  {'contender':<34}{'median':>12}{'min-max':>24}{'vs torch':>10}")
+            print(f"  {'contender':<52}{'median':>12}{'min-max':>24}{'vs torch':>10}")
         print(
-            f"  {row['contender']:<34}{row['median']:>12,.0f}"
+            f"  {row['contender']:<52}{row['median']:>12,.0f}"
             f"{row['min']:>12,.0f}-{row['max']:<11,.0f}{row['ratio_vs_torch']:>9.1f}x"
         )
     if "peak_rss_mib" in results:

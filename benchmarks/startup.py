@@ -51,33 +51,61 @@ def _time(args, env) -> float:
 
 TORCH = (
     "import json, sys; from benchmarks.torch_reference import train; "
-    "print(json.dumps(train('CartPole-v1', 0, int(sys.argv[1]))))"
+    "outs = [train('CartPole-v1', s, int(sys.argv[1])) for s in range(int(sys.argv[2]))]; "
+    "print(json.dumps(sum(o['env_steps'] for o in outs)))"
 )
+
+
+def bcrl_process(episodes: int, seeds: int, env: dict, extra=()) -> dict:
+    """One fresh `bcrl train` process on gymnax CartPole (backward REINFORCE with baseline,
+    default options plus `extra`), timed from the shell: seconds, env steps, env steps/s, and
+    the kernel it says it trained with."""
+    import pandas as pd
+
+    with tempfile.TemporaryDirectory() as d:
+        args = ["train", "--env", "gymnax:CartPole-v1", "--algo", "reinforce-baseline"]
+        args += ["--order", "backward", "--episodes", str(episodes), "--seeds", f"0-{seeds - 1}"]
+        args += ["--no-progress", *extra, "--out", str(Path(d) / "run")]
+        t = time.perf_counter()
+        done = subprocess.run(
+            [sys.executable, "-m", "bcrl", *args],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        s = time.perf_counter() - t
+        lengths = pd.read_parquet(Path(d) / "run" / "metrics.parquet", columns=["length"])
+    said = [ln for ln in done.stdout.splitlines() if ", kernel " in ln]  # the summary line
+    kernel = said[0].split(", kernel ", 1)[1] if said else None
+    steps = int(lengths["length"].sum())
+    return {"seconds": s, "env_steps": steps, "steps_per_s": steps / s, "kernel": kernel}
+
+
+def torch_process(episodes: int, seeds: int) -> dict:
+    """One fresh process of the PyTorch + Gymnasium script, its seeds one after another (as a
+    user's script runs them), timed from the shell."""
+    t = time.perf_counter()
+    done = subprocess.run(
+        [sys.executable, "-c", TORCH, str(episodes), str(seeds)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    s = time.perf_counter() - t
+    steps = int(json.loads(done.stdout.strip().splitlines()[-1]))
+    return {"seconds": s, "env_steps": steps, "steps_per_s": steps / s}
 
 
 def whole_process(episodes: int) -> dict:
     """Env steps/s of bcrl's 10-seed run and of the PyTorch script's one seed, each including
     its process's start-up."""
-    import pandas as pd
-
     out = {}
     with tempfile.TemporaryDirectory() as d:
         env = {**os.environ, "BCRL_CACHE_DIR": str(Path(d) / "cache")}
         for name in ("bcrl, 10 seeds, empty cache", "bcrl, 10 seeds, warm cache"):
-            run = Path(d) / name.replace(" ", "").replace(",", "_")
-            args = ["train", "--env", "gymnax:CartPole-v1", "--algo", "reinforce-baseline"]
-            args += ["--episodes", str(episodes), "--seeds", "0-9", "--no-progress"]
-            s = _time(args + ["--out", str(run)], env)
-            lengths = pd.read_parquet(run / "metrics.parquet", columns=["length"])["length"]
-            steps = int(lengths.sum())
-            out[name] = {"seconds": s, "env_steps": steps, "steps_per_s": steps / s}
-    t = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-c", TORCH, str(episodes)], check=True, capture_output=True, text=True
-    )
-    s = time.perf_counter() - t
-    steps = json.loads(done.stdout.strip().splitlines()[-1])["env_steps"]
-    torch = {"seconds": s, "env_steps": steps, "steps_per_s": steps / s}
+            out[name] = bcrl_process(episodes, 10, env, ["--kernel", "jax"])
+    torch = torch_process(episodes, 1)
     out["PyTorch + Gymnasium, 1 seed"] = torch
     ref = torch["steps_per_s"]
     for v in out.values():
