@@ -4,16 +4,17 @@ into C++, `bcrl/algos/fused_episode.cc`) against bcrl's JAX path (`--kernel jax`
 `Reinforce.update` jitted, on a fixed 500-step episode, 1 seed, side by side in one process.
 It checks first that both paths end the sweep at the same parameters (float32 tolerance), in
 both orders, then times them. The gate (#16): keep the kernel only if it is at least 2x the
-JAX path at 1 seed.
+JAX path at 1 seed. `--algo a2c`: A2C with --n-steps 1 (#22), whose targets read the value
+net at s_t+1 as it is at each step: one more forward pass per step on both paths.
 
-    python -m benchmarks.fused_step [--out benchmarks/fused_step.json]
+    python -m benchmarks.fused_step [--algo reinforce-baseline|a2c] [--out FILE]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
-import sys
 import time
 
 import jax
@@ -41,8 +42,18 @@ def episode() -> Trajectory:
     )
 
 
+ALGOS = {  # --algo: the config's own options, the default results file
+    "reinforce-baseline": ({}, "benchmarks/fused_step.json"),
+    "a2c": ({"n_steps": 1}, "benchmarks/fused_step_a2c.json"),
+}
+
+
 def main(argv=None) -> int:
-    out_path = (argv or sys.argv[1:] + ["--out", "benchmarks/fused_step.json"])[1]
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--algo", choices=sorted(ALGOS), default="reinforce-baseline")
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    options, default_out = ALGOS[args.algo]
     spec = envs.resolve("gymnax:CartPole-v1")
     traj = episode()
     key = jax.random.PRNGKey(1)
@@ -50,7 +61,7 @@ def main(argv=None) -> int:
     contenders = {}
     for order in ("backward", "forward"):
         cfg = TrainConfig(
-            env="gymnax:CartPole-v1", algo="reinforce-baseline", order=order, kernel="jax"
+            env="gymnax:CartPole-v1", algo=args.algo, order=order, kernel="jax", **options
         )
         algo = make_algorithm(cfg, spec)
         state = algo.init(jax.random.PRNGKey(0))
@@ -97,7 +108,9 @@ def main(argv=None) -> int:
             rates[name].append(sweeps * T * seeds / (time.perf_counter() - t))
     out = {
         "load": os.getloadavg()[0],
-        "network": "2x128 ReLU, CartPole (4 inputs, 2 actions), REINFORCE with baseline, Adam",
+        "network": "2x128 ReLU, CartPole (4 inputs, 2 actions), Adam",
+        "algo": args.algo,
+        "options": options,
         "updates_per_s": {
             n: {"median": statistics.median(r), "min": min(r), "max": max(r)}
             for n, r in rates.items()
@@ -107,7 +120,7 @@ def main(argv=None) -> int:
     med = {n: r["median"] for n, r in out["updates_per_s"].items()}
     out["ratio_fused_over_jax"] = med["fused ffi"] / med["jax path"]
     out["ratio_fused_over_jax_10_seeds"] = med["fused ffi, 10 seeds"] / med["jax path, 10 seeds"]
-    write_result(out, out_path)
+    write_result(out, args.out or default_out)
     return 0
 
 

@@ -325,9 +325,11 @@ def main(argv=None) -> dict:
         for i in range(args.repeats):  # alternate the contenders
             for label, run in runs.items():
                 rates[label].append(run())
-            partial = Path(args.out).with_suffix(".partial.json")  # a long section's progress
+            # the finished sections and this one's repeats so far, should a long run stop
+            partial = Path(args.out).with_suffix(".partial.json")
             partial.parent.mkdir(parents=True, exist_ok=True)
-            partial.write_text(json.dumps({"section": name, "repeats": i + 1, **rates}) + "\n")
+            now = {"section": name, "repeats": i + 1, "rates": rates}
+            partial.write_text(json.dumps({**results, "running": now}, indent=1) + "\n")
         base = statistics.median(rates[baseline])
         for label, rs in rates.items():
             row = {

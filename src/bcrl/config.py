@@ -36,6 +36,7 @@ KERNELS = ("auto", "jax", "fused")
 
 
 REINFORCE = ("reinforce", "reinforce-baseline")
+FUSED = (*REINFORCE, "a2c")  # the algorithms the fused kernel computes (--kernel)
 WITH_VALUE_NET = ("reinforce-baseline", "a2c", "ppo")
 WITH_CRITIC = (*WITH_VALUE_NET, "sac")
 DQNS = VALUE_BASED
@@ -173,11 +174,11 @@ class TrainConfig:
     kernel: str = _option(
         "auto",
         "auto (fused where it applies, else jax; it says which) | jax (the reference) | fused "
-        "(each episode's per-step updates in one C++ call: discrete actions, granularity step or "
-        "chunk:K, "
-        "1-3 hidden layers, any optimizer, activation, baseline and gradient-at; compiled on "
-        "first use with g++; agrees with jax to float32 rounding)",
-        REINFORCE,
+        "(each episode's per-step updates in one C++ call: discrete or continuous actions, "
+        "granularity step or chunk:K, 1-3 hidden layers, any optimizer, activation, baseline "
+        "and gradient-at; a2c with one env per seed; compiled on first use with g++; agrees "
+        "with jax to float32 rounding)",
+        FUSED,
     )
 
     # --- Evaluation during training; never changes what is trained. ---
@@ -388,9 +389,9 @@ class TrainConfig:
             if v not in allowed:
                 option = name.replace("_", "-")
                 raise ConfigError(f"unknown {option} {v!r}; allowed: {', '.join(allowed)}")
-        if self.kernel == "fused" and not reinforce:
+        if self.kernel == "fused" and self.algo not in FUSED:
             raise ConfigError(
-                f"kernel {self.kernel!r} applies to reinforce and reinforce-baseline only"
+                f"kernel {self.kernel!r} applies to reinforce, reinforce-baseline and a2c only"
             )
         if self.baseline != "live" and self.algo != "reinforce-baseline":
             raise ConfigError(f"baseline {self.baseline!r} needs algo reinforce-baseline")
@@ -460,7 +461,7 @@ class TrainConfig:
     def result_fields(self) -> TrainConfig:
         """The config with the fields that cannot change results set to their defaults (the
         kernel too, for the algorithms that have only the JAX path)."""
-        kernel = self.kernel if self.algo in REINFORCE else "jax"
+        kernel = self.kernel if self.algo in FUSED else "jax"
         return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None, kernel=kernel)
 
     def replace(self, **changes) -> TrainConfig:

@@ -23,7 +23,7 @@ SPEC = envs.resolve("gymnax:CartPole-v1")
 KEY = jax.random.PRNGKey(3)
 
 
-def episode(T, max_len=500):
+def episode(T, max_len=500, terminated=True):
     rng = np.random.default_rng(T)
     obs = np.zeros((max_len, 4), np.float32)
     obs[:T] = rng.normal(size=(T, 4))
@@ -37,8 +37,8 @@ def episode(T, max_len=500):
             np.where(np.arange(max_len) < T, rng.normal(size=max_len) + 1, 0.0), jnp.float32
         ),
         jnp.int32(T),
-        jnp.bool_(True),
-        jnp.zeros(4, jnp.float32),
+        jnp.bool_(terminated),
+        jnp.asarray(rng.normal(size=4), jnp.float32),  # s_T: a time limit bootstraps from it
     )
 
 
@@ -108,6 +108,35 @@ def test_fused_sweep_ends_where_the_jax_path_does(algo, order, extra, T):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize(
+    "order, extra",
+    [
+        ("backward", {"n_steps": 1}),
+        ("forward", {"n_steps": 1}),
+        ("random", {"n_steps": 1, "entropy_coef": 0.01}),
+        ("backward", {"n_steps": 5, "entropy_coef": 0.05}),
+        ("forward", {"n_steps": 0}),
+        ("backward", {"n_steps": 1, "granularity": "chunk:4"}),
+        ("backward", {"n_steps": 1, "optimizer": "sgd", "activation": "tanh", "lr": 1e-3}),
+        ("forward", {"n_steps": 3, "max_grad_norm": 0.5, "hidden": (32, 48, 16)}),
+    ],
+)
+@pytest.mark.parametrize("T, terminated", [(200, True), (37, False)])
+def test_a2c_sweeps_on_the_kernel_as_on_the_jax_path(order, extra, T, terminated):
+    """A2C's targets bootstrap from the value net as it is at each step (after the steps the
+    order put before), from s_T too where a time limit cut the episode."""
+    cfg = TrainConfig(env="gymnax:CartPole-v1", algo="a2c", order=order, **extra)
+    (ref, ref_info), (got, got_info) = both(cfg, episode(T, terminated=terminated))
+    init = make_algorithm(cfg, SPEC).init(jax.random.PRNGKey(0)).params
+    k = int(cfg.granularity.removeprefix("chunk:")) if cfg.granularity != "step" else 1
+    moved = min(-(-T // k), 20) * 0.5 * cfg.lr  # Adam steps are about lr long
+    assert max_diff(ref.params, init) > moved * (0.1 if cfg.optimizer == "sgd" else 1)
+    assert max_diff(ref.params, got.params) < 5e-6
+    assert int(got_info.updates) == int(ref_info.updates)
+    for a, b in zip(ref_info.columns(), got_info.columns(), strict=True):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-6)
+
+
 def continuous_episode(T, spec, max_len=200):
     rng = np.random.default_rng(T + 1)
     dim, obs_dim = spec.action_dim, spec.obs_dim
@@ -137,6 +166,8 @@ def continuous_episode(T, spec, max_len=200):
         ("gymnax:Pendulum-v1", "reinforce-baseline", "forward", {"max_grad_norm": 0.5}),
         ("gymnax:Pendulum-v1", "reinforce-baseline", "backward", {"gradient_at": "episode-start"}),
         ("gymnax:Pendulum-v1", "reinforce-baseline", "backward", {"baseline": "frozen"}),
+        ("gymnax:Pendulum-v1", "a2c", "backward", {"n_steps": 1, "entropy_coef": 0.01}),
+        ("LunarLanderContinuous-v3", "a2c", "forward", {"n_steps": 5}),
     ],
 )
 @pytest.mark.parametrize("T", [200, 37])
@@ -186,6 +217,7 @@ def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
         (dict(hidden=(8, 8, 8, 8)), "hidden \\[8, 8, 8, 8\\] \\(it takes 1-3 hidden layers\\)"),
         (dict(granularity="episode"), "granularity 'episode'"),
         (dict(diagnostics=True), "diagnostics"),
+        (dict(algo="a2c", num_envs=2), "a2c with num-envs 2"),
     ],
 )
 def test_fused_refuses_what_it_does_not_support(kw, message):
@@ -197,7 +229,7 @@ def test_fused_refuses_what_it_does_not_support(kw, message):
 def test_kernel_values_are_checked():
     with pytest.raises(ConfigError, match="unknown kernel 'cuda'; allowed: auto, jax, fused"):
         TrainConfig(kernel="cuda")
-    with pytest.raises(ConfigError, match="applies to reinforce and reinforce-baseline only"):
+    with pytest.raises(ConfigError, match="applies to reinforce, reinforce-baseline and a2c only"):
         TrainConfig(algo="ppo", kernel="fused")
 
 
@@ -284,6 +316,10 @@ def test_auto_is_the_default_and_takes_the_fused_kernel_where_it_applies(tmp_pat
         "the fused kernel does not cover hidden [8, 8, 8, 8] (it takes 1-3 hidden layers)"
     )
     assert make_algorithm(TrainConfig(env="gymnax:CartPole-v1", kernel="jax"), SPEC).kernel == "jax"
+    a2c = make_algorithm(TrainConfig(env="gymnax:CartPole-v1", algo="a2c", n_steps=1), SPEC)
+    assert (a2c.kernel, a2c.kernel_why) == ("fused", None)
+    a2c = make_algorithm(TrainConfig(env="gymnax:CartPole-v1", algo="a2c", num_envs=4), SPEC)
+    assert a2c.kernel_why == "the fused kernel does not cover a2c with num-envs 4"
     # bcrl train says which, on its summary line (a refusal stays one line: nothing before it)
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--no-progress"]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
@@ -315,8 +351,13 @@ def test_stored_runs_keep_their_keys_under_the_new_default():
     auto = TrainConfig(env="gymnax:CartPole-v1")
     assert store.config_key(auto) != store.config_key(jax_path)  # numerics differ: own key
     # an algorithm with the JAX path only: the kernel cannot change its runs, nor its key
-    a2c = TrainConfig(env="gymnax:CartPole-v1", algo="a2c")
-    assert store.config_key(a2c) == store.config_key(a2c.replace(kernel="jax"))
+    ppo = TrainConfig(env="gymnax:CartPole-v1", algo="ppo")
+    assert store.config_key(ppo) == store.config_key(ppo.replace(kernel="jax"))
+    # A2C, on the kernel since it covers it: its stored (JAX-path) runs keep their key
+    a2c = TrainConfig(env="gymnax:CartPole-v1", algo="a2c", kernel="jax")
+    record = {k: v for k, v in a2c.to_dict().items() if k != "kernel"}
+    assert store.config_key(TrainConfig.from_dict(record)) == store.config_key(a2c)
+    assert store.config_key(a2c.replace(kernel="auto")) != store.config_key(a2c)
 
 
 def test_every_committed_spec_pins_the_jax_path():
@@ -334,6 +375,8 @@ REPLAYED = [
     ("mechanism", "cartpole-reinforce-baseline-backward-step-lr0.0001-31b2581a7a"),  # at start
     ("mechanism", "cartpole-reinforce-baseline-backward-step-lr0.0001-9679ae1592"),  # frozen
     ("reproduction", "cartpole-reinforce-baseline-backward-step-lr0.0001-ac43ce7518"),  # 3x256
+    ("beyond", "cartpole-a2c-backward-step-lr0.0001-ae577b5008"),  # A2C, n_steps 1
+    ("beyond", "cartpole-a2c-forward-step-lr0.0001-8c25d38efe"),  # A2C, n_steps 5
 ]
 
 

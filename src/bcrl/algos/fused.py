@@ -1,9 +1,11 @@
-"""`--kernel fused`: a whole episode of per-step REINFORCE (with baseline) as one call into C++
-(`fused_episode.cc`, an XLA FFI custom call inside the compiled program), for the common case:
-a categorical or diagonal Gaussian policy, 1-3 ReLU or tanh hidden layers, Adam or SGD
-(clipped or not), one optimizer step per step or per chunk of K steps, the live or the frozen
-baseline, gradients at the current parameters or at the episode's start. Same math as
-`Reinforce.update`; a vmapped seed batch is one call, its seeds split over threads
+"""`--kernel fused`: a whole episode of per-step REINFORCE (with baseline) or A2C as one call
+into C++ (`fused_episode.cc`, an XLA FFI custom call inside the compiled program), for the
+common case: a categorical or diagonal Gaussian policy, 1-3 ReLU or tanh hidden layers, Adam or
+SGD (clipped or not), one optimizer step per step or per chunk of K steps, the live or the
+frozen baseline, gradients at the current parameters or at the episode's start; A2C's n-step
+targets (bootstrapped from the value net as it is at each step) and entropy bonus, one env per
+seed. Same math as `Reinforce.update` and `A2C.update`; a vmapped seed batch is one call, its
+seeds split over threads
 (`threads`); results agree with it to float32 rounding (about 1e-6 after a 500-step
 sweep; not bit for bit, so fused runs get their own store keys). The JAX path stays the
 reference; `--kernel auto`, the default, takes the kernel wherever it applies (`choose`).
@@ -29,6 +31,9 @@ import numpy as np
 import optax
 
 from bcrl import cache
+from bcrl.algos.common import StepStats, TrainState, episode_info, guard_divergence
+from bcrl.config import FUSED
+from bcrl.core import order as curriculum
 from bcrl.errors import ConfigError
 
 SOURCE = Path(__file__).with_name("fused_episode.cc")
@@ -40,7 +45,9 @@ FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-f
 def unsupported(cfg, algo) -> str | None:
     """Why `cfg` cannot run on the fused kernel, or None."""
     checks = [
-        (cfg.algo in ("reinforce", "reinforce-baseline"), f"algo {cfg.algo!r}"),
+        (cfg.algo in FUSED, f"algo {cfg.algo!r}"),
+        # A2C's N envs of a round are one update over all their steps, another shape
+        (cfg.algo != "a2c" or cfg.num_envs == 1, f"a2c with num-envs {cfg.num_envs}"),
         (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
         (cfg.granularity != "episode", "granularity 'episode' (one step: nothing to fuse)"),
         (not cfg.diagnostics, "diagnostics"),
@@ -154,10 +161,30 @@ def threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length, frozen_v=None):
+def update(algo, state, traj, episode, key, returns, weights, frozen_v=None, boot=None):
+    """`algo.update` (REINFORCE, A2C) on the kernel: the sweep over the episode in curriculum
+    order, the divergence guard and the episode's statistics, as `train_on_episode` gives
+    them on the JAX path."""
+    order = curriculum.ordered_steps(algo.order, traj.length, algo.max_len, episode, key)
+    args = (traj.obs, traj.actions, returns, weights, order, traj.length)
+    params, opt_state, sums = sweep(
+        algo, state.params, state.opt_state, *args, frozen_v=frozen_v, boot=boot
+    )
+    stats = StepStats(*sums)
+    new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
+    k = algo.granularity.steps_per_update or 1
+    n_updates = (jnp.asarray(traj.length, jnp.int32) + k - 1) // k  # the schedule's chunks
+    return new, episode_info(stats, n_updates, new.diverged)
+
+
+def sweep(
+    algo, params, opt_state, obs, actions, returns, weights, order, length, frozen_v=None, boot=None
+):
     """The episode's per-step updates in `order` (time indices, the first `length` real):
     returns (params, opt_state, (policy loss, value loss, policy grad norm, value grad norm)
-    summed over the steps). `frozen_v`: V(s_t) of the episode's start (--baseline frozen)."""
+    summed over the steps). `frozen_v`: V(s_t) of the episode's start (--baseline frozen).
+    `boot`: A2C's (states bootstrapped from, coef_t); the target is then
+    returns_t + coef_t V(s_boot_t), V as the value net is at the step."""
     cfg = algo.cfg
     with_value = "value" in params
     empty = jnp.zeros(0, jnp.float32)
@@ -178,18 +205,21 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         value_args = (empty,) * 3
     steps_taken = [a.count if a is not None else jnp.int32(0) for a in (adam_pi, adam_v)]
     frozen = frozen_v is not None
+    zeros = jnp.zeros(returns.shape, jnp.float32)
+    boot_obs, boot_coef = boot if boot is not None else (obs, zeros)  # unread without boot
     # actions as float32 for both heads: categorical indices are small integers, exact in it
     args = (
         obs, actions.astype(jnp.float32), returns, weights, order, jnp.reshape(length, (1,)),
-        frozen_v if frozen else jnp.zeros(returns.shape, jnp.float32),
+        frozen_v if frozen else zeros, boot_obs.astype(jnp.float32), boot_coef,
         *policy_args, *value_args, jnp.stack(steps_taken).astype(jnp.int32),
     )  # fmt: skip
-    shapes = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in args[7:]]
+    first = 9  # the first parameter buffer: it and those after it are updated in place
+    shapes = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in args[first:]]
     shapes.append(jax.ShapeDtypeStruct((4,), jnp.float32))
     call = jax.ffi.ffi_call(
         TARGET,
         shapes,
-        input_output_aliases={i: i - 7 for i in range(7, 14)},
+        input_output_aliases={i: i - first for i in range(first, first + 7)},
         vmap_method="broadcast_all",  # a batch's seeds in one call, over `threads` threads
     )
     h1, h2, h3 = (*cfg.hidden, 0, 0)[:3]
@@ -206,12 +236,14 @@ def sweep(algo, params, opt_state, obs, actions, returns, weights, order, length
         frozen=np.int64(frozen),
         at_start=np.int64(cfg.gradient_at == "episode-start"),
         chunk=np.int64(algo.granularity.steps_per_update or 1),
+        bootstrap=np.int64(boot is not None),
         lr_pi=np.float32(cfg.lr),
         lr_v=np.float32(cfg.value_rate),
         b1=np.float32(0.9),
         b2=np.float32(0.999),
         eps=np.float32(1e-8),
         max_norm=np.float32(cfg.max_grad_norm or 0.0),
+        entropy=np.float32(cfg.entropy_coef if cfg.algo == "a2c" else 0.0),
         threads=np.int64(threads()),
     )
     new_params = {"policy": _unflat(p, pol)}

@@ -1,4 +1,4 @@
-// One episode of per-step REINFORCE (with baseline) in one XLA FFI call, `--kernel fused`
+// One episode of per-step REINFORCE (with baseline) or A2C in one XLA FFI call, `--kernel fused`
 // (bcrl.algos.fused builds and calls it; benchmarks/fused_step.py measures it): for each step
 // t in the given order, the forward pass of the policy and value MLPs (1-3 ReLU or tanh hidden
 // layers) at the current parameters, the hand-written backward pass, and one Adam or SGD step
@@ -10,6 +10,9 @@
 // "Dense_*"). The math is bcrl.algos.reinforce's:
 //   delta_t = G_t - V(s_t) (G_t without a value net);  policy loss -w_t delta_t log pi(a_t|s_t);
 //   value loss 0.5 delta_t^2
+// and A2C's (bcrl.algos.a2c), where the target bootstraps from the value net as it is now:
+//   G_t = R_t + coef_t V(s_boot_t) (a constant for the gradient), and the policy loss gains
+//   -c_H H(pi(.|s_t)) (the entropy bonus)
 // and optax's (Adam's bias corrections applied as multiplications by their inverses).
 // Parameters are flat float32 vectors in jax.tree.leaves order of a Flax MLP: Dense_0 bias,
 // Dense_0 kernel (in x h1, row-major), Dense_1 bias, kernel, ...
@@ -202,15 +205,15 @@ Step step_at(bool adam, float lr, float b1, float b2, float eps, int32_t count, 
 struct Setup {
   Layout lp, lv;
   int64_t in, n_actions, n_std, np_all, nv, nm_p, nm_v, act_w;
-  bool gaussian, with_value, adam, frozen, at_start;
+  bool gaussian, with_value, adam, frozen, at_start, bootstrap;
   int64_t activation, chunk;
-  float lr_pi, lr_v, b1, b2, eps, max_norm;
+  float lr_pi, lr_v, b1, b2, eps, max_norm, entropy;
 };
 
 // One seed's buffers: its episode (T steps) in, its parameters and Adam moments updated in
 // place, its 4 summed statistics out.
 struct Seed {
-  const float *obs, *actions, *returns, *weights, *frozen_v;
+  const float *obs, *actions, *returns, *weights, *frozen_v, *boot_obs, *boot_coef;
   const int32_t* order;
   int32_t n;  // the episode's real length (the rest is padding)
   float *p, *pm, *pv, *q, *qm, *qv;
@@ -231,7 +234,7 @@ void Episode(const Setup& u, const Seed& e) {
   const float* gp = u.at_start ? p0.data() : p;
   const float* gq = u.at_start ? q0.data() : q;
   int32_t count_pi = e.counts[0], count_v = e.counts[1];
-  Pass sp(lp), sv(lv);
+  Pass sp(lp), sv(lv), sb(lv);  // sb: the value net at the state a target bootstraps from
   std::vector<float> d_std(n_std);  // d(policy loss)/d log_std of the current step
   const float half_log_2pi = 0.5f * std::log(2.0f * static_cast<float>(M_PI));
   double sums[4] = {0, 0, 0, 0};
@@ -241,7 +244,11 @@ void Episode(const Setup& u, const Seed& e) {
     const float* x = e.obs + t * in;
     forward(lp, gp, x, sp, u.activation);
     if (with_value) forward(lv, gq, x, sv, u.activation);
-    const float g_t = e.returns[t];
+    float g_t = e.returns[t];
+    if (u.bootstrap && e.boot_coef[t] != 0.0f) {  // A2C: R_t + coef_t V(s_boot), V as it is now
+      forward(lv, gq, e.boot_obs + t * in, sb, u.activation);
+      g_t = g_t + e.boot_coef[t] * sb.y[0];
+    }
     const float delta = g_t - (with_value ? sv.y[0] : 0.0f);
     // --baseline frozen: the policy's advantage from the value net of the episode's start
     const float advantage = u.frozen ? g_t - e.frozen_v[t] : delta;
@@ -256,6 +263,10 @@ void Episode(const Setup& u, const Seed& e) {
         logp += -0.5f * zi * zi - ls[i] - half_log_2pi;
         sp.dy[i] = -coef * zi * inv;        // d(-coef logp)/d mu = -coef z / sigma
         d_std[i] = -coef * (zi * zi - 1.0f);  // d(-coef logp)/d ls = -coef (z^2 - 1)
+        if (u.entropy != 0.0f) {  // H = sum ls + log(2 pi e)/2: d(-c_H H)/d ls = -c_H
+          d_std[i] += -u.entropy;
+          sums[0] += -u.entropy * (ls[i] + half_log_2pi + 0.5f);
+        }
       }
     } else {
       float mx = sp.y[0];
@@ -263,9 +274,22 @@ void Episode(const Setup& u, const Seed& e) {
       float z = 0.0f;
       for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
       const int32_t act = static_cast<int32_t>(e.actions[t]);
-      logp = sp.y[act] - mx - std::log(z);
+      const float log_z = std::log(z);
+      logp = sp.y[act] - mx - log_z;
       for (int64_t a = 0; a < n_actions; ++a)  // d(-coef logp)/dlogits = coef (p - 1_a)
         sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
+      if (u.entropy != 0.0f) {  // H = -sum p log p: d(-c_H H)/dlogit_a = c_H p_a (log p_a + H)
+        float h = 0.0f;
+        for (int64_t a = 0; a < n_actions; ++a) {
+          const float lp_a = sp.y[a] - mx - log_z;
+          h -= std::exp(lp_a) * lp_a;
+        }
+        for (int64_t a = 0; a < n_actions; ++a) {
+          const float lp_a = sp.y[a] - mx - log_z;
+          sp.dy[a] += u.entropy * std::exp(lp_a) * (lp_a + h);
+        }
+        sums[0] += -u.entropy * h;
+      }
     }
     *n_pi = backward(lp, gp, x, sp, u.activation) + sq(d_std.data(), n_std);
     sums[0] += -coef * logp;
@@ -336,7 +360,8 @@ float* into(R& out, const A& in) {  // results alias their inputs where XLA allo
 ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
                        ffi::Buffer<ffi::F32> returns, ffi::Buffer<ffi::F32> weights,
                        ffi::Buffer<ffi::S32> order, ffi::Buffer<ffi::S32> length,
-                       ffi::Buffer<ffi::F32> frozen_v, ffi::Buffer<ffi::F32> pol,
+                       ffi::Buffer<ffi::F32> frozen_v, ffi::Buffer<ffi::F32> boot_obs,
+                       ffi::Buffer<ffi::F32> boot_coef, ffi::Buffer<ffi::F32> pol,
                        ffi::Buffer<ffi::F32> pol_m, ffi::Buffer<ffi::F32> pol_v,
                        ffi::Buffer<ffi::F32> val, ffi::Buffer<ffi::F32> val_m,
                        ffi::Buffer<ffi::F32> val_v, ffi::Buffer<ffi::S32> counts,
@@ -348,9 +373,9 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
                        int64_t h1, int64_t h2, int64_t h3, int64_t n_actions, int64_t gaussian,
                        int64_t with_value,
                        int64_t activation, int64_t adam, int64_t frozen, int64_t at_start,
-                       int64_t chunk,
+                       int64_t chunk, int64_t bootstrap,
                        float lr_pi, float lr_v, float b1, float b2, float eps, float max_norm,
-                       int64_t threads) {
+                       float entropy, int64_t threads) {
   const int64_t in = obs.dimensions().back();
   std::vector<int64_t> hidden;
   for (int64_t h : {h1, h2, h3})
@@ -363,7 +388,7 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
   const Setup u{lp, lv, in, n_actions, n_std, np_all, nv,
                 adam ? np_all : 0, adam && with_value ? lv.size : 0, gaussian ? n_actions : 1,
                 gaussian != 0, with_value != 0, adam != 0, frozen != 0, at_start != 0,
-                activation, chunk, lr_pi, lr_v, b1, b2, eps, max_norm};
+                bootstrap != 0, activation, chunk, lr_pi, lr_v, b1, b2, eps, max_norm, entropy};
   const int64_t batch = static_cast<int64_t>(length.element_count());
   const int64_t T = static_cast<int64_t>(returns.dimensions().back());
   if (static_cast<int64_t>(pol.element_count()) != batch * np_all ||
@@ -371,6 +396,8 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
       static_cast<int64_t>(pol_m.element_count()) != batch * u.nm_p ||
       static_cast<int64_t>(val_m.element_count()) != batch * u.nm_v ||
       static_cast<int64_t>(obs.element_count()) != batch * T * in ||
+      static_cast<int64_t>(boot_obs.element_count()) != batch * T * in ||
+      static_cast<int64_t>(boot_coef.element_count()) != batch * T ||
       static_cast<int64_t>(actions.element_count()) != batch * T * u.act_w)
     return ffi::Error::InvalidArgument("parameter vectors do not fit the layout");
   float* p = into(pol_out, pol);
@@ -384,7 +411,8 @@ ffi::Error EpisodeImpl(ffi::Buffer<ffi::F32> obs, ffi::Buffer<ffi::F32> actions,
   auto seed = [&](int64_t i) {
     return Seed{obs.typed_data() + i * T * in, actions.typed_data() + i * T * u.act_w,
                 returns.typed_data() + i * T,  weights.typed_data() + i * T,
-                frozen_v.typed_data() + i * T, order.typed_data() + i * T,
+                frozen_v.typed_data() + i * T, boot_obs.typed_data() + i * T * in,
+                boot_coef.typed_data() + i * T, order.typed_data() + i * T,
                 length.typed_data()[i],        p + i * np_all,
                 pm + i * u.nm_p,               pv + i * u.nm_p,
                 q + i * nv,                    qm + i * u.nm_v,
@@ -422,6 +450,8 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
+                                  .Arg<ffi::Buffer<ffi::F32>>()
                                   .Arg<ffi::Buffer<ffi::S32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
                                   .Ret<ffi::Buffer<ffi::F32>>()
@@ -442,10 +472,12 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(BcrlReinforceEpisode, EpisodeImpl,
                                   .Attr<int64_t>("frozen")
                                   .Attr<int64_t>("at_start")
                                   .Attr<int64_t>("chunk")
+                                  .Attr<int64_t>("bootstrap")
                                   .Attr<float>("lr_pi")
                                   .Attr<float>("lr_v")
                                   .Attr<float>("b1")
                                   .Attr<float>("b2")
                                   .Attr<float>("eps")
                                   .Attr<float>("max_norm")
+                                  .Attr<float>("entropy")
                                   .Attr<int64_t>("threads"));

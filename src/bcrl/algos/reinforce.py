@@ -21,15 +21,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from bcrl.algos.common import (
-    ActorCritic,
-    StepStats,
-    TrainState,
-    UpdateInfo,
-    episode_info,
-    guard_divergence,
-)
-from bcrl.core import order as curriculum
+from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
 from bcrl.core.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.core.trajectory import Trajectory
 
@@ -82,7 +74,9 @@ class Reinforce(ActorCritic):
         if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
             frozen_v = self.v(state.params["value"], traj.obs)
         if self.kernel == "fused":
-            return self._fused_update(state, traj, episode, key, g, w_t, frozen_v)
+            from bcrl.algos import fused
+
+            return fused.update(self, state, traj, episode, key, g, w_t, frozen_v)
 
         def gather(idx, valid):
             w = jnp.where(valid, w_t[idx], 0.0)
@@ -100,21 +94,6 @@ class Reinforce(ActorCritic):
         new, info = self.train_on_episode(state, traj, episode, key, gather, at, third)
         credit = self._credit(state.params, new.params, traj, g)
         return new, info._replace(diagnostics=(*credit, *info.diagnostics))
-
-    def _fused_update(self, state, traj, episode, key, g, w_t, frozen_v=None):
-        """The same sweep (granularity step) as one call into the fused kernel."""
-        from bcrl.algos import fused
-
-        order = curriculum.ordered_steps(self.order, traj.length, self.max_len, episode, key)
-        args = (traj.obs, traj.actions, g, w_t, order, traj.length)
-        params, opt_state, sums = fused.sweep(
-            self, state.params, state.opt_state, *args, frozen_v=frozen_v
-        )
-        stats = StepStats(*sums)
-        new = guard_divergence(state, TrainState(params, opt_state, state.diverged), stats)
-        k = self.granularity.steps_per_update or 1
-        n_updates = (jnp.asarray(traj.length, jnp.int32) + k - 1) // k  # the schedule's chunks
-        return new, episode_info(stats, n_updates, new.diverged)
 
     def _credit(self, before, after, traj: Trajectory, g: jax.Array) -> tuple:
         """|G_0 - V(s_0)| before and after (NaN without a baseline) and the mean over the
