@@ -82,6 +82,13 @@ def test_a_near_tie_evaluates_the_runner_up_and_the_report_says_whether_the_verd
     # every runner-up is evaluated: each verdict resting on one says whether it holds there
     assert rows and not any("near-tie untested" in r for r in rows)
     assert any("holds at the runner-up rates" in r or "**fragile**" in r for r in rows)
+    # the provenance counts every run the report reads: tuning, chosen rates, runner-ups
+    every = list(root.glob("runs/*/seed_*/run.json"))
+    tuning_runs = [p for p in every if int(p.parent.name.removeprefix("seed_")) >= 100]
+    assert tuning_runs and f"- {len(every)} finished runs (config x seed)" in text
+    assert (
+        f"{len(every) - len(tuning_runs)} on the evaluation seeds, {len(tuning_runs)} on " in text
+    )
 
 
 def test_killed_between_tuning_and_evaluation_resumes(tiny, tmp_path):

@@ -132,7 +132,8 @@ def write_report(
             "Run `bcrl reproduce` again on this folder to finish them.",
             "",
         ]
-    out += provenance_lines(root, experiments, seeds, timings)
+    read = [c for e in originals.values() for c in tuning.stored_configs(root, e)]
+    out += provenance_lines(root, read, seeds, timings)
     compared: list[Comparison] = []
     for exp in pending:  # no panel evaluated yet: its tuning so far
         chosen = tuning.resolve(exp, tunings[exp.name])
@@ -316,21 +317,28 @@ def _budgets(panel) -> str:
     return ", ".join(f"{label} {b}" for label, b in budgets.items())
 
 
-def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> list[str]:
-    """Where the numbers come from, read from the run records: code commits, library
+def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[str]:
+    """Where the numbers come from, read from the run records of every run of `configs` (the
+    report's: tuning runs, chosen rates, runner-ups) in the store: code commits, library
     versions, machines, and the summed training time."""
 
     commits: Counter[str] = Counter()
     libs: Counter[str] = Counter()
     machines: Counter[str] = Counter()
-    n = unsealed = 0
-    configs = {store.config_key(c): c for exp in experiments for c in exp.configs()}
-    for cfg in configs.values():  # figures share runs: each once
-        for seed in seeds:
+    n = unsealed = on_eval_seeds = 0
+    by_key = {store.config_key(c): c for c in configs}  # figures share runs: each once
+    for key, cfg in by_key.items():
+        stored = sorted(
+            int(p.parent.name.removeprefix("seed_"))
+            for p in (Path(root) / store.RUNS / key).glob("seed_*/run.json")
+            if p.parent.name.removeprefix("seed_").isdigit()
+        )
+        for seed in stored:
             rec = store.run_status(root, cfg, seed)
             if rec is None:
                 continue
             n += 1
+            on_eval_seeds += seed in seeds
             unsealed += store.SEAL not in rec
             v = rec.get("versions", {})
             commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
@@ -346,7 +354,12 @@ def provenance_lines(root: Path, experiments, seeds, timings: dict | None) -> li
     out = [
         "## Provenance",
         "",
-        f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`.",
+        f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`"
+        + (
+            f": {on_eval_seeds} on the evaluation seeds, {n - on_eval_seeds} on others (tuning)."
+            if n > on_eval_seeds
+            else "."
+        ),
         f"- Code: commit {counted(commits)}. (-dirty: the code differed from the commit; see "
         "CHANGELOG.md for records older than that rule.)",
         f"- Libraries: {counted(libs)}.",
