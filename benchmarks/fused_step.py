@@ -124,5 +124,17 @@ def main(argv=None) -> int:
     return 0
 
 
+def markdown_table(out: dict) -> list[str]:
+    """The results as docs/benchmarks.md shows them (a test compares the two)."""
+    rows = ["| contender | updates/s, median | min-max |", "|---|---:|---:|"]
+    for name, r in out["updates_per_s"].items():
+        rows.append(f"| {name} | {r['median']:,.0f} | {r['min']:,.0f}-{r['max']:,.0f} |")
+    rows.append(
+        f"| fused / JAX path | {out['ratio_fused_over_jax']:.2f}x at 1 seed, "
+        f"{out['ratio_fused_over_jax_10_seeds']:.2f}x at 10 | |"
+    )
+    return rows
+
+
 if __name__ == "__main__":
     raise SystemExit(main())

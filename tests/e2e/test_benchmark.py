@@ -16,13 +16,26 @@ def test_tiny_benchmark_produces_the_table_and_same_math(tmp_path, capsys):
     results = run.main(["--size", "tiny", "--repeats", "1", "--skip", "memory", "--out", str(out)])
     assert json.loads(out.read_text()) == json.loads(json.dumps(results))
     sections = {r["section"] for r in results["rows"]}
-    assert len(sections) == 3 and all(r["median"] > 0 for r in results["rows"])
+    assert len(sections) == 4 and all(r["median"] > 0 for r in results["rows"])
     check = results["check"]
     assert check["returns_max_abs_diff"] < 1e-4
     # same init, same episode, backward per-step Adam: the same parameters to float rounding,
     # while the update itself moved them by far more
     assert check["params_max_abs_diff_after_episode"] < 1e-4 < check["params_max_abs_change"]
     assert "vs torch" in capsys.readouterr().out
+
+
+def test_a_whole_process_run_on_another_kernel_than_asked_is_refused(monkeypatch):
+    """The whole-process contender `kernel auto` must have trained on the fused kernel: a run
+    that fell back to the JAX path would be timed under the wrong name."""
+    from benchmarks import startup
+
+    said = {"kernel": "jax (the fused kernel needs a C++ compiler (g++ or $CXX); none found)"}
+    monkeypatch.setattr(startup, "bcrl_process", lambda *a: {**said, "steps_per_s": 1.0})
+    with pytest.raises(RuntimeError, match="expected kernel 'fused', the run said 'jax"):
+        run.whole_process(2, 3, {})()
+    said["kernel"] = "jax"
+    assert run.whole_process(2, 3, {}, "--kernel", "jax")() == 1.0
 
 
 def test_roofline_counts_by_hand():
@@ -85,4 +98,16 @@ def test_each_lunarlander_table_in_docs_is_its_results_file(name):
     root = Path(__file__).resolve().parents[2]
     results = json.loads((root / "benchmarks" / f"{name}.json").read_text())
     doc = (root / "docs" / "benchmarks.md").read_text()
-    assert "\n".join(run.markdown_table(results)) in doc.split("## History")[0]
+    assert "\n".join(run.markdown_table(results)) in doc
+
+
+def test_the_a2c_kernel_table_in_docs_is_its_results_file():
+    from pathlib import Path
+
+    from benchmarks import fused_step
+
+    root = Path(__file__).resolve().parents[2]
+    results = json.loads((root / "benchmarks" / "fused_step_a2c.json").read_text())
+    assert results["algo"] == "a2c" and results["options"] == {"n_steps": 1}
+    doc = (root / "docs" / "benchmarks.md").read_text()
+    assert "\n".join(fused_step.markdown_table(results)) in doc.split("## History")[0]
