@@ -86,7 +86,12 @@ def test_the_current_table_in_docs_is_the_committed_results_file():
     assert table in doc.split("## History")[0], "regenerate the table from results.json"
     # the contenders the fused-kernel issue asks for are all in it
     contenders = {r["contender"] for r in results["rows"]}
-    assert {"bcrl gymnax, fused kernel", "env only (random actions, no policy)"} <= contenders
+    assert {
+        "bcrl gymnax, fused kernel",
+        "env only (random actions, no policy)",
+        "bcrl train (kernel auto: fused)",  # the whole-process section
+        "pytorch + gymnasium, 10 seeds one after another",
+    } <= contenders
 
 
 @pytest.mark.parametrize("name", ["lunar_threads", "lunar_split"])
