@@ -94,10 +94,10 @@ def test_the_current_table_in_docs_is_the_committed_results_file():
     } <= contenders
 
 
-@pytest.mark.parametrize("name", ["lunar_threads", "lunar_split"])
+@pytest.mark.parametrize("name", ["lunar_threads", "lunar_split", "lunar_rerun"])
 def test_each_lunarlander_table_in_docs_is_its_results_file(name):
     """Each LunarLander-only measurement in docs/benchmarks.md (the thread split, the state
-    split) is the table `benchmarks.run` makes of its results file."""
+    split, the rerun) is the table `benchmarks.run` makes of its results file."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
