@@ -2,7 +2,7 @@
 from the run store alone, in the order a reader meets them. The comparison tables (which runs
 pair, the headline, near-ties) are `comparisons.py`'s, the verdict rule `compare.py`'s, the
 figures `figures.py`'s, the data access `data.py`'s, the tuning section `tuning_report.py`'s,
-sweep reports `store_runs.py`'s. One job: assembling the report's text (~370 lines)."""
+sweep reports `store_runs.py`'s. One job: assembling the report's text (~410 lines)."""
 
 from __future__ import annotations
 
