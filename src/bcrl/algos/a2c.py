@@ -16,6 +16,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from bcrl.algos import fused
 from bcrl.algos.common import JointRounds, TrainState, UpdateInfo
 from bcrl.core.returns import n_step_targets
 from bcrl.core.trajectory import Trajectory
@@ -24,8 +25,6 @@ from bcrl.core.trajectory import Trajectory
 class A2C(JointRounds):
     def __init__(self, cfg, spec) -> None:
         super().__init__(cfg, spec)
-        from bcrl.algos import fused
-
         # "jax" or "fused", and why auto fell back to jax (None otherwise)
         self.kernel, self.kernel_why = fused.choose(cfg, self)
 
@@ -45,8 +44,6 @@ class A2C(JointRounds):
         """One episode, or N side by side (num_envs): one sweep over all their steps."""
         boot_obs, r_sum, coef = traj.per_episode(self._targets)
         if self.kernel == "fused":  # one episode (num_envs 1): R_t + coef_t V(s_boot) inside
-            from bcrl.algos import fused
-
             ones = jnp.ones(self.max_len, jnp.float32)
             return fused.update(self, state, traj, episode, key, r_sum, ones, boot=(boot_obs, coef))
         obs, actions = traj.steps(traj.obs), traj.steps(traj.actions)

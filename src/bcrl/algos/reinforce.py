@@ -21,6 +21,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from bcrl.algos import fused
 from bcrl.algos.common import ActorCritic, TrainState, UpdateInfo
 from bcrl.core.returns import discount_weights, discounted_returns, normalize_returns
 from bcrl.core.trajectory import Trajectory
@@ -31,8 +32,6 @@ class Reinforce(ActorCritic):
 
     def __init__(self, cfg, spec) -> None:
         super().__init__(cfg, spec)
-        from bcrl.algos import fused
-
         # "jax" or "fused", and why auto fell back to jax (None otherwise)
         self.kernel, self.kernel_why = fused.choose(cfg, self)
 
@@ -74,8 +73,6 @@ class Reinforce(ActorCritic):
         if self.cfg.baseline == "frozen":  # V of the episode's start, for every step at once
             frozen_v = self.v(state.params["value"], traj.obs)
         if self.kernel == "fused":
-            from bcrl.algos import fused
-
             return fused.update(self, state, traj, episode, key, g, w_t, frozen_v)
 
         def gather(idx, valid):
