@@ -2,10 +2,11 @@
 
 Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of episodes (rollouts
 and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
-one compiled call updates all seeds.
+one compiled call updates all seeds (on the fused kernel, two lanes of seeds take turns, so one
+lane's update runs while the host plays the other's episode).
 
 One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
-seed batches, worked out once) to its result. It is one module (~690 lines) because the one
+seed batches, worked out once) to its result. It is one module (~745 lines) because the one
 episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
 Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
 and the batch bookkeeping that makes results independent of batching and resumable bit for
@@ -356,7 +357,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
         episodes = (
             _GymnaxEpisodes(cfg, spec, algo, run_keys)
             if spec.backend == "gymnax"
-            else _GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra)
+            else _GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra, len(seeds))
         )
         state, blocks = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
         if hooks.checkpoint:
@@ -478,8 +479,8 @@ _BUNDLES: dict[str, _EnvBundle] = {}
 
 def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     """The one loop over a batch's episodes, for either backend: `episodes.run` trains the
-    next n episodes (a compiled block for gymnax, one host-rolled episode for Gymnasium) and
-    returns their `metrics.Block`."""
+    next n episodes (a compiled block for gymnax; for Gymnasium one host-rolled episode, or a
+    block of them in two lanes on the fused kernel) and returns their `metrics.Block`."""
     done, state, blocks = start.episodes_done, start.state, list(start.blocks)
     t0 -= start.wall_s
     returns_so_far = [b["return"] for b in blocks]
@@ -488,7 +489,8 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
         while done < cfg.episodes and not (cfg.total_steps and np.all(steps >= cfg.total_steps)):
             n = hooks.next_stop(done, min(episodes.max_block, cfg.episodes - done))
             n = -(-n // cfg.num_envs) * cfg.num_envs  # whole rounds (hooks fall on rounds' ends)
-            state, out = episodes.run(state, done, n)
+            state, out = episodes.run(state, done, n, steps)
+            n = len(out)  # fewer where the step budget ran out or every seed diverged
             wall = time.perf_counter() - t0
             out = out.at(done, wall)
             blocks.append(out)
@@ -518,7 +520,7 @@ class _GymnaxEpisodes:
         self.max_block = max(n, cfg.episodes_per_call // n * n)
         self.columns = metric_columns(cfg)
 
-    def run(self, state, first: int, n: int):
+    def run(self, state, first: int, n: int, steps=None):
         state, out = _gymnax_block(
             self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first)
         )
@@ -558,24 +560,42 @@ def _join_seeds(first, second):
     return jax.tree.map(lambda x, y: jnp.concatenate([x, y]), first, second)
 
 
+# Episodes per block of the two-lane pipeline: the one update a block cannot hide is about a
+# tenth of the learning time, and the progress line still moves every few seconds.
+PIPELINE_EPISODES = 10
+
+
+def _episode_columns(lane) -> list[np.ndarray]:
+    """A lane's episodes [(returns, lengths, info), ...] as (lane seeds, episodes) columns."""
+    rows = [(ret, length, *map(np.asarray, info.columns())) for ret, length, info in lane]
+    return [np.stack(c, 1) for c in zip(*rows, strict=True)]
+
+
 class _GymnasiumEpisodes:
-    """One episode at a time: the seeds' envs step on the host, then a batched update.
+    """Episodes played on the host, each followed by a batched update.
 
-    On the fused kernel, with 4 or more seeds, the seeds are played in two halves: the first
-    half's update is dispatched (XLA runs it on its own thread) while the host plays the second
-    half's episodes, so learning hides behind the envs on 2 cores. The kernel updates seeds one
-    after another (vmap_method="sequential") and each seed has its own env and generator, so
-    the halves give the numbers one batch gives (tested); the JAX path keeps one batch, whose
-    vmapped ops could round differently at another batch size."""
+    On the fused kernel, with 4 or more seeds, the seeds are two lanes (halves) with their
+    own envs, generators and state. A lane's update is dispatched (XLA runs it on its own
+    thread) and the host goes on to play the other lane's episode, so learning hides behind
+    the envs on 2 cores. With one env per seed a block runs up to `PIPELINE_EPISODES`
+    episodes this way, and a lane waits only for its own last update, never for the other's.
+    The kernel computes each seed alone (its arithmetic does not depend on the batch) and each
+    seed has its own env and generator, so lanes give the numbers one batch gives (tested). The step
+    budget and the all-diverged stop are checked after every episode, as one episode at a
+    time would. The JAX path keeps one batch, whose vmapped ops could round differently at
+    another batch size."""
 
-    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state):
+    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real):
         self.algo, self.run_keys = algo, run_keys
         self.columns = metric_columns(cfg)
         self.update = _batched_update(algo)
-        self.max_block = self.num_envs = cfg.num_envs  # a round: one episode per env
+        self.num_envs = cfg.num_envs
+        self.n_real, self.total_steps = n_real, cfg.total_steps
         n = len(seeds)
         split = getattr(algo, "kernel", "jax") == "fused" and n >= 4
         self.parts = [slice(0, n // 2), slice(n // 2, n)] if split else [slice(0, n)]
+        self.pipelined = split and cfg.num_envs == 1
+        self.max_block = PIPELINE_EPISODES if self.pipelined else cfg.num_envs  # or a round
         self.rollouts = [
             GymnasiumRollout(
                 partial(envs.make_gymnasium, spec),
@@ -612,7 +632,11 @@ class _GymnasiumEpisodes:
                 }
             )
 
-    def run(self, state, episode: int, n: int):
+    def run(self, state, episode: int, n: int, steps):
+        """Episodes episode .. episode+n-1 (fewer where the step budget is spent or every seed
+        diverged); `steps`: each real seed's env steps so far."""
+        if self.pipelined:
+            return self._run_lanes(state, episode, n, steps)
         eps = self.algo.epsilon(episode)
         eps = None if eps is None else float(eps)
         if self.num_envs == 1:
@@ -644,6 +668,38 @@ class _GymnasiumEpisodes:
             parts = [list(map(np.asarray, rows)) for _, _, rows in done]
         out: list[Any] = [np.concatenate(cols) for cols in zip(*parts, strict=True)]
         return cast(TrainState, state), Block(self.columns, out)
+
+    def _run_lanes(self, state, first: int, n: int, steps):
+        lanes = list(_split_seeds(state, self.parts[0].stop))
+        rows: list[list] = [[] for _ in lanes]  # per lane, per episode: (return, length, info)
+        steps = np.array(steps)
+        for episode in range(first, first + n):
+            eps = self.algo.epsilon(episode)
+            eps = None if eps is None else float(eps)
+            keys, at = _order_keys(self.run_keys, episode), jnp.int32(episode)
+            for j, (rollout, part) in enumerate(zip(self.rollouts, self.parts, strict=True)):
+                # waits for this lane's last update only; the other lane's may still run
+                policy = jax.tree.map(np.asarray, self.algo.acting_params(lanes[j]))
+                traj = rollout.collect(policy, eps)
+                lanes[j], info = self.update(lanes[j], traj, at, keys[part])
+                rows[j].append((traj.rewards.sum(1), traj.length, info))
+            steps = steps + np.concatenate([r[-1][1] for r in rows])[: self.n_real]
+            spent = self.total_steps and np.all(steps >= self.total_steps)
+            if spent or self._all_diverged(rows):
+                break
+        per_lane = [_episode_columns(lane) for lane in rows]
+        columns = [np.concatenate(c) for c in zip(*per_lane, strict=True)]
+        return cast(TrainState, _join_seeds(*lanes)), Block(self.columns, columns)
+
+    def _all_diverged(self, rows) -> bool:
+        """Whether every real seed diverged in the last episode; the second lane's update is
+        awaited only when every real seed of the first diverged."""
+        real = self.n_real
+        for lane, part in zip(rows, self.parts, strict=True):
+            flags = np.asarray(lane[-1][2].diverged)[: max(0, real - part.start)]
+            if not np.all(flags):
+                return False
+        return True
 
     def close(self) -> None:
         for r in self.rollouts:

@@ -402,6 +402,44 @@ def test_the_kernel_replays_the_first_episodes_of_stored_jax_runs(store, folder)
         np.testing.assert_allclose(got[column], stored[column], rtol=1e-3, err_msg=column)
 
 
+def _lanes_run(monkeypatch, cfg, block):
+    """A fused Gymnasium run with lane blocks of `block` episodes: its metrics, its final
+    parameters, and the episodes its metric sink saw."""
+    import bcrl
+    from bcrl import training
+
+    monkeypatch.setattr(training, "PIPELINE_EPISODES", block)
+    seen = []
+    r = bcrl.train(
+        cfg, log=lambda seeds, first, cols: seen.extend(first + np.arange(len(cols["return"][0])))
+    )
+    return r.metrics.drop(columns="wall_time_s"), r.state.params, seen
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        {"episodes": 7},
+        {"episodes": 30, "total_steps": 500},  # the budget runs out inside a block
+        {"episodes": 30, "optimizer": "sgd", "lr": 1e9},  # every seed diverges inside a block
+    ],
+    ids=["plain", "step-budget", "all-diverged"],
+)
+def test_gymnasium_lane_blocks_stop_and_compute_as_one_episode_at_a_time(monkeypatch, case):
+    cfg = TrainConfig(
+        env="LunarLander-v3", seeds=(0, 1, 2, 3), hidden=(16, 16), kernel="fused", **case
+    )
+    metrics, params, seen = _lanes_run(monkeypatch, cfg, 10)
+    one_metrics, one_params, one_seen = _lanes_run(monkeypatch, cfg, 1)
+    assert seen == one_seen  # the same episodes trained: the stop falls on the same one
+    if len(case) > 1:
+        assert len(one_seen) < cfg.episodes  # the stop happened, and inside a 10-block
+        assert len(one_seen) % 10 != 0
+    pd.testing.assert_frame_equal(metrics, one_metrics)
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(one_params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_gymnasium_seeds_in_two_halves_give_the_numbers_of_one_batch(monkeypatch):
     import bcrl
     from bcrl import training
