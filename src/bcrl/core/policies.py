@@ -75,11 +75,13 @@ class Categorical:
             k = out.shape[1]
             probs = (1.0 - epsilon) * np.eye(k)[out.argmax(axis=1)] + epsilon / k
         cdf = np.cumsum(probs, axis=1)
-        actions = np.zeros(len(out), np.int32)
-        for j, rng in enumerate(rngs):
-            u = rng.random() * cdf[j, -1]
-            actions[j] = min(int(np.searchsorted(cdf[j], u, side="right")), cdf.shape[1] - 1)
-        return actions
+        k = cdf.shape[1]
+        # one uniform number per row from its own generator, scaled as a scalar of the cdf's
+        # dtype would be; a row's action is searchsorted(cdf, u, side="right") (the count of
+        # cdf values <= u, NaN u counting as above all), capped at the last action
+        u = np.array([rng.random() for rng in rngs], cdf.dtype) * cdf[:, -1]
+        below = np.where(np.isnan(u), k, (cdf <= u[:, None]).sum(1))
+        return np.minimum(below, k - 1).astype(np.int32)
 
     def np_mode(self, out: np.ndarray) -> np.ndarray:
         return np.argmax(out, axis=-1).astype(np.int32)

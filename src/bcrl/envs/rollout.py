@@ -144,31 +144,30 @@ class GymnasiumRollout:
         ).astype(np.float32)
         self.first = False
         active = np.arange(n)
+        params_active, rngs_active = policy_params, self.rngs  # re-sliced when an env ends
         for t in range(self.max_len):
-            params_active = (
-                policy_params
-                if len(active) == n
-                else jax.tree.map(lambda x, a=active: x[a], policy_params)
-            )
             logits = numpy_forward(params_active, current[active], self.activation)
             drawn = (
                 self.dist.np_mode(logits)
                 if deterministic
-                else self.dist.np_sample([self.rngs[i] for i in active], logits, epsilon)
+                else self.dist.np_sample(rngs_active, logits, epsilon)
             )
+            obs[active, t], actions[active, t] = current[active], drawn
             still = []
             for j, i in enumerate(active):
-                a = drawn[j]
-                o, r, term, trunc, _ = self.envs[i].step(self.dist.np_env_action(a))
-                obs[i, t], actions[i, t], rewards[i, t] = current[i], a, r
+                o, r, term, trunc, _ = self.envs[i].step(self.dist.np_env_action(drawn[j]))
+                rewards[i, t] = r
                 current[i] = o
                 if term or trunc:
                     length[i], terminated[i], last_obs[i] = t + 1, term, o
                 else:
                     still.append(i)
-            active = np.array(still, dtype=int)
-            if len(active) == 0:
-                break
+            if len(still) < len(active):
+                active = np.array(still, dtype=int)
+                if len(active) == 0:
+                    break
+                params_active = jax.tree.map(lambda x, a=active: x[a], policy_params)
+                rngs_active = [self.rngs[i] for i in active]
         length[active] = self.max_len  # hit our cap without the env's own time limit
         last_obs[active] = current[active]
         traj = Trajectory(obs, actions, rewards, length, terminated, last_obs)  # type: ignore[arg-type]
