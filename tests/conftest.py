@@ -81,10 +81,10 @@ def _free_compiled_programs():
     whole suite in one process reached the kernel's limit of 65,530 maps (vm.max_map_count),
     where XLA aborts (SIGABRT). Dropping JAX's caches after each test module keeps it low."""
     yield
-    from bcrl import training
+    from bcrl import episodes
 
-    training._BUNDLES.clear()
-    training._batched_update.cache_clear()
+    episodes._BUNDLES.clear()
+    episodes._batched_update.cache_clear()
     jax.clear_caches()
 
 

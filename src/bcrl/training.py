@@ -1,19 +1,16 @@
 """The episodes loop over a batch of seeds: rollout -> update (in curriculum order) -> metrics.
 
-Seeds train as one batch under `jax.vmap`. For gymnax envs a whole block of episodes (rollouts
-and updates) is one compiled call; for Gymnasium envs the host plays one episode per seed, then
-one compiled call updates all seeds (on the fused kernel, two lanes of seeds take turns, so one
-lane's update runs while the host plays the other's episode).
+Seeds train as one batch under `jax.vmap`. The loop (`_episode_loop`) runs blocks of episodes
+on one of two backends (`bcrl.episodes`: compiled gymnax blocks, or Gymnasium episodes played
+on the host) and does what a block leaves: checkpoints, metric sinks, snapshots, evaluation,
+the step budget and the all-diverged stop.
 
 One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
-seed batches, worked out once) to its result. It is one module (~745 lines) because the one
-episode loop (`_episode_loop`) over its two backends (compiled gymnax blocks, host-stepped
-Gymnasium episodes), the hooks they share (checkpoints, metric sinks, snapshots, evaluation)
-and the batch bookkeeping that makes results independent of batching and resumable bit for
-bit all read the same private state (`BatchProgress`, `_Hooks`); split apart, each
-piece would export that state. The pre-flight
-checks (memory, compilation cache, the default seed batch) and `kernel_text` are the only
-separable parts, and are short.
+seed batches, worked out once) to its result. It is one module (~480 lines) because the loop,
+the hooks it calls and the batch bookkeeping that makes results independent of batching and
+resumable bit for bit all read the same private state (`BatchProgress`, `_Hooks`); split
+apart, each piece would export that state. The pre-flight checks (memory, compilation cache,
+the default seed batch) and `kernel_text` are the only separable parts, and are short.
 """
 
 from __future__ import annotations
@@ -22,9 +19,8 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache, partial
+from functools import partial
 from pathlib import Path
-from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -34,7 +30,7 @@ import pandas as pd
 from bcrl import cache, envs
 from bcrl.algos import Algorithm, TrainState, make_algorithm
 from bcrl.config import TrainConfig
-from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
+from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.errors import ConfigError
 from bcrl.io import agent, store
 from bcrl.io.checkpoint import BatchProgress, Checkpointer
@@ -131,12 +127,6 @@ def _init_states(algo, init_keys) -> TrainState:
 @partial(jax.jit, static_argnums=1)
 def _first_seeds(state, n: int):
     return jax.tree.map(lambda x: x[:n], state)
-
-
-def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
-    """Per seed and episode: (rollout key, order key); independent of batching and chunking."""
-    k = jax.random.split(jax.random.fold_in(run_key, episode))
-    return k[0], k[1]
 
 
 @dataclass(frozen=True)
@@ -255,7 +245,7 @@ def _evaluator(cfg, spec, algo):
         return None
     from bcrl.periodic_eval import Evaluator
 
-    bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec)) if spec.backend == "gymnax" else None
+    bundle = env_bundle(spec) if spec.backend == "gymnax" else None
     return Evaluator(cfg, spec, algo, bundle)
 
 
@@ -355,9 +345,9 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
         state, blocks = start.state, start.blocks
     else:
         episodes = (
-            _GymnaxEpisodes(cfg, spec, algo, run_keys)
+            GymnaxEpisodes(cfg, spec, algo, run_keys)
             if spec.backend == "gymnax"
-            else _GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra, len(seeds))
+            else GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra, len(seeds))
         )
         state, blocks = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
         if hooks.checkpoint:
@@ -419,64 +409,6 @@ class _Hooks:
             self.snapshots.fn(self.seeds, done, jax.tree.map(lambda x: x[:n], state))
 
 
-@partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
-def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode):
-    env, env_params = env_bundle.env, env_bundle.params
-    spec, n_envs = env_bundle.spec, algo.cfg.num_envs
-
-    def one_seed(state, run_key):
-        def one_episode(state, episode):
-            k_roll, k_order = _episode_keys(run_key, episode)
-            traj = gymnax_rollout(
-                env,
-                env_params,
-                algo.acting_output,
-                algo.dist,
-                algo.acting_params(state),
-                k_roll,
-                spec.max_steps,
-                spec.obs_dim,
-                algo.epsilon(episode),
-            )
-            state, info = algo.update(state, traj, episode, k_order)
-            return state, (traj.rewards.sum(), traj.length, *info.columns())
-
-        def one_round(state, first):  # num_envs > 1: N episodes side by side
-            episodes = first + jnp.arange(n_envs)
-            k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
-            play = partial(
-                gymnax_rollout,
-                env,
-                env_params,
-                algo.acting_output,
-                algo.dist,
-                algo.acting_params(state),
-                max_len=spec.max_steps,
-                obs_dim=spec.obs_dim,
-                epsilon=algo.epsilon(first),
-            )
-            return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
-
-        if n_envs == 1:
-            return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
-        rounds = first_episode + n_envs * jnp.arange(n_episodes // n_envs)
-        state, out = jax.lax.scan(one_round, state, rounds)
-        return state, tuple(x.reshape(-1) for x in out)  # (rounds, N) -> episodes
-
-    return jax.vmap(one_seed)(state, run_keys)
-
-
-class _EnvBundle:
-    """gymnax env + params + spec, hashable by identity so it can be a static jit argument."""
-
-    def __init__(self, spec):
-        self.spec = spec
-        self.env, self.params = envs.make_gymnax(spec)
-
-
-_BUNDLES: dict[str, _EnvBundle] = {}
-
-
 def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     """The one loop over a batch's episodes, for either backend: `episodes.run` trains the
     next n episodes (a compiled block for gymnax; for Gymnasium one host-rolled episode, or a
@@ -506,204 +438,6 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
     finally:
         episodes.close()
     return state, blocks
-
-
-class _GymnaxEpisodes:
-    """Blocks of up to episodes_per_call episodes, rollouts and updates in one compiled call."""
-
-    extra = None  # the env's randomness is in the run keys: nothing else to checkpoint
-
-    def __init__(self, cfg, spec, algo, run_keys):
-        self.bundle = _BUNDLES.setdefault(spec.id, _EnvBundle(spec))
-        self.algo, self.run_keys = algo, run_keys
-        n = cfg.num_envs  # a block is whole rounds
-        self.max_block = max(n, cfg.episodes_per_call // n * n)
-        self.columns = metric_columns(cfg)
-
-    def run(self, state, first: int, n: int, steps=None):
-        state, out = _gymnax_block(
-            self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first)
-        )
-        return state, Block(self.columns, [np.asarray(x) for x in out])
-
-    def close(self) -> None:
-        pass
-
-
-# Per seed, the order key of an episode; compiled once per process, not per train() call.
-_order_keys = jax.jit(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(0, None)))
-
-
-# Per seed, the order keys of a round's episodes (num_envs > 1).
-_round_keys = jax.jit(
-    jax.vmap(jax.vmap(lambda k, e: _episode_keys(k, e)[1], in_axes=(None, 0)), in_axes=(0, None))
-)
-
-
-@lru_cache(maxsize=16)
-def _batched_update(algo):
-    """One episode per seed (num_envs 1): `update`; a round of N per seed: `update_round`."""
-    if algo.cfg.num_envs == 1:
-        return jax.jit(jax.vmap(algo.update, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
-    return jax.jit(jax.vmap(algo.update_round, in_axes=(0, 0, None, 0)), donate_argnums=(0,))
-
-
-@partial(jax.jit, static_argnums=1)
-def _split_seeds(state, at: int):
-    """The state's seeds [:at] and [at:] in one compiled call: slicing leaf by leaf dispatched
-    two ops per leaf every episode, about a tenth of a 10-seed LunarLander run."""
-    return jax.tree.map(lambda x: x[:at], state), jax.tree.map(lambda x: x[at:], state)
-
-
-@jax.jit
-def _join_seeds(first, second):
-    return jax.tree.map(lambda x, y: jnp.concatenate([x, y]), first, second)
-
-
-# Episodes per block of the two-lane pipeline: the one update a block cannot hide is about a
-# tenth of the learning time, and the progress line still moves every few seconds.
-PIPELINE_EPISODES = 10
-
-
-def _episode_columns(lane) -> list[np.ndarray]:
-    """A lane's episodes [(returns, lengths, info), ...] as (lane seeds, episodes) columns."""
-    rows = [(ret, length, *map(np.asarray, info.columns())) for ret, length, info in lane]
-    return [np.stack(c, 1) for c in zip(*rows, strict=True)]
-
-
-class _GymnasiumEpisodes:
-    """Episodes played on the host, each followed by a batched update.
-
-    On the fused kernel, with 4 or more seeds, the seeds are two lanes (halves) with their
-    own envs, generators and state. A lane's update is dispatched (XLA runs it on its own
-    thread) and the host goes on to play the other lane's episode, so learning hides behind
-    the envs on 2 cores. With one env per seed a block runs up to `PIPELINE_EPISODES`
-    episodes this way, and a lane waits only for its own last update, never for the other's.
-    The kernel computes each seed alone (its arithmetic does not depend on the batch) and each
-    seed has its own env and generator, so lanes give the numbers one batch gives (tested). The step
-    budget and the all-diverged stop are checked after every episode, as one episode at a
-    time would. The JAX path keeps one batch, whose vmapped ops could round differently at
-    another batch size."""
-
-    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real):
-        self.algo, self.run_keys = algo, run_keys
-        self.columns = metric_columns(cfg)
-        self.update = _batched_update(algo)
-        self.num_envs = cfg.num_envs
-        self.n_real, self.total_steps = n_real, cfg.total_steps
-        n = len(seeds)
-        split = getattr(algo, "kernel", "jax") == "fused" and n >= 4
-        self.parts = [slice(0, n // 2), slice(n // 2, n)] if split else [slice(0, n)]
-        self.pipelined = split and cfg.num_envs == 1
-        self.max_block = PIPELINE_EPISODES if self.pipelined else cfg.num_envs  # or a round
-        self.rollouts = [
-            GymnasiumRollout(
-                partial(envs.make_gymnasium, spec),
-                list(seeds)[part],
-                spec.max_steps,
-                spec.obs_dim,
-                cfg.activation,
-                algo.dist,
-                cfg.num_envs,
-            )
-            for part in self.parts
-        ]
-        if rng_state:
-            self._set_rng_state(rng_state)
-
-    def extra(self) -> dict:
-        """The envs' and samplers' RNG states (checkpoints), one list over all seeds."""
-        states = [r.rng_state() for r in self.rollouts]
-        return {
-            "first": states[0]["first"],
-            "actions": [a for s in states for a in s["actions"]],
-            "envs": [e for s in states for e in s["envs"]],
-        }
-
-    def _set_rng_state(self, state: dict) -> None:
-        k = self.num_envs
-        for r, part in zip(self.rollouts, self.parts, strict=True):
-            envs = slice(part.start * k, part.stop * k)  # the part's seeds' envs
-            r.set_rng_state(
-                {
-                    "first": state["first"],
-                    "actions": state["actions"][envs],
-                    "envs": state["envs"][envs],
-                }
-            )
-
-    def run(self, state, episode: int, n: int, steps):
-        """Episodes episode .. episode+n-1 (fewer where the step budget is spent or every seed
-        diverged); `steps`: each real seed's env steps so far."""
-        if self.pipelined:
-            return self._run_lanes(state, episode, n, steps)
-        eps = self.algo.epsilon(episode)
-        eps = None if eps is None else float(eps)
-        if self.num_envs == 1:
-            keys, at = _order_keys(self.run_keys, episode), jnp.int32(episode)
-        else:
-            at = jnp.arange(episode, episode + self.num_envs, dtype=jnp.int32)
-            keys = _round_keys(self.run_keys, at)
-        halves = (
-            [state]  # one batch: no copy per episode
-            if len(self.parts) == 1
-            else list(_split_seeds(state, self.parts[0].stop))
-        )
-        done = []
-        for rollout, part, half in zip(self.rollouts, self.parts, halves, strict=True):
-            policy = jax.tree.map(np.asarray, self.algo.acting_params(half))
-            traj = rollout.collect(policy, eps)
-            # dispatched, not awaited: the next half's episodes are played meanwhile
-            done.append((traj, *self.update(half, traj, at, keys[part])))
-        if len(done) == 1:
-            state = done[0][1]
-        else:
-            state = _join_seeds(done[0][1], done[1][1])
-        if self.num_envs == 1:  # a row per seed and episode: (seeds,) -> (seeds, 1)
-            parts = [
-                [x[:, None] for x in (t.rewards.sum(1), t.length, *map(np.asarray, i.columns()))]
-                for t, _, i in done
-            ]
-        else:  # update_round gave the rows, (seeds, N) each
-            parts = [list(map(np.asarray, rows)) for _, _, rows in done]
-        out: list[Any] = [np.concatenate(cols) for cols in zip(*parts, strict=True)]
-        return cast(TrainState, state), Block(self.columns, out)
-
-    def _run_lanes(self, state, first: int, n: int, steps):
-        lanes = list(_split_seeds(state, self.parts[0].stop))
-        rows: list[list] = [[] for _ in lanes]  # per lane, per episode: (return, length, info)
-        steps = np.array(steps)
-        for episode in range(first, first + n):
-            eps = self.algo.epsilon(episode)
-            eps = None if eps is None else float(eps)
-            keys, at = _order_keys(self.run_keys, episode), jnp.int32(episode)
-            for j, (rollout, part) in enumerate(zip(self.rollouts, self.parts, strict=True)):
-                # waits for this lane's last update only; the other lane's may still run
-                policy = jax.tree.map(np.asarray, self.algo.acting_params(lanes[j]))
-                traj = rollout.collect(policy, eps)
-                lanes[j], info = self.update(lanes[j], traj, at, keys[part])
-                rows[j].append((traj.rewards.sum(1), traj.length, info))
-            steps = steps + np.concatenate([r[-1][1] for r in rows])[: self.n_real]
-            spent = self.total_steps and np.all(steps >= self.total_steps)
-            if spent or self._all_diverged(rows):
-                break
-        per_lane = [_episode_columns(lane) for lane in rows]
-        columns = [np.concatenate(c) for c in zip(*per_lane, strict=True)]
-        return cast(TrainState, _join_seeds(*lanes)), Block(self.columns, columns)
-
-    def _all_diverged(self, rows) -> bool:
-        """Whether every real seed diverged in the last episode; the second lane's update is
-        awaited only when every real seed of the first diverged."""
-        real = self.n_real
-        for lane, part in zip(rows, self.parts, strict=True):
-            flags = np.asarray(lane[-1][2].diverged)[: max(0, real - part.start)]
-            if not np.all(flags):
-                return False
-        return True
-
-    def close(self) -> None:
-        for r in self.rollouts:
-            r.close()
 
 
 def _mean_moving_average(returns: np.ndarray) -> float:

@@ -406,9 +406,9 @@ def _lanes_run(monkeypatch, cfg, block):
     """A fused Gymnasium run with lane blocks of `block` episodes: its metrics, its final
     parameters, and the episodes its metric sink saw."""
     import bcrl
-    from bcrl import training
+    from bcrl import episodes
 
-    monkeypatch.setattr(training, "PIPELINE_EPISODES", block)
+    monkeypatch.setattr(episodes, "PIPELINE_EPISODES", block)
     seen = []
     r = bcrl.train(
         cfg, log=lambda seeds, first, cols: seen.extend(first + np.arange(len(cols["return"][0])))
@@ -420,10 +420,11 @@ def _lanes_run(monkeypatch, cfg, block):
     "case",
     [
         {"episodes": 7},
+        {"episodes": 7, "algo": "a2c", "n_steps": 5},
         {"episodes": 30, "total_steps": 500},  # the budget runs out inside a block
         {"episodes": 30, "optimizer": "sgd", "lr": 1e9},  # every seed diverges inside a block
     ],
-    ids=["plain", "step-budget", "all-diverged"],
+    ids=["plain", "a2c", "step-budget", "all-diverged"],
 )
 def test_gymnasium_lane_blocks_stop_and_compute_as_one_episode_at_a_time(monkeypatch, case):
     cfg = TrainConfig(
@@ -432,7 +433,7 @@ def test_gymnasium_lane_blocks_stop_and_compute_as_one_episode_at_a_time(monkeyp
     metrics, params, seen = _lanes_run(monkeypatch, cfg, 10)
     one_metrics, one_params, one_seen = _lanes_run(monkeypatch, cfg, 1)
     assert seen == one_seen  # the same episodes trained: the stop falls on the same one
-    if len(case) > 1:
+    if cfg.episodes == 30:
         assert len(one_seen) < cfg.episodes  # the stop happened, and inside a 10-block
         assert len(one_seen) % 10 != 0
     pd.testing.assert_frame_equal(metrics, one_metrics)
@@ -442,16 +443,16 @@ def test_gymnasium_lane_blocks_stop_and_compute_as_one_episode_at_a_time(monkeyp
 
 def test_gymnasium_seeds_in_two_halves_give_the_numbers_of_one_batch(monkeypatch):
     import bcrl
-    from bcrl import training
+    from bcrl import episodes
 
     made = []
-    real = training.GymnasiumRollout
+    real = episodes.GymnasiumRollout
 
     def counted(make_env, seeds, *a):
         made.append(list(seeds))
         return real(make_env, seeds, *a)
 
-    monkeypatch.setattr(training, "GymnasiumRollout", counted)
+    monkeypatch.setattr(episodes, "GymnasiumRollout", counted)
     cfg = TrainConfig(
         env="LunarLander-v3", episodes=3, seeds=(0, 1, 2, 3, 4), hidden=(16, 16), kernel="fused"
     )

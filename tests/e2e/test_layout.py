@@ -27,6 +27,7 @@ RANK = {
     "bcrl.metrics": 4,
     "bcrl.io": 5,
     "bcrl.periodic_eval": 6,
+    "bcrl.episodes": 6,  # the training loop's two backends
     "bcrl.training": 6,
     "bcrl.tools": 7,
     "bcrl.experiments": 7,
