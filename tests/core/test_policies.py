@@ -9,12 +9,7 @@ from bcrl.core.policies import Categorical
 
 def _row_by_row(rngs, out, epsilon=None):
     """The definition: per row, searchsorted(cdf, u * cdf[-1], side="right"), capped."""
-    if epsilon is None:
-        probs = np.exp(out - out.max(axis=1, keepdims=True))
-    else:
-        k = out.shape[1]
-        probs = (1.0 - epsilon) * np.eye(k)[out.argmax(axis=1)] + epsilon / k
-    cdf = np.cumsum(probs, axis=1)
+    cdf = np.cumsum(Categorical(out.shape[1]).np_weights(out, epsilon), axis=1)
     actions = np.zeros(len(out), np.int32)
     for j, rng in enumerate(rngs):
         u = rng.random() * cdf[j, -1]

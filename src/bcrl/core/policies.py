@@ -66,15 +66,18 @@ class Categorical:
         return action
 
     # NumPy, for host rollouts and saved agents
+    def np_weights(self, out: np.ndarray, epsilon: float | None = None) -> np.ndarray:
+        """Each row's action probabilities up to a factor: softmax's numerators, or with
+        `epsilon` (out read as action values) epsilon-greedy's probabilities."""
+        if epsilon is None:
+            return np.exp(out - out.max(axis=1, keepdims=True))
+        k = out.shape[1]
+        return (1.0 - epsilon) * np.eye(k)[out.argmax(axis=1)] + epsilon / k
+
     def np_sample(self, rngs, out: np.ndarray, epsilon: float | None = None) -> np.ndarray:
         """One action per row of `out`, row j drawn with `rngs[j]` (one uniform number each).
         With `epsilon`, `out` are action values and the draw is epsilon-greedy."""
-        if epsilon is None:
-            probs = np.exp(out - out.max(axis=1, keepdims=True))
-        else:
-            k = out.shape[1]
-            probs = (1.0 - epsilon) * np.eye(k)[out.argmax(axis=1)] + epsilon / k
-        cdf = np.cumsum(probs, axis=1)
+        cdf = np.cumsum(self.np_weights(out, epsilon), axis=1)
         k = cdf.shape[1]
         # one uniform number per row from its own generator, scaled as a scalar of the cdf's
         # dtype would be; a row's action is searchsorted(cdf, u, side="right") (the count of
