@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from bcrl import cache, envs
-from bcrl.algos import Algorithm, TrainState, make_algorithm
+from bcrl.algos import Algorithm, TrainState, fused, make_algorithm
 from bcrl.config import TrainConfig
 from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.errors import ConfigError
@@ -64,6 +64,7 @@ class TrainResult:
     # evaluation during training (cfg.eval_every > 0): bcrl.periodic_eval.COLUMNS rows
     evaluations: pd.DataFrame | None = None
     kernel: str = "jax"  # what ran the updates: "fused", "jax", or "jax (why auto fell back)"
+    kernel_build: dict | None = None  # the fused kernel's build (fused.build_record), if used
 
     def solved(self) -> dict[int, int | None]:
         """Seed -> episodes until the 100-episode moving average reached the threshold."""
@@ -80,6 +81,7 @@ class TrainResult:
             "solved_episode": {str(k): v for k, v in self.solved().items()},
             "wall_time_s": self.wall_time_s,
             "versions": versions(),
+            **({"kernel_build": self.kernel_build} if self.kernel_build else {}),
         }
 
     def save(self, out: str | Path) -> None:
@@ -219,7 +221,15 @@ def train(
         ends = metrics.groupby("seed")["episode"].max().add(1).to_dict()
         evals = pd.concat([e.frame(ends) for e in evaluations], ignore_index=True)
     return TrainResult(
-        cfg, spec, metrics, state, time.perf_counter() - t0, status, evals, kernel_text(algo)
+        cfg,
+        spec,
+        metrics,
+        state,
+        time.perf_counter() - t0,
+        status,
+        evals,
+        kernel_text(algo),
+        kernel_build(algo),
     )
 
 
@@ -238,6 +248,13 @@ def kernel_text(algo) -> str:
     """'fused', 'jax', or 'jax (why)' where --kernel auto fell back to the JAX path."""
     kernel, why = getattr(algo, "kernel", "jax"), getattr(algo, "kernel_why", None)
     return kernel if why is None else f"{kernel} ({why})"
+
+
+def kernel_build(algo) -> dict | None:
+    """The fused kernel's build record where it trained, else None."""
+    if getattr(algo, "kernel", "jax") != "fused":
+        return None
+    return fused.build_record()
 
 
 def _evaluator(cfg, spec, algo):

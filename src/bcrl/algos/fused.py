@@ -12,7 +12,13 @@ reference; `--kernel auto`, the default, takes the kernel wherever it applies (`
 
 The kernel is compiled on first use with the system's C++ compiler ($CXX, else g++) against
 the headers jaxlib ships (`jax.ffi.include_dir()`), into bcrl's cache folder (beside the
-compilation cache; safe to delete); nothing is downloaded.
+compilation cache; safe to delete); nothing is downloaded. It is built portable by default: for
+a baseline instruction set (x86-64-v2), floating-point contraction off (no FMA), no reduction
+whose order follows the vector width, and its own exp/log/tanh/pow from IEEE-754's basic
+operations (libm's pick their code by CPU), so any x86-64 CPU computes the same bits.
+BCRL_KERNEL_BUILD=native builds for this CPU's full instruction set (-march=native, the same
+arithmetic: tested to give the same bits, faster where wider vectors help); every run records
+which build trained it (`build_record`).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 from functools import lru_cache
@@ -38,8 +45,62 @@ from bcrl.errors import ConfigError
 
 SOURCE = Path(__file__).with_name("fused_episode.cc")
 TARGET = "bcrl_reinforce_episode"
-# -fno-math-errno lets sqrt vectorize (results unchanged); no -ffast-math (it would reorder sums)
-FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC")
+# -ffp-contract=off: no a*b+c fused into one FMA (rounded once instead of twice), which CPUs
+# without FMA cannot do; -fno-math-errno lets sqrt vectorize (exact either way); no -ffast-math
+# (it would reorder sums)
+FLAGS = ("-O3", "-ffp-contract=off", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC")
+BUILDS = ("portable", "native")
+# the portable build's instruction set per machine architecture (x86-64-v2: SSE4.2, every
+# x86-64 CPU since about 2009); elsewhere the compiler's default
+PORTABLE_MARCH = {"x86_64": "x86-64-v2", "aarch64": "armv8-a"}
+
+
+def build() -> str:
+    """The kernel build this process uses: $BCRL_KERNEL_BUILD (portable | native), else
+    portable."""
+    text = os.environ.get("BCRL_KERNEL_BUILD", "portable")
+    if text not in BUILDS:
+        raise ConfigError(f"BCRL_KERNEL_BUILD must be one of {', '.join(BUILDS)}, got {text!r}")
+    return text
+
+
+def march(which: str | None = None) -> str | None:
+    """-march of a build: 'native', or the portable target of this architecture (None where
+    there is none: the compiler's default)."""
+    which = which or build()
+    return "native" if which == "native" else PORTABLE_MARCH.get(platform.machine())
+
+
+def flags(which: str | None = None) -> tuple[str, ...]:
+    target = march(which)
+    return (*FLAGS, *((f"-march={target}",) if target else ()))
+
+
+def compiler() -> str | None:
+    return os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+
+
+@lru_cache(maxsize=4)
+def _compiler_version(cxx: str) -> str | None:
+    try:
+        done = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (done.stdout.strip().splitlines() or [None])[0]
+
+
+def build_record(which: str | None = None) -> dict:
+    """What a run trained on the kernel records of its build: the build, its -march, the
+    flags, the compiler, and the library's digest (source, flags and JAX version)."""
+    which = which or build()
+    cxx = compiler()
+    return {
+        "build": which,
+        "march": march(which),
+        "flags": " ".join(flags(which)),
+        "compiler": _compiler_version(cxx) if cxx else None,
+        "library": _library_path(which).stem.removeprefix("episode-"),
+    }
 
 
 def unsupported(cfg, algo) -> str | None:
@@ -79,19 +140,23 @@ def choose(cfg, algo) -> tuple[str, str | None]:
     return "fused", None
 
 
-def _library_path() -> Path:
-    made_from = SOURCE.read_bytes() + jax.__version__.encode() + " ".join(FLAGS).encode()
+def _library_path(which: str | None = None) -> Path:
+    made_from = SOURCE.read_bytes() + jax.__version__.encode() + " ".join(flags(which)).encode()
     digest = hashlib.sha256(made_from).hexdigest()[:16]
     return cache.root() / "fused" / f"episode-{digest}.so"
 
 
-@lru_cache(maxsize=1)
 def ensure_built() -> Path:
-    """Compile (once per source, flags and JAX version) and register the kernel; a ConfigError if no
-    compiler is found or it fails."""
-    lib = _library_path()
+    """Compile (once per source, flags and JAX version) and register this process's build of the
+    kernel; a ConfigError if no compiler is found or it fails."""
+    return _ensure_built(build())
+
+
+@lru_cache(maxsize=1)  # one build per process: the FFI target has one name
+def _ensure_built(which: str) -> Path:
+    lib = _library_path(which)
     if not lib.is_file():
-        cxx = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++")
+        cxx = compiler()
         if cxx is None:
             raise ConfigError("--kernel fused needs a C++ compiler (g++ or $CXX); none found")
         try:
@@ -102,7 +167,7 @@ def ensure_built() -> Path:
                 "set BCRL_CACHE_DIR to a writable folder"
             ) from None
         tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-        cmd = [cxx, *FLAGS, f"-I{jax.ffi.include_dir()}", str(SOURCE), "-o", str(tmp)]
+        cmd = [cxx, *flags(which), f"-I{jax.ffi.include_dir()}", str(SOURCE), "-o", str(tmp)]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]

@@ -29,6 +29,98 @@ namespace ffi = xla::ffi;
 
 namespace {
 
+// Elementary functions from IEEE-754's basic operations only (+ - * /, exact conversions,
+// scaling by powers of two), evaluated in double and rounded once to float. libm's expf, logf,
+// tanhf and powf pick their code by the CPU's features (FMA or not), so their last bits could
+// differ between machines; these cannot (with -ffp-contract=off, which bcrl.algos.fused sets).
+// Accuracy: within about an ulp of double before the rounding to float.
+namespace portable {
+
+constexpr double kLn2Hi = 6.93147180369123816490e-01;  // ln 2's high bits: k * kLn2Hi is exact
+constexpr double kLn2Lo = 1.90821492927058770002e-10;
+
+inline double pow2(int k) {  // 2^k for -1022 <= k <= 1023, built from its bits
+  const uint64_t bits = static_cast<uint64_t>(k + 1023) << 52;
+  double out;
+  std::memcpy(&out, &bits, sizeof out);
+  return out;
+}
+
+// 1/n!, n = 0..13: the Taylor coefficients of exp (constant-folded, correctly rounded)
+constexpr double kInvFact[14] = {1.0,
+                                 1.0,
+                                 1.0 / 2,
+                                 1.0 / 6,
+                                 1.0 / 24,
+                                 1.0 / 120,
+                                 1.0 / 720,
+                                 1.0 / 5040,
+                                 1.0 / 40320,
+                                 1.0 / 362880,
+                                 1.0 / 3628800,
+                                 1.0 / 39916800,
+                                 1.0 / 479001600,
+                                 1.0 / 6227020800.0};
+
+// sum_{n=first}^{13} r^n / n! by Horner's rule (first 0: exp(r); first 1: exp(r) - 1)
+inline double taylor(double r, int first) {
+  double s = kInvFact[13];
+  for (int n = 12; n >= first; --n) s = s * r + kInvFact[n];
+  for (int n = 0; n < first; ++n) s = s * r;
+  return s;
+}
+
+inline double exp(double x) {
+  if (x != x) return x;
+  if (x > 709.0) return HUGE_VAL;
+  if (x < -708.0) return 0.0;  // far below float's range, whose results are all we need
+  const double k = std::floor(x * 1.4426950408889634 + 0.5);  // floor is exact
+  const double r = (x - k * kLn2Hi) - k * kLn2Lo;             // |r| <= 0.347: r^14/14! < 1e-17
+  return taylor(r, 0) * pow2(static_cast<int>(k));
+}
+
+inline double log(double x) {  // x = m 2^e, m in [sqrt(1/2), sqrt(2)); log m = 2 atanh(s)
+  if (x != x || x < 0.0) return NAN;
+  if (x == 0.0) return -HUGE_VAL;
+  if (x == HUGE_VAL) return x;
+  int e = 0;
+  double m = std::frexp(x, &e);  // exact: m in [0.5, 1)
+  if (m < 0.70710678118654752440) {
+    m = m * 2.0;
+    e = e - 1;
+  }
+  const double s = (m - 1.0) / (m + 1.0);  // |s| <= 0.1716
+  const double s2 = s * s;
+  double t = 1.0 / 25;  // 2 (s + s^3/3 + ... + s^25/25): the next term is below 1e-19
+  for (int n = 23; n >= 1; n -= 2) t = t * s2 + 1.0 / n;
+  return e * kLn2Hi + (e * kLn2Lo + 2.0 * s * t);
+}
+
+inline double tanh(double x) {  // tanh |x| = expm1(2|x|) / (expm1(2|x|) + 2), the sign restored
+  const double a = x < 0.0 ? -x : x;
+  if (!(a < 20.0)) return x != x ? x : (x < 0.0 ? -1.0 : 1.0);  // float(tanh 20) is 1
+  const double y = 2.0 * a;
+  const double em1 = y < 0.5 ? taylor(y, 1) : exp(y) - 1.0;  // no cancellation either way
+  const double t = em1 / (em1 + 2.0);
+  return x < 0.0 ? -t : t;
+}
+
+inline float expf(float x) { return static_cast<float>(exp(x)); }
+inline float logf(float x) { return static_cast<float>(log(x)); }
+inline float tanhf(float x) { return static_cast<float>(tanh(x)); }
+
+// b^n for an integer n >= 0 by repeated squaring (Adam's bias corrections b1^t, b2^t)
+inline float powi(float b, int32_t n) {
+  double out = 1.0, sq = b;
+  for (int64_t k = n; k > 0; k >>= 1) {
+    if (k & 1) out = out * sq;
+    sq = sq * sq;
+  }
+  return static_cast<float>(out);
+}
+
+}  // namespace portable
+
 // An MLP of 1-3 hidden layers: sizes[0] inputs, sizes[1..L] hidden, sizes[L+1] outputs.
 struct Layout {
   std::vector<int64_t> sizes, b, w;  // per dense layer: offsets of its bias and kernel
@@ -96,7 +188,7 @@ void forward(const Layout& l, const float* p, const float* x, Pass& s, int64_t a
     const int64_t n = l.sizes[k + 1];
     dense(in, p + l.w[k], p + l.b[k], s.z[k].data(), l.sizes[k], n);
     for (int64_t j = 0; j < n; ++j)
-      s.a[k][j] = act == kTanh ? std::tanh(s.z[k][j]) : (s.z[k][j] > 0.0f ? s.z[k][j] : 0.0f);
+      s.a[k][j] = act == kTanh ? portable::tanhf(s.z[k][j]) : (s.z[k][j] > 0.0f ? s.z[k][j] : 0.0f);
     in = s.a[k].data();
   }
   dense(in, p + l.w[hidden], p + l.b[hidden], s.y.data(), l.sizes[hidden], l.sizes.back());
@@ -195,10 +287,10 @@ void accumulate(const Layout& l, float* acc, const float* x, const Pass& s) {
 
 Step step_at(bool adam, float lr, float b1, float b2, float eps, int32_t count, float max_norm,
              float sq_norm) {
-  const float c = static_cast<float>(count);
   const float norm = std::sqrt(sq_norm);
   const float clip = max_norm > 0.0f && !(norm < max_norm) ? max_norm / norm : 0.0f;
-  return Step{adam, lr, b1, b2, eps, 1.0f - std::pow(b1, c), 1.0f - std::pow(b2, c), clip};
+  return Step{adam, lr, b1, b2, eps, 1.0f - portable::powi(b1, count),
+              1.0f - portable::powi(b2, count), clip};
 }
 
 // What every seed of a call shares: the two MLPs' layouts and the attributes.
@@ -236,7 +328,7 @@ void Episode(const Setup& u, const Seed& e) {
   int32_t count_pi = e.counts[0], count_v = e.counts[1];
   Pass sp(lp), sv(lv), sb(lv);  // sb: the value net at the state a target bootstraps from
   std::vector<float> d_std(n_std);  // d(policy loss)/d log_std of the current step
-  const float half_log_2pi = 0.5f * std::log(2.0f * static_cast<float>(M_PI));
+  const float half_log_2pi = portable::logf(2.0f * static_cast<float>(M_PI)) * 0.5f;
   double sums[4] = {0, 0, 0, 0};
   const bool with_value = u.with_value;
   // the gradient of step `t` at the parameters (gp, gq): deltas in sp, sv; the losses summed
@@ -258,7 +350,7 @@ void Episode(const Setup& u, const Seed& e) {
       const float* a = e.actions + t * n_actions;
       const float* ls = gp + lp.size;
       for (int64_t i = 0; i < n_actions; ++i) {
-        const float inv = std::exp(-ls[i]);
+        const float inv = portable::expf(-ls[i]);
         const float zi = (a[i] - sp.y[i]) * inv;
         logp += -0.5f * zi * zi - ls[i] - half_log_2pi;
         sp.dy[i] = -coef * zi * inv;        // d(-coef logp)/d mu = -coef z / sigma
@@ -272,21 +364,21 @@ void Episode(const Setup& u, const Seed& e) {
       float mx = sp.y[0];
       for (int64_t a = 1; a < n_actions; ++a) mx = std::fmax(mx, sp.y[a]);
       float z = 0.0f;
-      for (int64_t a = 0; a < n_actions; ++a) z += std::exp(sp.y[a] - mx);
+      for (int64_t a = 0; a < n_actions; ++a) z += portable::expf(sp.y[a] - mx);
       const int32_t act = static_cast<int32_t>(e.actions[t]);
-      const float log_z = std::log(z);
+      const float log_z = portable::logf(z);
       logp = sp.y[act] - mx - log_z;
       for (int64_t a = 0; a < n_actions; ++a)  // d(-coef logp)/dlogits = coef (p - 1_a)
-        sp.dy[a] = coef * (std::exp(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
+        sp.dy[a] = coef * (portable::expf(sp.y[a] - mx) / z - (a == act ? 1.0f : 0.0f));
       if (u.entropy != 0.0f) {  // H = -sum p log p: d(-c_H H)/dlogit_a = c_H p_a (log p_a + H)
         float h = 0.0f;
         for (int64_t a = 0; a < n_actions; ++a) {
           const float lp_a = sp.y[a] - mx - log_z;
-          h -= std::exp(lp_a) * lp_a;
+          h -= portable::expf(lp_a) * lp_a;
         }
         for (int64_t a = 0; a < n_actions; ++a) {
           const float lp_a = sp.y[a] - mx - log_z;
-          sp.dy[a] += u.entropy * std::exp(lp_a) * (lp_a + h);
+          sp.dy[a] += u.entropy * portable::expf(lp_a) * (lp_a + h);
         }
         sums[0] += -u.entropy * h;
       }

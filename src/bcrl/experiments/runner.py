@@ -73,6 +73,7 @@ def run_config(
                 "batch_seeds": batch,
                 "versions": info,
                 "machine": host,
+                **({"kernel_build": result.kernel_build} if result.kernel_build else {}),
             }
             ev = result.evaluations
             if ev is not None:

@@ -144,8 +144,10 @@ def run_status(root: Path, cfg, seed: int) -> dict | None:
 
 
 STATUSES = ("done", "diverged")
-# A run.json's fields ("machine" since the twelfth session); any other key is damage.
+# A run.json's fields ("machine" since the twelfth session, "kernel_build" since 0.3 on runs
+# the fused kernel trained); any other key is damage.
 RECORD_FIELDS = {
+    "kernel_build",
     "batch_seeds",
     "batch_wall_time_s",
     "config",
