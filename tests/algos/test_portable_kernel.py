@@ -82,7 +82,18 @@ def _supports(march: str) -> bool:
 
 @pytest.mark.skipif(os.uname().machine != "x86_64", reason="instruction-set levels of x86-64")
 def test_builds_for_other_instruction_sets_compute_the_same_bits(tmp_path):
-    levels = [m for m in ("x86-64", "x86-64-v2", "native") if _supports(m)]
+    # v4 (AVX-512) and v3 (AVX2) run only on a CPU that has them: each level the CPU has
+    flags = fused._cpu_flags()
+    has = {
+        "x86-64": True,
+        "x86-64-v2": True,
+        "x86-64-v3": fused.X86_64_V3 <= flags,
+        "x86-64-v4": fused.X86_64_V3 | {"avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl"}
+        <= flags,
+        "native": True,
+    }
+    levels = [m for m, ok in has.items() if ok and _supports(m)]
+    assert len(levels) >= 3
     results = {m: _train_with(list(fused.FLAGS), m, tmp_path) for m in levels}
     base = results["x86-64-v2"]
     for m, got in results.items():
@@ -103,8 +114,12 @@ def test_the_default_build_is_portable_and_runs_record_theirs(monkeypatch):
     assert fused.build() == "portable"
     assert "-ffp-contract=off" in fused.flags()
     assert "-march=native" not in fused.flags()
-    if os.uname().machine == "x86_64":
+    if os.uname().machine == "x86_64":  # v3 where the CPU has AVX2 and the rest of v3
+        want = "x86-64-v3" if fused.X86_64_V3 <= fused._cpu_flags() else "x86-64-v2"
+        assert f"-march={want}" in fused.flags()
+        monkeypatch.setattr(fused, "_cpu_flags", lambda: {"avx", "sse4_2"})
         assert "-march=x86-64-v2" in fused.flags()
+        monkeypatch.undo()
     rec = fused.build_record()
     assert rec["build"] == "portable" and rec["flags"] == " ".join(fused.flags())
     assert rec["library"] == fused._library_path().stem.removeprefix("episode-")

@@ -116,3 +116,18 @@ def test_the_a2c_kernel_table_in_docs_is_its_results_file():
     assert results["algo"] == "a2c" and results["options"] == {"n_steps": 1}
     doc = (root / "docs" / "benchmarks.md").read_text()
     assert "\n".join(fused_step.markdown_table(results)) in doc.split("## History")[0]
+
+
+def test_the_kernel_build_table_in_docs_is_its_results_file():
+    from pathlib import Path
+
+    from benchmarks import kernel_build
+
+    root = Path(__file__).resolve().parents[2]
+    results = json.loads((root / "benchmarks" / "kernel_build.json").read_text())
+    assert results["builds"]["portable"]["record"]["build"] == "portable"
+    assert results["builds"]["native"]["record"]["march"] == "native"
+    doc = (root / "docs" / "benchmarks.md").read_text()
+    assert "\n".join(kernel_build.markdown_table(results)) in doc.split("## History")[0]
+    ratio = results["portable_over_native"]
+    assert f"({min(ratio.values()):.2f}-{max(ratio.values()):.2f}x it here" in doc

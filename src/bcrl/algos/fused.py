@@ -12,13 +12,13 @@ reference; `--kernel auto`, the default, takes the kernel wherever it applies (`
 
 The kernel is compiled on first use with the system's C++ compiler ($CXX, else g++) against
 the headers jaxlib ships (`jax.ffi.include_dir()`), into bcrl's cache folder (beside the
-compilation cache; safe to delete); nothing is downloaded. It is built portable by default: for
-a baseline instruction set (x86-64-v2), floating-point contraction off (no FMA), no reduction
-whose order follows the vector width, and its own exp/log/tanh/pow from IEEE-754's basic
-operations (libm's pick their code by CPU), so any x86-64 CPU computes the same bits.
-BCRL_KERNEL_BUILD=native builds for this CPU's full instruction set (-march=native, the same
-arithmetic: tested to give the same bits, faster where wider vectors help); every run records
-which build trained it (`build_record`).
+compilation cache; safe to delete); nothing is downloaded. It is built portable by default:
+floating-point contraction off (no FMA), no reduction whose order follows the vector width,
+and its own exp/log/tanh/pow from IEEE-754's basic operations (libm's pick their code by
+CPU), for x86-64-v3 where the CPU has AVX2 and x86-64-v2 elsewhere, so any x86-64 CPU
+computes the same bits. BCRL_KERNEL_BUILD=native builds for this CPU's whole instruction set
+(-march=native, the same arithmetic); every run records which build trained it
+(`build_record`).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import optax
 
 from bcrl import cache
 from bcrl.algos.common import StepStats, TrainState, episode_info, guard_divergence
-from bcrl.config import FUSED
+from bcrl.config import fused_gap
 from bcrl.core import order as curriculum
 from bcrl.errors import ConfigError
 
@@ -50,9 +50,23 @@ TARGET = "bcrl_reinforce_episode"
 # (it would reorder sums)
 FLAGS = ("-O3", "-ffp-contract=off", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC")
 BUILDS = ("portable", "native")
-# the portable build's instruction set per machine architecture (x86-64-v2: SSE4.2, every
-# x86-64 CPU since about 2009); elsewhere the compiler's default
+# The portable build's instruction set per machine architecture: x86-64-v3 (AVX2, 256-bit
+# vectors) where the CPU has it, else x86-64-v2 (SSE4.2, every x86-64 CPU since about 2009);
+# the arithmetic is the same at every level (no contraction, no reassociation, our own
+# exp/log), so the bits are too: tested for x86-64, v2, v3, v4 and native. Elsewhere the
+# compiler's default.
 PORTABLE_MARCH = {"x86_64": "x86-64-v2", "aarch64": "armv8-a"}
+X86_64_V3 = {"avx", "avx2", "bmi1", "bmi2", "f16c", "fma", "abm", "movbe", "xsave"}
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
 
 
 def build() -> str:
@@ -68,7 +82,12 @@ def march(which: str | None = None) -> str | None:
     """-march of a build: 'native', or the portable target of this architecture (None where
     there is none: the compiler's default)."""
     which = which or build()
-    return "native" if which == "native" else PORTABLE_MARCH.get(platform.machine())
+    if which == "native":
+        return "native"
+    machine = platform.machine()
+    if machine == "x86_64" and X86_64_V3 <= _cpu_flags():
+        return "x86-64-v3"
+    return PORTABLE_MARCH.get(machine)
 
 
 def flags(which: str | None = None) -> tuple[str, ...]:
@@ -86,7 +105,8 @@ def _compiler_version(cxx: str) -> str | None:
         done = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return None
-    return (done.stdout.strip().splitlines() or [None])[0]
+    lines = done.stdout.strip().splitlines()
+    return lines[0] if lines else None
 
 
 def build_record(which: str | None = None) -> dict:
@@ -103,29 +123,13 @@ def build_record(which: str | None = None) -> dict:
     }
 
 
-def unsupported(cfg, algo) -> str | None:
-    """Why `cfg` cannot run on the fused kernel, or None."""
-    checks = [
-        (cfg.algo in FUSED, f"algo {cfg.algo!r}"),
-        # A2C's N envs of a round are one update over all their steps, another shape
-        (cfg.algo != "a2c" or cfg.num_envs == 1, f"a2c with num-envs {cfg.num_envs}"),
-        (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
-        (cfg.granularity != "episode", "granularity 'episode' (one step: nothing to fuse)"),
-        (not cfg.diagnostics, "diagnostics"),
-    ]
-    for ok, what in checks:
-        if not ok:
-            return what
-    return None
-
-
 def choose(cfg, algo) -> tuple[str, str | None]:
     """The kernel `cfg` trains with, and why not the fused one where `auto` fell back: `jax`
     and `fused` as asked (fused refuses what it does not cover), `auto` the fused kernel where
     it applies and builds, else the JAX path."""
     if cfg.kernel == "jax":
         return "jax", None
-    reason = unsupported(cfg, algo)
+    reason = fused_gap(cfg)
     if cfg.kernel == "fused":
         if reason is not None:
             raise ConfigError(f"--kernel fused does not support {reason}; use --kernel jax")
