@@ -84,6 +84,7 @@ def train_to(
     checkpoint_every: int | None = None,
     resume: bool = False,
     restart: bool = False,
+    overwrite: bool = False,
     progress=None,
     env=None,
     say: Callable[[str], None] = print,
@@ -92,9 +93,10 @@ def train_to(
     config.json, eval.parquet), each seed's policy into `save` (and every `save_every`
     episodes into save/episode_N/), with any of the loggers (TensorBoard folder, W&B project,
     CSV file) and checkpoints every `checkpoint_every` episodes; `resume` goes on from them
-    (also with a larger budget), `restart` discards them. Every input is checked before any
-    folder is made. Returns the TrainResult, or None where `out` already holds this finished
-    run (resume). `say` gets the lines about resuming; `progress` is `train`'s."""
+    (also with a larger budget), `restart` discards them; a folder holding another config's
+    run is refused unless `overwrite`. Every input is checked before any folder is made.
+    Returns the TrainResult, or None where `out` already holds this finished run (resume).
+    `say` gets the lines about resuming; `progress` is `train`'s."""
     for name, v in (("--checkpoint-every", checkpoint_every), ("--save-every", save_every)):
         if v is not None and v < 1:
             raise ConfigError(f"{name} must be a positive integer, got {v}")
@@ -114,13 +116,23 @@ def train_to(
 
         starting_policies(cfg, spec, cfg.seeds)
     for folder in (out, save, tensorboard):
-        if folder:
+        if folder is not None:
             paths.check_out_dir(folder)
+    from bcrl.io.checkpoint import check_train_folder
+
+    replace = check_train_folder(
+        Path(out), cfg, overwrite=overwrite, resume=resume, own=(save, tensorboard, csv)
+    )
     if csv:
         if Path(csv).suffix.lower() != ".csv":
             raise ConfigError(f"--csv {str(csv)!r}: write a .csv file")
         paths.check_out_file(csv, "--csv")
     if wandb:
+        if len(wandb) > 128 or any(c in wandb for c in "/\\#?%:"):
+            raise ConfigError(
+                f"--wandb {wandb[:40]!r}{'...' if len(wandb) > 40 else ''}: a W&B project name "
+                "has at most 128 characters and none of / \\ # ? % :"
+            )
         import importlib.util
 
         if importlib.util.find_spec("wandb") is None:
@@ -137,6 +149,10 @@ def train_to(
     with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)
         for folder in dict.fromkeys(Path(f) for f in (out, save) if f):
             held.enter_context(StoreLock(folder))
+        if replace:
+            from bcrl.io.checkpoint import clear_train_folder
+
+            clear_train_folder(out)
         return _train_locked(
             out, plan, save, save_every, (tensorboard, wandb, csv), checkpoint_every,
             resume, restart, progress, say,
@@ -258,6 +274,7 @@ def plot(
                 + (" --eval-every N" if eval else "")
                 + ") and no runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
             )
+        store.verified_folder(d)  # its record's seal and the tables' hashes
         try:
             m = pd.read_parquet(path)
         except Exception as e:  # noqa: BLE001 - pyarrow raises several kinds on damage
@@ -317,6 +334,36 @@ def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -
     return frame
 
 
+def verify(
+    directory: str | Path,
+    runs: int | None = 3,
+    *,
+    sample_seed: int = 0,
+    on_start: Callable[[int, int], None] | None = None,
+    on_outcome: Callable | None = None,
+) -> list:
+    """What `bcrl verify` does: train `runs` of a store's or train folder's runs again (drawn
+    by `sample_seed`; None: all) from their recorded configs and compare each bit for bit
+    with its record. Returns one `bcrl.tools.verify.Outcome` per run checked, each passed to
+    `on_outcome` as it is made; `on_start(chosen, stored)` hears the counts before any run."""
+    from bcrl.tools import verify as checker
+
+    if runs is not None and (isinstance(runs, bool) or not isinstance(runs, int) or runs < 1):
+        raise ConfigError(f"runs must be a positive integer or None (all), got {runs!r}")
+    stored = checker.recorded_runs(directory)
+    chosen = checker.sample(stored, runs, sample_seed)
+    if not chosen:
+        raise ConfigError(f"{directory} holds no finished run to verify")
+    if on_start is not None:
+        on_start(len(chosen), len(stored))
+    out = []
+    for run in chosen:
+        out.append(checker.check(run))
+        if on_outcome is not None:
+            on_outcome(out[-1])
+    return out
+
+
 def reproduce(
     figure: str,
     out: str | Path,
@@ -344,6 +391,7 @@ def reproduce(
         if exp.tune:
             exp.tune.check_disjoint(seeds)
     paths.check_out_dir(out)
+    paths.refuse_train_folder(out)
     with store.StoreLock(out):
         runner.write_manifest(out, [e.name for e in exps], seeds, quick)
         if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
@@ -429,6 +477,9 @@ def sweep(
     out = Path(out)
     paths.check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
     sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
+    from bcrl.training import preflight
+
+    preflight(exp.configs(), seeds)  # no store is left by a config that cannot train
     with store.StoreLock(out):
         sweeps.claim_folder(out, exp)
         summary = runner.reproduce(
@@ -508,7 +559,7 @@ def search_report(directory: Path, dest: Path | None = None) -> Path:
 
 
 # evaluate plays its episodes one after another on the host; render keeps every frame
-MAX_EVAL_EPISODES, MAX_RENDER_EPISODES = 100_000, 100
+MAX_EVAL_EPISODES, MAX_RENDER_EPISODES, MAX_FPS = 100_000, 100, 100
 
 
 def _check_agent_run(episodes: int, limit: int, seed: int) -> None:
@@ -528,6 +579,7 @@ def evaluate_agent(
     deterministic: bool = False,
     seed: int = 0,
     agent_seed: int | None = None,
+    trust_unsealed: bool = False,
 ) -> tuple[Policy, Evaluation]:
     """What `bcrl evaluate` does: play `episodes` episodes of a saved agent's policy (the
     trained seed `agent_seed`, default the first) on `env` (default: the env it was trained
@@ -536,7 +588,7 @@ def evaluate_agent(
     from bcrl.io.agent import load
     from bcrl.tools.evaluate import evaluate
 
-    policy = load(path, seed=agent_seed)
+    policy = load(path, seed=agent_seed, trust_unsealed=trust_unsealed)
     return policy, evaluate(policy, env or policy.env.id, episodes, deterministic, seed)
 
 
@@ -550,25 +602,31 @@ def render_agent(
     seed: int = 0,
     agent_seed: int | None = None,
     fps: int = 30,
+    trust_unsealed: bool = False,
 ) -> tuple[Policy, Recording]:
     """What `bcrl render` does: record a saved agent's policy playing into a .gif or .mp4
     file. Returns (policy, Recording)."""
     _check_agent_run(episodes, MAX_RENDER_EPISODES, seed)
-    if fps < 1:
-        raise ConfigError(f"--fps must be a positive integer, got {fps}")
+    if not 1 <= fps <= MAX_FPS:  # a GIF's frame lasts at least 10 ms: beyond 100 fps is 0
+        raise ConfigError(f"--fps must be an integer in [1, {MAX_FPS}], got {fps}")
     if Path(out).suffix.lower() not in (".gif", ".mp4"):
         raise ConfigError(f"--out {str(out)!r}: write a .gif or an .mp4 file")
     paths.check_out_file(out)
     from bcrl.io.agent import load
     from bcrl.tools.render import render
 
-    policy = load(path, seed=agent_seed)
+    policy = load(path, seed=agent_seed, trust_unsealed=trust_unsealed)
     env_id = env or policy.env.id
     return policy, render(policy, env_id, out, episodes, deterministic, seed, fps)
 
 
 def export_agent(
-    path: str | Path, out: str | Path, *, format: str = "onnx", agent_seed: int | None = None
+    path: str | Path,
+    out: str | Path,
+    *,
+    format: str = "onnx",
+    agent_seed: int | None = None,
+    trust_unsealed: bool = False,
 ) -> Policy:
     """What `bcrl export-agent` does: a saved agent's policy as an ONNX model (input obs,
     outputs the network's output and the greedy action). Returns the policy."""
@@ -582,6 +640,6 @@ def export_agent(
     export_onnx.check_available()
     from bcrl.io.agent import load
 
-    policy = load(path, seed=agent_seed)
+    policy = load(path, seed=agent_seed, trust_unsealed=trust_unsealed)
     export_onnx.export(policy, out)
     return policy

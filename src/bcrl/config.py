@@ -37,6 +37,29 @@ KERNELS = ("auto", "jax", "fused")
 
 REINFORCE = ("reinforce", "reinforce-baseline")
 FUSED = (*REINFORCE, "a2c")  # the algorithms the fused kernel computes (--kernel)
+
+
+def fused_gap(cfg) -> str | None:
+    """Why `cfg` cannot run on the fused kernel (what it does not cover), or None."""
+    checks = [
+        (cfg.algo in FUSED, f"algo {cfg.algo!r}"),
+        # A2C's N envs of a round are one update over all their steps, another shape
+        (cfg.algo != "a2c" or cfg.num_envs == 1, f"a2c with num-envs {cfg.num_envs}"),
+        (1 <= len(cfg.hidden) <= 3, f"hidden {list(cfg.hidden)} (it takes 1-3 hidden layers)"),
+        (cfg.granularity != "episode", "granularity 'episode' (one step: nothing to fuse)"),
+        (not cfg.diagnostics, "diagnostics"),
+    ]
+    for ok, what in checks:
+        if not ok:
+            return what
+    return None
+
+
+def on_fused_kernel(cfg) -> bool:
+    """Whether `cfg` trains on the fused kernel when it builds (--kernel auto or fused)."""
+    return cfg.kernel in ("auto", "fused") and fused_gap(cfg) is None
+
+
 WITH_VALUE_NET = ("reinforce-baseline", "a2c", "ppo")
 WITH_CRITIC = (*WITH_VALUE_NET, "sac")
 DQNS = VALUE_BASED
@@ -56,6 +79,40 @@ def _float32(v: float) -> float:
         return struct.unpack("f", struct.pack("f", v))[0]
     except OverflowError:
         return math.inf
+
+
+FLOAT32_TINY = 2.0**-126  # float32's smallest normal number; below it XLA's CPU code may flush
+
+
+def check_float32(name: str, v: float) -> None:
+    """Refuse a value that float32 (what training computes in) would turn into infinity, or a
+    nonzero one it would turn into 0 or a subnormal: the run would silently use another."""
+    f = _float32(v)
+    option = name.replace("_", "-")
+    if not math.isfinite(f):
+        raise ConfigError(
+            f"{option} {v!r} is {f} in float32, the precision training uses; give at most 3.4e+38"
+        )
+    if v != 0 and abs(f) < FLOAT32_TINY:
+        raise ConfigError(
+            f"{option} {v!r} is {f!r} in float32, the precision training uses; give 0 or at "
+            "least 1.2e-38"
+        )
+
+
+# Integer options: the range each is checked against. The upper bounds are far past any use and
+# within what the code takes (int32 counters and indices, the memory a buffer or a loop needs).
+INT_RANGES = {
+    "n_steps": (0, 1_000_000),  # past an episode's length it is the whole return
+    "epochs": (1, 10_000),
+    "buffer_episodes": (1, 100_000),
+    "target_every": (1, MAX_EPISODES),
+    "epsilon_episodes": (1, MAX_EPISODES),
+    "replay_ratio": (1, 10_000),
+    "warmup_episodes": (0, MAX_EPISODES),
+    "eval_every": (0, MAX_EPISODES),
+    "eval_episodes": (1, MAX_EVAL_EPISODES),
+}
 
 
 @dataclass(frozen=True)
@@ -279,6 +336,7 @@ class TrainConfig:
                 )
         if not (isinstance(self.gamma, int | float) and 0.0 <= self.gamma <= 1.0):
             raise ConfigError(f"gamma must be in [0, 1], got {self.gamma!r}")
+        check_float32("gamma", self.gamma)
         if (
             not isinstance(self.hidden, tuple)
             or not self.hidden
@@ -348,30 +406,18 @@ class TrainConfig:
             if not ok:
                 raise ConfigError(f"{name} must be {what}, got {getattr(self, name)!r}")
 
-        def integer(name, low):
+        def integer(name, low, high):
             v = getattr(self, name)
-            need(isinstance(v, int) and v >= low, name, f"an integer >= {low}")
+            ok = isinstance(v, int) and not isinstance(v, bool) and low <= v <= high
+            need(ok, name, f"an integer in [{low:,}, {high:,}]")
 
         def number(name, low, high):
             v = getattr(self, name)
             need(isinstance(v, int | float) and low <= v <= high, name, f"in [{low}, {high}]")
+            check_float32(name, v)
 
-        integer("n_steps", 0)
-        for name in (
-            "epochs",
-            "buffer_episodes",
-            "target_every",
-            "epsilon_episodes",
-            "replay_ratio",
-        ):
-            integer(name, 1)
-        integer("warmup_episodes", 0)
-        integer("eval_every", 0)
-        integer("eval_episodes", 1)
-        if self.eval_episodes > MAX_EVAL_EPISODES:
-            raise ConfigError(
-                f"eval-episodes must be at most {MAX_EVAL_EPISODES:,}, got {self.eval_episodes:,}"
-            )
+        for name, (low, high) in INT_RANGES.items():
+            integer(name, low, high)
         number("entropy_coef", 0.0, math.inf)
         for name in ("gae_lambda", "epsilon_start", "epsilon_end", "ebu_beta"):
             number(name, 0.0, 1.0)

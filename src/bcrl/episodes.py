@@ -29,12 +29,53 @@ def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
     return k[0], k[1]
 
 
+INT32_MAX = 2**31 - 1
+
+
+def budget_left(steps, total_steps: int, batch: int) -> np.ndarray:
+    """Each batch seed's env steps left of its budget (int32, saturated; a seed with none left
+    is at or below 0); the batch's padding copies past the real seeds never run out."""
+    left = np.full(batch, INT32_MAX, np.int64)
+    n = len(steps)
+    left[:n] = np.clip(total_steps - np.asarray(steps, np.int64), -1, INT32_MAX)
+    return left.astype(np.int32)
+
+
+def _select(active, new, old):
+    """Per seed, `new` where `active` is true, else `old`: a seed that has spent its step
+    budget keeps its state while the others of its batch train on."""
+    return jax.tree.map(
+        lambda a, b: jnp.where(
+            jnp.reshape(active, active.shape + (1,) * (a.ndim - active.ndim)), a, b
+        ),
+        new,
+        old,
+    )
+
+
+_keep_spent = jax.jit(_select)
+
+
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
-def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode):
+def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode, left=None):
+    """`left`: each seed's env steps left of its budget (None: no budget); a seed trains the
+    episode (or round) that spends it, then keeps its state for the rest of the block."""
     env, env_params = env_bundle.env, env_bundle.params
     spec, n_envs = env_bundle.spec, algo.cfg.num_envs
 
-    def one_seed(state, run_key):
+    def within_budget(step):
+        def stepped(carry, x):
+            state, left = carry
+            new, out = step(state, x)
+            if left is None:
+                return (new, None), out
+            active = left > 0
+            lengths = out[1]  # the episode's or round's lengths
+            return (_select(active, new, state), left - jnp.sum(lengths)), out
+
+        return stepped
+
+    def one_seed(state, run_key, left):
         def one_episode(state, episode):
             k_roll, k_order = _episode_keys(run_key, episode)
             traj = gymnax_rollout(
@@ -68,12 +109,15 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
 
         if n_envs == 1:
-            return jax.lax.scan(one_episode, state, first_episode + jnp.arange(n_episodes))
+            (state, _), out = jax.lax.scan(
+                within_budget(one_episode), (state, left), first_episode + jnp.arange(n_episodes)
+            )
+            return state, out
         rounds = first_episode + n_envs * jnp.arange(n_episodes // n_envs)
-        state, out = jax.lax.scan(one_round, state, rounds)
+        (state, _), out = jax.lax.scan(within_budget(one_round), (state, left), rounds)
         return state, tuple(x.reshape(-1) for x in out)  # (rounds, N) -> episodes
 
-    return jax.vmap(one_seed)(state, run_keys)
+    return jax.vmap(one_seed, in_axes=(0, 0, None if left is None else 0))(state, run_keys, left)
 
 
 class _EnvBundle:
@@ -103,13 +147,17 @@ class GymnaxEpisodes:
     def __init__(self, cfg, spec, algo, run_keys):
         self.bundle = env_bundle(spec)
         self.algo, self.run_keys = algo, run_keys
+        self.total_steps = cfg.total_steps
         n = cfg.num_envs  # a block is whole rounds
         self.max_block = max(n, cfg.episodes_per_call // n * n)
         self.columns = metric_columns(cfg)
 
     def run(self, state, first: int, n: int, steps=None):
+        left = None
+        if self.total_steps is not None and steps is not None:
+            left = jnp.asarray(budget_left(steps, self.total_steps, len(self.run_keys)))
         state, out = _gymnax_block(
-            self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first)
+            self.algo, self.bundle, n, state, self.run_keys, jnp.int32(first), left
         )
         return state, Block(self.columns, [np.asarray(x) for x in out])
 
@@ -236,12 +284,13 @@ class GymnasiumEpisodes:
             if len(self.parts) == 1
             else list(_split_seeds(state, self.parts[0].stop))
         )
+        active = self._active(steps, sum(p.stop - p.start for p in self.parts))
         done = []
         for rollout, part, half in zip(self.rollouts, self.parts, halves, strict=True):
             policy = jax.tree.map(np.asarray, self.algo.acting_params(half))
             traj = rollout.collect(policy, eps)
             # dispatched, not awaited: the next half's episodes are played meanwhile
-            done.append((traj, *self.update(half, traj, at, keys[part])))
+            done.append((traj, *self._update(half, traj, at, keys[part], active, part)))
         if len(done) == 1:
             state = done[0][1]
         else:
@@ -268,7 +317,8 @@ class GymnasiumEpisodes:
                 # waits for this lane's last update only; the other lane's may still run
                 policy = jax.tree.map(np.asarray, self.algo.acting_params(lanes[j]))
                 traj = rollout.collect(policy, eps)
-                lanes[j], info = self.update(lanes[j], traj, at, keys[part])
+                active = self._active(steps, self.parts[-1].stop)
+                lanes[j], info = self._update(lanes[j], traj, at, keys[part], active, part)
                 rows[j].append((traj.rewards.sum(1), traj.length, info))
             steps = steps + np.concatenate([r[-1][1] for r in rows])[: self.n_real]
             spent = self.total_steps and np.all(steps >= self.total_steps)
@@ -277,6 +327,23 @@ class GymnasiumEpisodes:
         per_lane = [_episode_columns(lane) for lane in rows]
         columns = [np.concatenate(c) for c in zip(*per_lane, strict=True)]
         return cast(TrainState, _join_seeds(*lanes)), Block(self.columns, columns)
+
+    def _active(self, steps, batch: int) -> np.ndarray | None:
+        """Which batch seeds still have env steps left of the budget (None: all, or none
+        set)."""
+        if self.total_steps is None:
+            return None
+        active = budget_left(steps, self.total_steps, batch) > 0
+        return None if active.all() else active
+
+    def _update(self, state, traj, at, keys, active, part):
+        """The batched update; a seed that has spent its step budget keeps its state (the
+        update donates its input, so those seeds' state is copied first)."""
+        if active is None:
+            return self.update(state, traj, at, keys)
+        kept = jax.tree.map(jnp.copy, state)
+        new, info = self.update(state, traj, at, keys)
+        return _keep_spent(jnp.asarray(active[part]), new, kept), info
 
     def _all_diverged(self, rows) -> bool:
         """Whether every real seed diverged in the last episode; the second lane's update is

@@ -87,11 +87,7 @@ class TrainResult:
     def save(self, out: str | Path) -> None:
         """The metrics and the config (what `bcrl train --out` writes); the policies are
         `save_agent`'s."""
-        out = Path(out)
-        store.write_parquet(out / "metrics.parquet", self.metrics)
-        if self.evaluations is not None:
-            store.write_parquet(out / store.EVAL, self.evaluations)
-        store.write_json(out / "config.json", self.summary())
+        store.write_train_folder(Path(out), self.summary(), self.metrics, self.evaluations)
 
     @property
     def acting_params(self) -> dict:
@@ -211,7 +207,7 @@ def train(
     states, blocks = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [
-        _to_frame(seeds, r, metric_columns(cfg), cfg.total_steps)
+        _to_frame(seeds, r, metric_columns(cfg), cfg.total_steps, cfg.num_envs)
         for seeds, r in zip(groups, blocks, strict=True)
     ]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
@@ -335,6 +331,21 @@ def check_memory(cfg: TrainConfig, spec: envs.EnvSpec) -> None:
             f" seeds per batch need about {need / 2**30:.1f} GiB for parameters and optimizer "
             f"state alone; {have / 2**30:.1f} GiB is available"
         )
+
+
+def preflight(configs, seeds) -> None:
+    """Every check that can be made before a store exists, for each config of an experiment
+    on `seeds`: its env resolves, its algorithm fits the env, its networks fit in memory, its
+    saved starting agent fits it. A ConfigError names the first that fails."""
+    fitted = set()
+    for cfg in configs:
+        spec = envs.resolve(cfg.env)
+        check_memory(cfg, spec)
+        if (cfg.env, cfg.algo) not in fitted:
+            make_algorithm(cfg.replace(kernel="jax"), spec)  # the fit, not the kernel's build
+            fitted.add((cfg.env, cfg.algo))
+        if cfg.init_from is not None:
+            agent.starting_policies(cfg, spec, tuple(seeds))
 
 
 def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
@@ -463,7 +474,9 @@ def _mean_moving_average(returns: np.ndarray) -> float:
     return float(returns[:, -w:].mean())
 
 
-def _to_frame(seeds, blocks, columns, total_steps=None) -> tuple[pd.DataFrame, dict[int, str]]:
+def _to_frame(
+    seeds, blocks, columns, total_steps=None, num_envs: int = 1
+) -> tuple[pd.DataFrame, dict[int, str]]:
     first = np.concatenate([b.episodes for b in blocks])
     cols = Block.concat(blocks)
     wall = cols.wall
@@ -472,9 +485,10 @@ def _to_frame(seeds, blocks, columns, total_steps=None) -> tuple[pd.DataFrame, d
         diverged = cols["diverged"][j].astype(bool)
         steps = np.cumsum(cols["length"][j].astype(np.int64))
         if total_steps is not None and steps[-1] >= total_steps:
-            # the step budget: the episode that reaches it is the last (the batch trained
-            # on until its every seed had; what came after is not this seed's run)
-            diverged = diverged[: int(np.argmax(steps >= total_steps)) + 1]
+            # the step budget: the episode (or round of num_envs) that reaches it is the last;
+            # the seed's state stopped there while its batch trained on
+            last = int(np.argmax(steps >= total_steps))
+            diverged = diverged[: (last // num_envs + 1) * num_envs]
         end = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
         status[seed] = "diverged" if diverged.any() else "done"
         length = cols["length"][j][:end].astype(np.int64)

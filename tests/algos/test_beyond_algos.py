@@ -159,7 +159,7 @@ def test_dqn_waits_for_its_warmup_and_fills_its_memory_as_a_ring():
         (dict(algo="dqn", order="forward", granularity="episode"), "needs a minibatch size"),
         (dict(algo="ppo", normalize_returns=True), "apply to reinforce"),
         (dict(algo="ppo", clip_eps=0.0), "clip_eps must be in"),
-        (dict(algo="a2c", n_steps=-1), "n_steps must be an integer >= 0"),
+        (dict(algo="a2c", n_steps=-1), "n_steps must be an integer in \\[0, 1,000,000\\]"),
         (dict(algo="dqn-ebu", ebu_beta=1.5), "ebu_beta must be in"),
     ],
 )

@@ -1,6 +1,7 @@
 """#13: generated invalid inputs to `bcrl train` and to sweep specs all give exit 2, one line,
 no traceback, and leave no file behind (bounded examples, under a minute)."""
 
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -177,3 +178,70 @@ class _Only:
 @pytest.mark.parametrize("argv", [["train", "--seeds", "0-2", "--num-seeds", "2"]])
 def test_conflicting_seed_options(argv, capsys, tmp_path):
     _check([*argv, "--out", str(tmp_path / "o")], capsys, tmp_path)
+
+
+# #44: every float option checked after its float32 conversion, every integer option bounded
+FLOAT_OPTIONS = {  # option -> an algorithm it applies to
+    "gamma": "reinforce-baseline",
+    "entropy-coef": "a2c",
+    "gae-lambda": "ppo",
+    "max-grad-norm": "reinforce-baseline",
+    "epsilon-start": "dqn-ebu",
+    "epsilon-end": "dqn-ebu",
+    "ebu-beta": "dqn-ebu",
+    "tau": "sac",
+    "clip-eps": "ppo",
+}
+FLOAT32_BAD = st.one_of(
+    st.floats(min_value=1e-320, max_value=1.1e-38),  # 0 or subnormal in float32
+    st.floats(min_value=3.5e38, max_value=1e308),  # inf in float32
+    st.just(math.inf),
+).map(repr)
+INT_OPTIONS = (
+    "n-steps", "epochs", "buffer-episodes", "warmup-episodes", "replay-ratio", "target-every",
+    "epsilon-episodes", "eval-every", "eval-episodes",
+)  # fmt: skip
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(option=st.sampled_from(sorted(FLOAT_OPTIONS)), value=FLOAT32_BAD)
+def test_float_options_that_float32_would_change_are_refused(option, value, capsys):
+    algo = FLOAT_OPTIONS[option]
+    env = "gymnax:Pendulum-v1" if algo == "sac" else "gymnax:CartPole-v1"
+    with tempfile.TemporaryDirectory() as d:
+        argv = ["train", "--env", env, "--algo", algo, "--order", "forward", f"--{option}", value]
+        _check([*argv, "--episodes", "1", "--out", str(Path(d) / "o")], capsys, Path(d))
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    option=st.sampled_from(INT_OPTIONS),
+    value=st.one_of(st.integers(2**31 - 1, 2**80), st.sampled_from(["1_0", "\u0661\u0662"])),
+)
+def test_integer_options_past_their_bound_or_in_other_digits_are_refused(option, value, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        argv = ["train", "--env", "gymnax:CartPole-v1", f"--{option}", str(value)]
+        _check([*argv, "--episodes", "1", "--out", str(Path(d) / "o")], capsys, Path(d))
+
+
+def test_the_refusal_names_the_option_and_the_range():
+    from bcrl.config import INT_RANGES, TrainConfig
+    from bcrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"gamma 1e-320 is 0.0 in float32.*give 0 or at least"):
+        TrainConfig(gamma=1e-320)
+    with pytest.raises(ConfigError, match=r"max-grad-norm 1e\+308 is inf in float32"):
+        TrainConfig(max_grad_norm=1e308)
+    with pytest.raises(ConfigError, match=r"entropy_coef must be in \[0.0, inf\]"):
+        TrainConfig(algo="a2c", entropy_coef=math.nan)
+    for name, (low, high) in INT_RANGES.items():
+        TrainConfig(**{name: high})  # the bounds themselves are accepted
+        with pytest.raises(
+            ConfigError, match=rf"{name} must be an integer in \[{low:,}, {high:,}\]"
+        ):
+            TrainConfig(**{name: high + 1})
+    TrainConfig(gamma=0.0, entropy_coef=0.0)  # zero itself stays allowed

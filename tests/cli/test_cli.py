@@ -64,7 +64,7 @@ def test_train_writes_metrics_and_config_and_prints_solve_episodes(tmp_path):
         (["--lr", "0"], "lr must be a positive number, got 0.0"),
         (["--lr=-1e-3"], "lr must be a positive number"),
         (["--value-lr", "-1"], "value-lr must be a positive number"),
-        (["--lr", "fast"], "not a number: 'fast'"),
+        (["--lr", "fast"], "not a number in digits 0-9: 'fast'"),
         (["--hidden", "128,0"], "hidden sizes must be positive integers"),
         (["--hidden", "128,x"], "hidden sizes must be positive integers"),
         (["--order", "sideways"], "unknown order 'sideways'"),

@@ -104,12 +104,19 @@ def test_plot_to_a_bad_output_is_one_line(train_dir, tmp_path, capsys, out):
     assert err.startswith("bcrl: error: ") and err.count("\n") == 1, err
 
 
-def test_plot_of_metrics_without_a_seed_column_is_one_line(tmp_path, capsys):
+def test_plot_of_metrics_without_a_record_or_a_seed_column_is_one_line(tmp_path, capsys):
     import pandas as pd
+
+    from bcrl.io import store
 
     d = tmp_path / "d"
     d.mkdir()
-    pd.DataFrame({"episode": [0, 1], "return": [1.0, 2.0]}).to_parquet(d / "metrics.parquet")
+    m = pd.DataFrame({"episode": [0, 1], "return": [1.0, 2.0]})
+    m.to_parquet(d / "metrics.parquet")
+    assert main(["plot", str(d), "--out", str(tmp_path / "c.png")]) == 2
+    assert "holds no config.json or run.json" in capsys.readouterr().err  # nothing vouches
+    summary = {"config": {"episodes": 2}, "status": {"0": "done"}}
+    store.write_train_folder(d, summary, m, None)  # sealed, but still without the seed
     assert main(["plot", str(d), "--out", str(tmp_path / "c.png")]) == 2
     assert "seed" in capsys.readouterr().err
 

@@ -177,7 +177,7 @@ def test_cli_writes_eval_parquet_and_tensorboard_eval_tags(tmp_path):
     assert [s for s, _ in scalars["eval/sampled/length"]] == [5, 10]
 
 
-@pytest.mark.parametrize("bad, allowed", [("-1", "integer >= 0"), ("x", "")])
+@pytest.mark.parametrize("bad, allowed", [("-1", "integer in [0, "), ("x", "")])
 def test_bad_evaluation_options_are_refused_before_training(tmp_path, capsys, bad, allowed):
     out = tmp_path / "run"
     try:

@@ -63,7 +63,10 @@ def test_export_of_a_damaged_or_foreign_folder_is_refused(logged, tmp_path, caps
     shutil.copytree(logged / "run", run)
     (run / "config.json").write_text(json.dumps({"config": {"algo": "nope"}}))
     assert main(["export", str(run), "--out", str(tmp_path / "x.csv")]) == 2
-    assert "config.json is missing or damaged" in capsys.readouterr().err
+    assert "config.json is unsealed" in capsys.readouterr().err  # an edited record
+    (run / "config.json").write_text("{")
+    assert main(["export", str(run), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "config.json is missing or unreadable" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "empty"), "--out", str(tmp_path / "x.csv")]) == 2
     assert "neither a run store" in capsys.readouterr().err
     assert not (tmp_path / "x.csv").exists()

@@ -72,13 +72,42 @@ def test_an_edited_record_is_quarantined_with_the_reason(tmp_path, change, why, 
     ],
     ids=["lr fast", "unknown status", "another config", "another seed"],
 )
-def test_an_unsealed_old_record_is_still_checked_for_what_it_claims(tmp_path, change):
+def test_an_unsealed_record_is_refused_and_reseal_checks_what_it_claims(tmp_path, change):
     def unseal_and_change(r):
         r.pop(store.SEAL)
         change(r)
 
     _edit(_write(tmp_path), unseal_and_change)
+    assert store.reseal(tmp_path) == (0, 0)  # what it claims is checked before sealing
     assert store.read_run(tmp_path, CFG, 0) is None
+
+
+def test_a_record_without_its_seal_is_refused_with_how_to_reseal(tmp_path, capsys):
+    path = _write(tmp_path)
+    _edit(path, lambda r: r.pop(store.SEAL))
+    original = path.read_bytes()
+    assert store.read_run(tmp_path, CFG, 0) is None
+    assert "run.json is unsealed (bcrl.io.store.reseal(DIR) seals" in capsys.readouterr().err
+    q = tmp_path / store.QUARANTINE / path.parent.parent.name / path.parent.name
+    (q / "reason.txt").unlink()
+    q.rename(path.parent)  # put back, sealed on purpose: read again
+    assert path.read_bytes() == original
+    assert store.reseal(tmp_path) == (1, 0)
+    assert store.read_run(tmp_path, CFG, 0) is not None
+
+
+def test_a_run_copied_into_another_configs_folder_is_not_read_twice(tmp_path, capsys):
+    import shutil
+
+    from bcrl.analysis.store_runs import configs_in
+
+    path = _write(tmp_path)
+    other = store.seed_dir(tmp_path, CFG.replace(lr=0.5), 0)
+    other.parent.mkdir(parents=True)
+    shutil.copytree(path.parent, other)
+    found = configs_in(tmp_path)
+    assert sum(len(v) for v in found.values()) == 1
+    assert "run.json's config is not this folder's" in capsys.readouterr().err
 
 
 def test_a_record_whose_seal_was_renamed_is_not_read_as_an_unsealed_old_one(tmp_path, capsys):
@@ -185,6 +214,21 @@ def _copy(agent_dir, tmp_path):
     dest = tmp_path / "a"
     shutil.copytree(agent_dir, dest)
     return dest
+
+
+def test_an_unsealed_agent_is_refused_unless_trusted(agent_dir, tmp_path, capsys):
+    from bcrl.cli import main
+    from bcrl.io import agent
+
+    a = _copy(agent_dir, tmp_path)
+    _edit(a / "agent.json", lambda m: m.pop(store.SEAL))
+    assert "is unsealed" in _refused(a) and "--trust-unsealed loads it anyway" in _refused(a)
+    assert agent.load(a, trust_unsealed=True).seed == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(a), "--episodes", "1"]) == 2
+    assert "--trust-unsealed" in capsys.readouterr().err
+    assert main(["evaluate", str(a), "--episodes", "1", "--trust-unsealed"]) == 0
+    assert "predates sealed agents" in capsys.readouterr().err
 
 
 def test_a_saved_agent_is_sealed_and_names_its_weights(agent_dir):
@@ -304,9 +348,18 @@ def test_a_checkpoint_claiming_to_be_finished_early_is_discarded(checkpoint, tmp
 
 def test_a_checkpoint_without_the_hashes_of_its_files_is_discarded(checkpoint, tmp_path, capsys):
     cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
-    _edit(meta, lambda r: (r.pop(store.SEAL), r.pop("sha256")))
+    rec = json.loads(meta.read_text())
+    rec.pop(store.SEAL), rec.pop("sha256")
+    meta.write_text(json.dumps(store.sealed(rec)))  # even re-sealed
     assert len(_resume(cfg, folder).metrics) == 8
     assert "does not give the SHA-256" in capsys.readouterr().err
+
+
+def test_a_checkpoint_without_its_seal_is_discarded(checkpoint, tmp_path, capsys):
+    cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
+    _edit(meta, lambda r: r.pop(store.SEAL))
+    assert len(_resume(cfg, folder).metrics) == 8
+    assert "meta.json is unsealed" in capsys.readouterr().err
 
 
 def test_every_97th_bit_flipped_in_a_checkpoint_record_is_discarded(checkpoint, tmp_path, capsys):

@@ -28,6 +28,7 @@ from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
 from bcrl.experiments.spec import TUNED, Experiment
 from bcrl.io import store
+from bcrl.io.provenance import kernel_of
 
 __all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
 
@@ -327,6 +328,7 @@ def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[s
     commits: Counter[str] = Counter()
     libs: Counter[str] = Counter()
     machines: Counter[str] = Counter()
+    kernels: Counter[str] = Counter()
     n = unsealed = on_eval_seeds = 0
     by_key = {store.config_key(c): c for c in configs}  # figures share runs: each once
     for key, cfg in by_key.items():
@@ -345,6 +347,7 @@ def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[s
             v = rec.get("versions", {})
             commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
             libs[", ".join(f"{k} {v.get(k)}" for k in ("jax", "gymnax", "gymnasium"))] += 1
+            kernels[kernel_of(rec)] += 1
             m = rec.get("machine")
             machines[
                 f"{m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB" if m else "not recorded"
@@ -366,6 +369,7 @@ def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[s
         "CHANGELOG.md for records older than that rule.)",
         f"- Libraries: {counted(libs)}.",
         f"- Machine: {counted(machines)}.",
+        f"- Updates computed by: {counted(kernels)}.",
     ]
     if unsealed:
         out.append(

@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -20,14 +19,7 @@ from bcrl.io import store
 def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFrame]]]:
     """config -> [(seed, record, metrics)] of every finished, verified run in the store."""
     out: dict = {}
-    for rec_path in sorted(Path(root).glob(f"{store.RUNS}/*/seed_*/run.json")):
-        try:
-            rec = store.read_json(rec_path)
-            cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
-        except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
-            store.quarantine(root, rec_path.parent, f"run.json unreadable ({type(e).__name__})")
-            continue
-        seed = int(rec_path.parent.name.removeprefix("seed_"))
+    for cfg, seed, _ in store.stored_runs(root):
         got = store.read_run(root, cfg, seed)
         if got is not None:
             out.setdefault(cfg, []).append((seed, *got))
@@ -259,13 +251,13 @@ def train_folder_table(folder: Path, table: str = "episodes") -> pd.DataFrame:
     The folder's config.json must parse as a config and its table hold seed and episode."""
 
     name = store.METRICS if table == "episodes" else store.EVAL
+    summary = store.read_train_folder(folder)  # sealed, its files' hashes checked
     try:
-        summary = store.read_json(folder / "config.json")
         cfg = TrainConfig.from_dict(summary["config"])
         status = {int(k): v for k, v in summary.get("status", {}).items()}
-    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError) as e:
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise ConfigError(
-            f"{folder / 'config.json'} is missing or damaged ({type(e).__name__}); train it again"
+            f"{folder / 'config.json'} is damaged ({type(e).__name__}); train it again"
         ) from None
     path = folder / name
     if not path.is_file():

@@ -50,18 +50,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if (st := sys.modules.get("bcrl.io.store")) is not None:
         st.SKIPPED.clear()  # what an earlier call in this process skipped is not this one's
+    previous = _on_sigterm()
     try:
         return args.func(args)
     except ConfigError as e:
         print(f"bcrl: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(_interrupted_line(), file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated): workers stop with it
+        terminated = isinstance(e, Terminated)
+        print(_interrupted_line(args.command, terminated), file=sys.stderr)
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except OSError as e:
         import errno
 
-        if e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG):
             raise
         where = f" writing {e.filename}" if e.filename else ""
         print(
@@ -71,7 +73,36 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     finally:
+        _restore_sigterm(previous)
         _say_skipped()
+
+
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the command is, so it stops as Ctrl-C does: the line, the exit
+    code, worker processes stopped and their resources released."""
+
+
+def _on_sigterm():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None  # signal handlers belong to the main thread only
+
+    def raise_terminated(signum, frame):
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, raise_terminated)
+
+
+def _restore_sigterm(previous) -> None:
+    import signal
+
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _say_skipped() -> None:
@@ -84,12 +115,20 @@ def _say_skipped() -> None:
         st.SKIPPED.clear()  # per command, where main is called more than once
 
 
-def _interrupted_line() -> str:
+def _interrupted_line(command: str | None = None, terminated: bool = False) -> str:
+    what = "terminated (SIGTERM)" if terminated else "interrupted"
+    if command in ("sweep", "reproduce", "compare", "search"):
+        return (
+            f"bcrl: {what}; every finished run is stored (a batch in flight resumes from its "
+            "checkpoint); rerun the same command to do the rest"
+        )
+    if command != "train":
+        return f"bcrl: {what}"
     where = f" at episode {_INTERRUPT['episode']}" if _INTERRUPT["episode"] is not None else ""
     ckpt = _INTERRUPT["checkpoint"]
     if ckpt is not None and Path(ckpt).is_dir() and any(Path(ckpt).iterdir()):
         return (
-            f"bcrl: interrupted{where}; checkpoint in {ckpt}; rerun the same command with "
+            f"bcrl: {what}{where}; checkpoint in {ckpt}; rerun the same command with "
             "--resume to go on"
         )
-    return f"bcrl: interrupted{where}; nothing was saved (--checkpoint-every N saves as it goes)"
+    return f"bcrl: {what}{where}; nothing was saved (--checkpoint-every N saves as it goes)"

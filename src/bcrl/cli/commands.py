@@ -57,6 +57,7 @@ def cmd_train(args) -> int:
             checkpoint_every=args.checkpoint_every,
             resume=args.resume,
             restart=args.restart,
+            overwrite=args.overwrite,
             progress=progress,
         )
     finally:
@@ -187,13 +188,41 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_verify(args) -> int:
+    from bcrl import api
+    from bcrl.algos import fused
+    from bcrl.io.provenance import machine
+
+    runs = None if args.all else (args.runs if args.runs is not None else 3)
+    build = fused.build()
+
+    def start(chosen: int, stored: int) -> None:
+        drawn = "" if chosen == stored else f", drawn with --sample-seed {args.sample_seed}"
+        print(
+            f"bcrl verify: {chosen} of {_count(stored, 'run')} of {args.dir}{drawn}, trained "
+            f"again on {machine()['cpu']} (the fused kernel's {build} build where it applies)",
+            file=sys.stderr,
+        )
+
+    outcomes = api.verify(
+        args.dir,
+        runs,
+        sample_seed=args.sample_seed,
+        on_start=start,
+        on_outcome=lambda o: print(o.line(), flush=True),
+    )
+    same = sum(o.identical for o in outcomes)
+    print(f"{same} of {_count(len(outcomes), 'checked run')} bit-identical")
+    return 0 if same == len(outcomes) else 1
+
+
 def cmd_evaluate(args) -> int:
     from bcrl import api
 
     agent_seed, seed = _agent_seeds(args)
     policy, ev = api.evaluate_agent(
         args.path, env=args.env, episodes=args.episodes, deterministic=args.deterministic,
-        seed=seed, agent_seed=agent_seed,
+        seed=seed, agent_seed=agent_seed, trust_unsealed=args.trust_unsealed,
     )  # fmt: skip
     s, env_id = ev.summary(), args.env or policy.env.id
     ran = ev.env_id if ev.env_id == env_id else f"{ev.env_id} (Gymnasium's, for {env_id})"
@@ -215,6 +244,7 @@ def cmd_render(args) -> int:
     policy, rec = api.render_agent(
         args.path, args.out, env=args.env, episodes=args.episodes,
         deterministic=args.deterministic, seed=seed, agent_seed=agent_seed, fps=args.fps,
+        trust_unsealed=args.trust_unsealed,
     )  # fmt: skip
     returns = ", ".join(f"{r:.1f}" for r in rec.returns)
     print(
@@ -227,7 +257,10 @@ def cmd_render(args) -> int:
 def cmd_export_agent(args) -> int:
     from bcrl import api
 
-    policy = api.export_agent(args.path, args.out, format=args.format, agent_seed=args.agent_seed)
+    policy = api.export_agent(
+        args.path, args.out, format=args.format, agent_seed=args.agent_seed,
+        trust_unsealed=args.trust_unsealed,
+    )  # fmt: skip
     print(
         f"wrote {args.out}: seed {policy.seed}'s {policy.config.algo} policy on {policy.env.id} "
         f"(input obs: batch x {policy.env.obs_dim} float32; outputs: output, action)"

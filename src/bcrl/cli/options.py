@@ -61,10 +61,40 @@ def _notice(text: str) -> None:
 
 
 def _float(text: str) -> float:
+    """A number in ASCII (float() also takes '1_0' and other scripts' digits)."""
     try:
+        if not text.isascii() or "_" in text:
+            raise ValueError
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"not a number in digits 0-9: {text!r}") from None
+
+
+def _int(text: str) -> int:
+    """An integer in ASCII digits, with an optional sign (int() also takes '1_0' and other
+    scripts' digits); its range is the option's own check."""
+    body = text[1:] if text[:1] in "+-" else text
+    if not (body.isascii() and body.isdigit()):
+        raise argparse.ArgumentTypeError(f"not a whole number in digits 0-9: {text!r}")
+    return int(text)
+
+
+def _whole(text: str, least: int) -> int:
+    """A whole number written in ASCII digits (int() also takes '1_0' and other scripts'
+    digits), at least `least`."""
+    if not (text.isascii() and text.isdigit()) or int(text) < least:
+        raise argparse.ArgumentTypeError(
+            f"write a whole number of at least {least} in digits 0-9, got {text!r}"
+        )
+    return int(text)
+
+
+def _positive_int(text: str) -> int:
+    return _whole(text, 1)
+
+
+def _count_int(text: str) -> int:
+    return _whole(text, 0)
 
 
 # Options with a command-line form of their own: hidden sizes as text, seeds as text or a
@@ -107,14 +137,17 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
             # compare: None, so --tune can default to 0-9
             p.add_argument(flag, default="0" if with_order else None, help=text)
             p.add_argument(
-                "--num-seeds", type=int, default=None, help="N seeds, 0 .. N-1 (instead of --seeds)"
+                "--num-seeds",
+                type=_int,
+                default=None,
+                help="N seeds, 0 .. N-1 (instead of --seeds)",
             )
         elif isinstance(f.default, bool):
             p.add_argument(flag, action="store_true", help=text)
         elif isinstance(f.default, str) or f.name == "init_from":
             p.add_argument(flag, default=f.default, help=text)
         elif isinstance(f.default, int) or f.name in ("seed_batch", "total_steps"):
-            p.add_argument(flag, type=int, default=f.default, help=text)
+            p.add_argument(flag, type=_int, default=f.default, help=text)
         elif f.name in ("lr", "value_lr") and not with_order:  # compare: a rate per order
             p.add_argument(
                 flag,
@@ -217,7 +250,7 @@ def _saved_seeds(folder) -> list[int]:
     return seeds if isinstance(seeds, list) and len(seeds) > 1 else []
 
 
-FLAG, REQUIRED, INT = {"action": "store_true"}, {"required": True}, {"type": int, "default": None}
+FLAG, REQUIRED, INT = {"action": "store_true"}, {"required": True}, {"type": _int, "default": None}
 AGENT = ("path", "a folder given to `train --save`")
 AGENT_SEED = ("--agent-seed", "which trained seed's policy (default: first)", INT)
 EXEC_SWEEP = ("backend", "address", "workers", "max_configs", "seed_batch")
@@ -234,7 +267,7 @@ def _add_exec_options(p: argparse.ArgumentParser, *names: str, **defaults) -> No
     help; `seed_batch` also brings --no-progress."""
     for f in dataclasses.fields(ExecOptions):
         if f.name in names:
-            kind = str if f.name in ("backend", "address") else int
+            kind = str if f.name in ("backend", "address") else _int
             default = defaults.get(f.name, f.default)
             text = defaults.get(f.name + "_help", ExecOptions.help(f.name))
             p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=default, help=text)

@@ -16,6 +16,7 @@ from bcrl.cli.commands import (
     cmd_search,
     cmd_sweep,
     cmd_train,
+    cmd_verify,
 )
 from bcrl.cli.options import (
     AGENT,
@@ -27,10 +28,19 @@ from bcrl.cli.options import (
     _add,
     _add_exec_options,
     _add_train_options,
+    _count_int,
     _float,
+    _int,
     _Parser,
+    _positive_int,
 )
 from bcrl.config import TrainConfig
+
+TRUST_UNSEALED = (
+    "--trust-unsealed",
+    "load an agent saved without a seal (before agents were sealed), unverified",
+    FLAG,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,29 +73,33 @@ def build_parser() -> argparse.ArgumentParser:
         ("--resume", "continue from OUT/checkpoints; the metrics equal an uninterrupted run; "
          "with a larger --episodes, a finished run trains on", FLAG),
         ("--restart", "discard OUT/checkpoints and train from the start", FLAG),
+        ("--overwrite", "replace the run of another config that OUT holds (refused without)",
+         FLAG),
     )  # fmt: skip
     agent = (
         ("--env", "default: the env it was trained on"),
         ("--deterministic", "take the most likely action", FLAG),
         AGENT_SEED,
+        TRUST_UNSEALED,
         ("--eval-seed", argparse.SUPPRESS, INT),  # the old name of --seed
     )
     command(
         "evaluate", "evaluate a policy saved with `train --save`", cmd_evaluate, AGENT, *agent,
-        ("--episodes", "number of evaluation episodes", {"type": int, "default": 100}),
+        ("--episodes", "number of evaluation episodes", {"type": _int, "default": 100}),
         ("--seed", "seed of the evaluation episodes (default: 0)", INT),
     )  # fmt: skip
     command(
         "render", "record a saved policy playing, as a GIF or MP4", cmd_render, AGENT, *agent,
         ("--out", "a .gif or .mp4 file", {"default": "agent.gif"}),
-        ("--episodes", "number of recorded episodes", {"type": int, "default": 1}),
+        ("--episodes", "number of recorded episodes", {"type": _int, "default": 1}),
         ("--seed", "seed of the recorded episodes (default: 0)", INT),
-        ("--fps", "frames per second of the video", {"type": int, "default": 30}),
+        ("--fps", "frames per second of the video", {"type": _int, "default": 30}),
     )  # fmt: skip
     command(
         "export-agent", "a saved policy as an ONNX model (obs -> output, greedy action)",
         cmd_export_agent, AGENT, ("--out", "the model file, FILE.onnx", REQUIRED),
         ("--format", "onnx (the only one; the `onnx` extra)", {"default": "onnx"}), AGENT_SEED,
+        TRUST_UNSEALED,
     )  # fmt: skip
     command(
         "plot", "learning curves of finished `train` runs", cmd_plot,
@@ -110,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
          "3e-5,1e-4,3e-4)"),
         ("--tune-seeds", "--tune's seeds, never --seeds", {"default": "100-104"}),
         ("--tune-extend", "--tune: grid steps an arm may add where its best rate is at an "
-         "edge", {"type": int, "default": 3}),
+         "edge", {"type": _int, "default": 3}),
         ("--reference-lr", "also compare with the standard update (one optimizer step per "
          "episode) at this rate (--tune: tuned, for reinforce and reinforce-baseline, unless "
          "--no-reference)", {"type": _float, "default": None}),
@@ -158,6 +172,16 @@ def build_parser() -> argparse.ArgumentParser:
         ("--out", "FILE.csv or FILE.parquet", REQUIRED),
         ("--table", "episodes (one row per training episode) | eval (one row per evaluation "
          "point and mode, of runs trained with --eval-every)", {"default": "episodes"}),
+    )  # fmt: skip
+    command(
+        "verify", "train a store's or train folder's runs again here and check each bit for "
+        "bit against its record (exit 0 only if all match)", cmd_verify,
+        ("dir", "a run store or a `bcrl train --out` folder"),
+        ("--runs", "how many runs to check, drawn by --sample-seed (default: 3)",
+         {"type": _positive_int, "default": None}),
+        ("--all", "check every run", FLAG),
+        ("--sample-seed", "the seed the sample is drawn with", {"type": _count_int,
+         "default": 0}),
     )  # fmt: skip
     command(
         "report", "write DIR/report.md and its figures, for any run store", cmd_report,

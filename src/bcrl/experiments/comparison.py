@@ -35,7 +35,7 @@ from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
 from bcrl.io import paths, store
-from bcrl.training import with_own_env
+from bcrl.training import preflight, with_own_env
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -157,6 +157,7 @@ def _claim(out: Path, text: str) -> None:
             raise ConfigError(f"{out} is another run store ({manifest.name}); use another --out")
     if (out / "sweep.json").is_file():
         raise ConfigError(f"{out} holds a sweep; use another --out")
+    paths.refuse_train_folder(out)
 
 
 def compare(
@@ -216,6 +217,7 @@ def compare(
     paths.check_out_dir(out)
     if out.is_dir():
         _claim(out, text)
+    preflight(exp.arms(), seeds)  # no store is left by an arm that cannot train
     say = log or runner.log_as("bcrl compare")
     with store.StoreLock(out):
         _claim(out, text)

@@ -150,7 +150,9 @@ def parse(doc: dict, source: str) -> Search:
     seed = spec.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise ConfigError(f"{where}: seed must be an integer in [0, 2^31), got {seed!r}")
-    name = str(doc.get("name", Path(source).stem))
+    name = doc.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
     out = Search(name, dict(base), fields, sampler, trials, tuple(seeds), score, pruner, seed)
 
     probe = {k: v[0] if isinstance(v, tuple) else v.low for k, v in fields.items()}

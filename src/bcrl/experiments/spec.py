@@ -281,6 +281,12 @@ def _roles(doc: dict, source: str, tune, panels) -> tuple:
 
 def read_spec_text(path: Path) -> str:
     """A spec file's text; TOML is UTF-8, and anything else is one line, not a traceback."""
+    if path.is_dir():
+        raise ConfigError(f"spec {str(path)!r} is a folder; give a TOML file")
+    if path.exists() and not path.is_file():
+        raise ConfigError(f"spec {str(path)!r} is not a regular file (a device or a pipe)")
+    if path.is_file() and path.stat().st_size > MAX_SPEC_BYTES:
+        raise ConfigError(f"spec {str(path)!r} is larger than {MAX_SPEC_BYTES:,} bytes")
     try:
         return path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as e:
@@ -291,15 +297,26 @@ def read_spec_text(path: Path) -> str:
         raise ConfigError(f"{path.name} cannot be read ({e.strerror})") from None
 
 
+MAX_SPEC_BYTES = 1 << 20
+
+
+def parse_toml(text: str, source: str) -> dict:
+    """TOML text as a document; bad TOML, or nesting deeper than Python's recursion limit,
+    is one line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML ({e})") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: nested too deep to read") from None
+
+
 def read_toml(path: str | Path, kind: str) -> dict:
     """A sweep or search spec file's TOML document; a missing file or bad TOML is one line."""
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         raise ConfigError(f"{kind} spec {str(path)!r} does not exist")
-    try:
-        return tomllib.loads(read_spec_text(path))
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path.name}: not valid TOML ({e})") from None
+    return parse_toml(read_spec_text(path), path.name)
 
 
 def load(name_or_path: str, quick: bool = False) -> Experiment:
@@ -309,18 +326,14 @@ def load(name_or_path: str, quick: bool = False) -> Experiment:
         source, raw = f"{name_or_path}.toml", text.read_text()
     else:
         path = Path(name_or_path)
-        if not path.is_file():
+        if not path.exists():
             raise ConfigError(
                 f"unknown experiment {name_or_path!r}; allowed: "
                 f"{', '.join(FIGURES + BEYOND + TUNED + MECHANISM)}, all, beyond, tuned, "
                 "or a spec file"
             )
         source, raw = path.name, read_spec_text(path)
-    try:
-        doc = tomllib.loads(raw)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{source}: not valid TOML ({e})") from None
-    return parse(doc, source, quick)
+    return parse(parse_toml(raw, source), source, quick)
 
 
 def packaged(name: str) -> bool:

@@ -90,7 +90,9 @@ def parse(
         runs.append(Run(label, cfg))
     if isinstance(doc.get("seeds"), int) and count_notice:  # only once the spec is valid
         print(count_notice, file=sys.stderr)
-    name = str(doc.get("name", Path(source).stem))
+    name = doc.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(f"{source}: name must be a non-empty string, got {name!r}")
     exp = Experiment(name, name, runs[0].config.env, (Panel("grid", name, tuple(runs), ()),))
     return exp, seeds
 

@@ -200,8 +200,10 @@ class Policy:
         return self.dist.np_env_action(a)
 
 
-def load(path: str | Path, seed: int | None = None) -> Policy:
-    """Load the policy of one trained seed (default: the first) from a `--save` folder."""
+def load(path: str | Path, seed: int | None = None, *, trust_unsealed: bool = False) -> Policy:
+    """Load the policy of one trained seed (default: the first) from a `--save` folder. An
+    agent without a seal (saved before agents were sealed, or its seal removed) cannot be
+    verified: refused unless `trust_unsealed`."""
     path = Path(path)
     meta_path = path / "agent.json"
     if not meta_path.is_file():
@@ -209,7 +211,7 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
             f"{path} is not a saved agent (no agent.json); save one with "
             "`bcrl train ... --save DIR`"
         )
-    meta = _read_meta(meta_path)
+    meta = _read_meta(meta_path, trust_unsealed)
     seeds = meta["seeds"]
     seed = seeds[0] if seed is None else seed
     if seed not in seeds:
@@ -271,9 +273,9 @@ def load(path: str | Path, seed: int | None = None) -> Policy:
 AGENT_FIELDS = {"format", "config", "env", "seeds", "weights", store.SEAL}  # agent.json's
 
 
-def _read_meta(meta_path: Path) -> dict:
-    """agent.json, verified: a JSON object with a matching seal (older agents: unsealed, with
-    a warning), this format, and a non-empty list of seeds."""
+def _read_meta(meta_path: Path, trust_unsealed: bool = False) -> dict:
+    """agent.json, verified: a JSON object with a matching seal (an unsealed one only where
+    `trust_unsealed`, with a warning), this format, and a non-empty list of seeds."""
 
     try:
         meta = store.read_json(meta_path)
@@ -284,6 +286,11 @@ def _read_meta(meta_path: Path) -> dict:
     if not isinstance(meta, dict):
         raise ConfigError(f"{meta_path} is not an agent description (not a JSON object)")
     problem = store.seal_problem(meta, AGENT_FIELDS)
+    if problem == "unsealed" and not trust_unsealed:
+        raise ConfigError(
+            f"{meta_path} is unsealed (saved before agents were sealed, or its seal removed): "
+            "its config and weights cannot be verified; --trust-unsealed loads it anyway"
+        )
     if problem == "unsealed":
         print(
             f"bcrl: warning: {meta_path} predates sealed agents: its config and weights are "

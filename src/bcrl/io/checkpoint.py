@@ -9,6 +9,7 @@ written last, so a kill mid-save leaves the previous checkpoint valid.
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -112,6 +113,8 @@ class Checkpointer:
         """The saved progress, or None when there is no usable checkpoint. Metrics the
         checkpoint lacks come back as NaN."""
         d = self._dir(seeds)
+        if (d / "meta.json").exists() and not (d / "meta.json").is_file():
+            return self._discard(seeds, "meta.json is not a file")
         if not (d / "meta.json").is_file():
             return None
         try:
@@ -185,10 +188,8 @@ class Checkpointer:
 
     def clear(self, seeds) -> None:
         d = self._dir(seeds)
-        for p in d.glob("*"):
-            p.unlink(missing_ok=True)
         if d.is_dir():
-            d.rmdir()
+            shutil.rmtree(d)
 
 
 def _column_keys(meta: dict) -> dict[str, str]:
@@ -209,11 +210,15 @@ META_FIELDS = {  # a checkpoint's meta.json
 
 
 def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
-    """Why meta.json cannot be trusted, or None: a broken seal, files it does not vouch for by
-    hash, columns without the return, or 'finished' before the budget."""
+    """Why meta.json cannot be trusted, or None: no seal or a broken one, no config, files it
+    does not vouch for by hash, columns without the return, or 'finished' before the budget."""
     seal = store.seal_problem(meta, META_FIELDS)
-    if seal not in (None, "unsealed"):  # checkpoints before sealing: their file hashes
+    if seal == "unsealed":
+        return "meta.json is unsealed (its seal removed, or saved before checkpoints were sealed)"
+    if seal is not None:
         return f"meta.json {seal}"
+    if not isinstance(meta.get("config"), dict):
+        return "meta.json names no config"
     hashes = meta.get("sha256")
     if not isinstance(hashes, dict) or {f"state_{n}.msgpack", f"rows_{n}.npz"} - set(hashes):
         return "meta.json does not give the SHA-256 of its files"
@@ -239,14 +244,73 @@ def _but_budget(identity: dict) -> dict:
 # ---- a `bcrl train --out` folder: its finished run and its kept checkpoints ----------------
 
 
+TRAIN_FILES = ("metrics.parquet", "config.json", "eval.parquet", "checkpoints")
+STORE_MARKS = ("runs", "reproduce.json", "sweep.json", "search.json", "search.db")
+
+
+def check_train_folder(
+    out: Path, cfg: TrainConfig, *, overwrite: bool, resume: bool, own=()
+) -> bool:
+    """Refuse, before any work, an --out that is a run store, holds files a train folder does
+    not (`own`: the paths of this command's other outputs, which may lie inside it), or holds
+    another config's run (unless `overwrite`). Returns whether a run there is to be replaced
+    (its files removed before training)."""
+    if not out.is_dir():
+        return False
+    names = {p.name for p in out.iterdir()}
+    if marks := sorted(names & set(STORE_MARKS)):
+        raise ConfigError(
+            f"{out} is a run store (it has {marks[0]}); bcrl train writes a train folder: "
+            "choose another --out"
+        )
+    inside = {Path(p).resolve() for p in own if p}
+    other = sorted(
+        n
+        for n in names
+        if n not in TRAIN_FILES and not n.startswith(".lock") and (out / n).resolve() not in inside
+    )
+    if other:
+        raise ConfigError(
+            f"{out} holds files that are not a train folder's (e.g. {other[0]!r}); choose an "
+            "empty folder or another --out"
+        )
+    path = out / "config.json"
+    if resume or not path.is_file():
+        return False
+    try:
+        old = TrainConfig.from_dict(store.read_json(path)["config"])
+        fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
+        if old.seeds != cfg.seeds:
+            fields.append("seeds")
+        why = f"a run of another config (differs in {', '.join(fields)})" if fields else None
+    except (OSError, ValueError, KeyError, TypeError, ConfigError):
+        why = "a config.json that cannot be read"
+    if why is None:
+        return False  # the same config again: trained anew, the same numbers
+    if not overwrite:
+        raise ConfigError(f"{out} holds {why}; --overwrite replaces it, or choose another --out")
+    return True
+
+
+def clear_train_folder(out: Path) -> None:
+    """Remove a train folder's own files (--overwrite), nothing else."""
+    for name in TRAIN_FILES:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
 def finished_run(out: Path, cfg: TrainConfig) -> bool:
     """Whether OUT holds the finished run of this config (a different one: ConfigError)."""
     path = out / "config.json"
     if not path.is_file():
         return False  # killed before it finished: its checkpoints resume it
     try:
-        old = TrainConfig.from_dict(store.read_json(path)["config"])
-    except (OSError, ValueError, KeyError, TypeError, ConfigError):
+        old = TrainConfig.from_dict(store.read_train_folder(out)["config"])
+    except ConfigError as e:  # damaged: trained again from its checkpoints
+        print(f"bcrl: warning: {e}; training on from the checkpoints", file=sys.stderr)
         return False
     fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
     if fields == ["episodes"] and cfg.episodes > old.episodes:

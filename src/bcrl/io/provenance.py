@@ -8,6 +8,8 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
+from bcrl.config import TrainConfig, on_fused_kernel
+
 _PACKAGES = ("bcrl", "jax", "jaxlib", "flax", "optax", "gymnax", "gymnasium", "numpy")
 
 
@@ -57,3 +59,23 @@ def machine() -> dict:
     except (OSError, IndexError, ValueError):
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": mem_gib}
+
+
+NATIVE_BEFORE_BUILDS = (
+    "fused kernel, build not recorded (-march=native, before portable builds: bits tied to the CPU)"
+)
+
+
+def kernel_of(record: dict) -> str:
+    """What computed a stored run's updates, from its record: the JAX path, or the fused
+    kernel and its build (runs from before builds were recorded had the -march=native one)."""
+    build = record.get("kernel_build")
+    if build:
+        return f"fused kernel, {build.get('build')} build (-march={build.get('march')})"
+    try:
+        cfg = TrainConfig.from_dict({**record["config"], "seeds": [0]})
+    except Exception:  # noqa: BLE001 - an unreadable config is reported as such elsewhere
+        return "not recorded"
+    if on_fused_kernel(cfg):
+        return NATIVE_BEFORE_BUILDS
+    return "JAX path"

@@ -30,19 +30,26 @@ def _umask() -> int:
 
 
 def _atomic(path: Path, write) -> None:
+    """`write(tmp)` then rename onto `path`: a file is there whole or not at all. An OSError
+    names `path` (a full disk or a file-size limit hits the temp file, whose name says nothing)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp"
-    )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp"
+        )
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, str(path)) from None
     os.close(fd)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 whatever the umask
         write(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.errno is not None:
+            raise OSError(e.errno, e.strerror, str(path)) from None
         raise
 
 
@@ -134,7 +141,7 @@ def run_status(root: Path, cfg, seed: int) -> dict | None:
         return None
     try:
         rec = read_json(path)
-        problem = _verify(d, rec) or _record_problem(rec, cfg, seed)
+        problem = _verify(d, rec) or _record_problem(rec, cfg, seed, sealed=True)
     except (OSError, ValueError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         rec, problem = None, f"run.json unreadable ({type(e).__name__}: {e})"
     if problem:
@@ -163,11 +170,17 @@ RECORD_FIELDS = {
 }
 
 
-def _record_problem(rec: dict, cfg, seed: int) -> str | None:
-    """Why a record whose files verified is still not this run's: a broken seal, a status or
-    seed that is not one, or a config that does not parse or names another folder."""
+RESEAL = "bcrl.io.store.reseal(DIR) seals a store made before records were sealed"
+
+
+def _record_problem(rec: dict, cfg, seed: int, sealed: bool) -> str | None:
+    """Why a record whose files verified is still not this run's: no seal (where `sealed`), a
+    broken seal, a status or seed that is not one, or a config that does not parse or names
+    another folder."""
 
     seal = seal_problem(rec, RECORD_FIELDS)
+    if seal == "unsealed" and sealed:
+        return f"run.json is unsealed ({RESEAL})"
     if seal not in (None, "unsealed"):
         return f"run.json {seal}"
     if rec.get("status") not in STATUSES:
@@ -214,7 +227,7 @@ def _verify(d: Path, rec: dict) -> str | None:
     return None
 
 
-def _verify_file(path: Path, want: dict | None, rows) -> str | None:
+def _verify_file(path: Path, want: dict | None, rows, record: str = "run.json") -> str | None:
     name = path.name
     if not path.is_file():
         return f"{name} is missing"
@@ -223,7 +236,7 @@ def _verify_file(path: Path, want: dict | None, rows) -> str | None:
     if key in _VERIFIED:
         return None
     if want is not None and sha256(path) != want["sha256"]:
-        return f"{name} does not match the SHA-256 in run.json"
+        return f"{name} does not match the SHA-256 in {record}"
     try:
         import pyarrow.parquet as pq
 
@@ -231,7 +244,7 @@ def _verify_file(path: Path, want: dict | None, rows) -> str | None:
     except Exception as e:  # noqa: BLE001 - any failure to read the footer means damage
         return f"{name} unreadable ({type(e).__name__})"
     if rows is not None and n != rows:
-        return f"{name} has {n} rows, run.json says {rows}"
+        return f"{name} has {n} rows, {record} says {rows}"
     _VERIFIED[key] = True
     return None
 
@@ -276,21 +289,56 @@ def skipped_summary() -> str | None:
     return f"bcrl: skipped {len(SKIPPED)} damaged run(s): {why}"
 
 
+def _reseal_train_folder(out: Path) -> tuple[int, int]:
+    rec = read_train_folder(out, sealed_only=False)
+    if SEAL in rec:
+        return 0, 1
+    files = {}
+    for name in (METRICS, EVAL):
+        if (out / name).is_file():
+            files[name] = {"rows": len(pd.read_parquet(out / name)), "sha256": sha256(out / name)}
+    write_json(out / TRAIN_RECORD, sealed({**rec, "files": files}))
+    return 1, 0
+
+
+def stored_runs(root: Path):
+    """(config, seed, folder) of every run folder with a record, where the record's config
+    names that folder: a record copied into another config's folder is quarantined, not read
+    as its own config's run a second time. Verify each with `run_status`."""
+    for path in sorted(Path(root).glob(f"{RUNS}/*/seed_*/run.json")):
+        d = path.parent
+        try:
+            rec = read_json(path)
+            cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
+            seed = int(d.name.removeprefix("seed_"))
+        except (OSError, ValueError, KeyError, TypeError, ConfigError) as e:
+            quarantine(root, d, f"run.json unreadable ({type(e).__name__})")
+            continue
+        if config_key(cfg) != d.parent.name:
+            quarantine(root, d, "run.json's config is not this folder's (edited or misplaced)")
+            continue
+        yield cfg, seed, d
+
+
 def reseal(root: Path) -> tuple[int, int]:
     """Seal every verified record of a store written before records were sealed (its metrics
-    files verified by hash or row count first); returns (resealed, already sealed)."""
+    files verified by hash or row count first), or a train folder's config.json (its files
+    hashed as they are); returns (resealed, already sealed). A seal is an unkeyed hash: it
+    catches damage and mixing, not a deliberate forger, who can reseal as well."""
 
+    if (Path(root) / TRAIN_RECORD).is_file() and not (Path(root) / RUNS).is_dir():
+        return _reseal_train_folder(Path(root))
     done = already = 0
-    for path in sorted(Path(root).glob(f"{RUNS}/*/seed_*/run.json")):
+    for cfg, seed, d in stored_runs(root):
+        path = d / "run.json"
         rec = read_json(path)
         if SEAL in rec:
             already += 1
             continue
-        cfg = TrainConfig.from_dict({**rec["config"], "seeds": [0]})
-        seed = int(path.parent.name.removeprefix("seed_"))
-        rec = run_status(root, cfg, seed)
-        if rec is None:
-            continue  # damaged: quarantined
+        problem = _verify(d, rec) or _record_problem(rec, cfg, seed, sealed=False)
+        if problem:
+            quarantine(root, d, problem)
+            continue
         files = dict(rec.get("files") or {})
         for name in (METRICS, EVAL):
             if name not in files and (path.parent / name).is_file():
@@ -317,6 +365,98 @@ def write_run(
             files[name] = {"rows": len(df), "sha256": sha256(d / name)}
     # last: marks the run as finished
     write_json(d / "run.json", sealed({**record, "files": files}))
+
+
+# ---- a `bcrl train --out` folder: config.json (sealed) with its files' rows and hashes ------
+
+TRAIN_RECORD = "config.json"
+TRAIN_RECORD_FIELDS = {
+    "config",
+    "env",
+    "status",
+    "solved_episode",
+    "wall_time_s",
+    "versions",
+    "kernel_build",
+    "files",
+    SEAL,
+}
+
+
+def write_train_folder(
+    out: Path, summary: dict, metrics: pd.DataFrame, evaluations: pd.DataFrame | None
+) -> None:
+    """The train folder's tables, then config.json last, sealed, naming each file's rows and
+    SHA-256 (a folder killed before it has none: not finished). A stale eval.parquet goes."""
+    out = Path(out)
+    files = {}
+    for name, df in ((METRICS, metrics), (EVAL, evaluations)):
+        if df is not None:
+            write_parquet(out / name, df)
+            files[name] = {"rows": len(df), "sha256": sha256(out / name)}
+        elif (out / name).exists():
+            (out / name).unlink()
+    write_json(out / TRAIN_RECORD, sealed({**summary, "files": files}))
+
+
+def read_train_folder(out: Path, sealed_only: bool = True) -> dict:
+    """A train folder's config.json, verified: a sealed record of the known fields whose config
+    parses and whose files match their rows and SHA-256. A ConfigError (one line) names what
+    fails."""
+    out = Path(out)
+    path = out / TRAIN_RECORD
+    try:
+        rec = read_json(path)
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"{path} is missing or unreadable ({type(e).__name__})") from None
+    if not isinstance(rec, dict):
+        raise ConfigError(f"{path} is not a train record (not a JSON object)")
+    problem = seal_problem(rec, TRAIN_RECORD_FIELDS)
+    if problem == "unsealed" and sealed_only:
+        raise ConfigError(
+            f"{path} is unsealed (written before train folders were sealed, or its seal "
+            f"removed): its files cannot be verified; {RESEAL.replace('a store', 'a folder')}"
+        )
+    if problem not in (None, "unsealed"):
+        raise ConfigError(f"{path} {problem}")
+    try:
+        TrainConfig.from_dict(rec["config"])
+    except (ConfigError, KeyError, TypeError, ValueError) as e:
+        raise ConfigError(f"{path}'s config is invalid ({e})") from None
+    files = rec.get("files", {}) if problem is None else {}
+    if problem is None and (not isinstance(files, dict) or METRICS not in files):
+        raise ConfigError(f"{path} lists no {METRICS}")
+    for name, want in files.items():
+        if name not in (METRICS, EVAL) or not (
+            isinstance(want, dict)
+            and isinstance(want.get("rows"), int)
+            and isinstance(want.get("sha256"), str)
+        ):
+            raise ConfigError(f"{path}'s entry for {name!r} is not {{rows, sha256}}")
+        if why := _verify_file(out / name, want, want["rows"], TRAIN_RECORD):
+            raise ConfigError(f"{out}: {why}")
+    return rec
+
+
+def verified_folder(d: Path) -> None:
+    """A folder whose tables are read (plot): a train folder's record, or a store run's, must
+    verify them; a ConfigError names what fails."""
+    d = Path(d)
+    if (d / TRAIN_RECORD).is_file():
+        read_train_folder(d)
+        return
+    if (d / "run.json").is_file():
+        try:
+            rec = read_json(d / "run.json")
+        except (OSError, ValueError) as e:
+            raise ConfigError(f"{d / 'run.json'} is unreadable ({type(e).__name__})") from None
+        seal = seal_problem(rec, RECORD_FIELDS) if isinstance(rec, dict) else "not a record"
+        if seal == "unsealed":
+            raise ConfigError(f"{d / 'run.json'} is unsealed ({RESEAL})")
+        if problem := (seal and f"run.json {seal}") or _verify(d, rec):
+            raise ConfigError(f"{d}: {problem}")
+        return
+    raise ConfigError(f"{d} holds no config.json or run.json: its tables cannot be verified")
 
 
 def read_metrics(root: Path, cfg, seed: int) -> pd.DataFrame:
@@ -380,8 +520,13 @@ class StoreLock:
         self.fd: int | None = None
 
     def __enter__(self):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        except OSError as e:  # EPERM under /sys, EROFS: said before any work
+            raise ConfigError(
+                f"output folder {str(self.path.parent)!r} cannot be made or written ({e.strerror})"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

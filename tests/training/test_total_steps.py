@@ -1,0 +1,52 @@
+"""`--total-steps` is exact: each seed's state stops at the episode that spends its budget
+(inside a compiled block too, and while the other seeds of its batch train on), so the saved
+state equals that of the `--episodes` run that stops at the same episode."""
+
+import jax
+import numpy as np
+import pytest
+
+import bcrl
+from bcrl.episodes import budget_left
+
+
+def _equal_states(a, b, seed_a: int, seed_b: int) -> bool:
+    return all(
+        np.array_equal(np.asarray(x)[seed_a], np.asarray(y)[seed_b])
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
+    )
+
+
+CASES = [
+    dict(env="gymnax:CartPole-v1", seeds=(0,)),
+    dict(env="gymnax:CartPole-v1", seeds=(0, 1)),
+    dict(env="gymnax:CartPole-v1", seeds=(0, 1), kernel="jax"),
+    dict(env="CartPole-v1", seeds=(0,)),
+    dict(env="CartPole-v1", seeds=(0, 1)),
+    dict(env="CartPole-v1", seeds=(0, 1, 2, 3)),  # the fused kernel's two lanes
+    dict(env="gymnax:CartPole-v1", seeds=(0, 1), algo="a2c", num_envs=2, kernel="jax"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(map(str, c.values())))
+def test_a_budget_run_stops_each_seed_where_its_episodes_run_would(case):
+    cfg = bcrl.TrainConfig(hidden=(16, 16), lr=3e-3, episodes=40, total_steps=400, **case)
+    budget = bcrl.train(cfg)
+    m = budget.metrics
+    kept = m.groupby("seed")["episode"].count().to_dict()
+    assert len(set(kept.values())) > 1 or len(cfg.seeds) == 1  # seeds spend it at other episodes
+    for i, seed in enumerate(cfg.seeds):
+        rows = m[m.seed == seed]
+        n = cfg.num_envs  # the budget ends at the end of the round that spends it
+        assert rows["env_steps"].iloc[-1] >= 400 > rows["env_steps"].iloc[-n - 1]
+        assert kept[seed] % n == 0
+        plain = bcrl.train(cfg.replace(total_steps=None, episodes=kept[seed]))
+        assert _equal_states(budget.state, plain.state, i, i), (case, seed)
+        other = plain.metrics[plain.metrics.seed == seed].drop(columns="wall_time_s")
+        np.testing.assert_array_equal(rows.drop(columns="wall_time_s").to_numpy(), other.to_numpy())
+
+
+def test_budget_left_saturates_and_spares_the_padding():
+    left = budget_left(np.array([0, 390, 400, 10**11]), 10**12, 6)
+    assert left.dtype == np.int32 and list(left[4:]) == [2**31 - 1] * 2
+    assert list(budget_left(np.array([0, 390, 400, 450]), 400, 4)) == [400, 10, 0, -1]
