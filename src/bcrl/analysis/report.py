@@ -2,7 +2,7 @@
 from the run store alone, in the order a reader meets them. The comparison tables (which runs
 pair, the headline, near-ties) are `comparisons.py`'s, the verdict rule `compare.py`'s, the
 figures `figures.py`'s, the data access `data.py`'s, the tuning section `tuning_report.py`'s,
-sweep reports `store_runs.py`'s. One job: assembling the report's text (~410 lines). It stays
+sweep reports `store_runs.py`'s. One job: assembling the report's text (~450 lines). It stays
 one module because what is left is one sequence: the sections in reading order over the same
 loaded store; each part with logic of its own already lives in the modules above."""
 
@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bcrl import stats
-from bcrl.analysis import claims, compare
+from bcrl.analysis import claims, compare, effect_by_rate
 from bcrl.analysis.compare import order_pair
 from bcrl.analysis.comparisons import (
     Comparison,
@@ -190,6 +190,7 @@ def write_report(
         plot_profiles(data, exp, profiles)
         out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]
         out += mechanism_report.diagnostics_lines(data, exp, root)
+        out += _effect_by_rate(data, originals[exp.name], exp, tunings.get(exp.name), out_dir)
         if exp.name in tunings:
             png = out_dir / f"{exp.name}-tuning.png"
             tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
@@ -214,6 +215,34 @@ def write_report(
     path = out_dir / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
+
+
+def _effect_by_rate(data: StoreData, original, exp, tunings, out_dir: Path) -> list[str]:
+    """The effect-by-rate section of one experiment: a tuned one's panels on their tuning seeds,
+    a panel of orders x rates on the evaluation seeds; nothing where no panel has a grid."""
+    cs = []
+    if tunings is not None:
+        for panel in original.panels:
+            grid = effect_by_rate.tuning_grids(data.root, original, panel, tunings)
+            seeds = next(iter(tunings.values())).tune.seeds
+            cs += effect_by_rate.curves(grid, panel.title, f"tuning seeds {_span(seeds)}")
+    else:
+        for panel in exp.panels:
+            found = effect_by_rate.panel_grid(data.panel_runs(exp.name, panel.id))
+            if found is not None:
+                where = f"evaluation seeds {_span(data.seeds)}"
+                cs += effect_by_rate.curves(found, panel.title, where)
+    if not cs:
+        return []
+    png = out_dir / f"{exp.name}-effect-by-rate.png"
+    effect_by_rate.plot(cs, png)
+    return effect_by_rate.lines(cs, png)
+
+
+def _span(seeds) -> str:
+    seeds = sorted(seeds)
+    contiguous = seeds == list(range(seeds[0], seeds[-1] + 1))
+    return f"{seeds[0]}-{seeds[-1]}" if contiguous else ", ".join(map(str, seeds))
 
 
 def _finished_panels(data: StoreData, exp: Experiment):
