@@ -116,6 +116,76 @@ def difference_ci(
     return _floats(_bootstrap(_iqm_difference, (x, y), reps, k, method=method, level=level))
 
 
+EXACT_SEEDS = 6  # up to 6 seeds a side every resample is enumerated (6**6 = 46,656)
+
+
+def _resampled_iqms(x: np.ndarray) -> np.ndarray:
+    """The IQM of each of the n**n resamples of x (every ordered draw, each equally likely),
+    sorted: the bootstrap distribution itself, not a random share of it."""
+    import itertools
+
+    n = len(x)
+    idx = np.array(list(itertools.product(range(n), repeat=n)), dtype=np.int64)
+    return np.sort(_iqm(x[idx], axis=1))
+
+
+def _resample_pair(x: np.ndarray, y: np.ndarray, reps: int = 200_000):
+    """Both sides' resampled IQMs, sorted: exact up to EXACT_SEEDS seeds a side, beyond from
+    `reps` seeded resamples a side (their shares then move by about 0.001 between seeds)."""
+    if max(len(x), len(y)) <= EXACT_SEEDS:
+        return _resampled_iqms(x), _resampled_iqms(y)
+    rng = np.random.default_rng(0)
+    a = np.sort(_iqm(x[rng.integers(0, len(x), (reps, len(x)))], axis=1))
+    b = np.sort(_iqm(y[rng.integers(0, len(y), (reps, len(y)))], axis=1))
+    return a, b
+
+
+def _share_below(a: np.ndarray, b: np.ndarray, t: float, strict: bool) -> float:
+    """P(A - B < t) (strict) or P(A - B <= t) over every pair of the sorted resamples a, b."""
+    side = "right" if strict else "left"
+    return float(np.mean(len(b) - np.searchsorted(b, a - t, side=side)) / len(b))
+
+
+def _acceleration(x: np.ndarray, y: np.ndarray) -> float:
+    """BCa's acceleration of IQM(x) - IQM(y) from the jackknife of each sample, as scipy's
+    multi-sample BCa computes it (Efron and Tibshirani 15.36): deterministic."""
+    num = den = 0.0
+    for sample, sign, other in ((x, 1.0, y), (y, -1.0, x)):
+        n = len(sample)
+        theta = np.array(
+            [sign * (_iqm(np.delete(sample, i)) - _iqm(other)) for i in range(n)], float
+        )
+        u = (n - 1) * (theta.mean() - theta)
+        num += float(np.sum(u**3)) / n**3
+        den += float(np.sum(u**2)) / n**2
+    return 0.0 if den == 0 else num / (6 * den**1.5)
+
+
+def clearly_above(x: np.ndarray, y: np.ndarray, level: float = CI) -> bool:
+    """Whether the BCa interval of IQM(x) - IQM(y) (level, seeds of each side resampled
+    independently) lies above 0, computed without a random seed: over every pair of the two
+    sides' resamples (exact up to EXACT_SEEDS seeds a side), the share of differences at or
+    below 0 against BCa's adjusted level alpha_1. The near-tie rule of tuning, whose answer
+    must not depend on a bootstrap's seed (with scipy's seeded BCa it did, at a borderline
+    pair)."""
+    from scipy.special import ndtr, ndtri
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if min(len(x), len(y)) < 2:
+        return False
+    a, b = _resample_pair(x, y)
+    at_or_below_zero = _share_below(a, b, 0.0, strict=False)
+    if at_or_below_zero == 0.0:
+        return True
+    d = iqm(x) - iqm(y)
+    pct = (_share_below(a, b, d, strict=True) + _share_below(a, b, d, strict=False)) / 2
+    z0 = float(ndtri(pct))
+    z = float(ndtri((1 - level) / 2))
+    acc = _acceleration(x, y)
+    alpha_1 = float(ndtr(z0 + (z0 + z) / (1 - acc * (z0 + z))))
+    return at_or_below_zero < alpha_1
+
+
 def difference_p_value(x: np.ndarray, y: np.ndarray, reps: int | None = None, k: int = 0) -> float:
     """Two-sided bootstrap p-value of IQM(x) - IQM(y) = 0: twice the smaller share of
     resampled differences on either side of 0 (with the +1 of an exact permutation count), from

@@ -38,6 +38,8 @@ from bcrl.io.provenance import versions
 from bcrl.metrics import Block, metric_columns, solved_episode
 
 # progress(episodes_done, total, mean over seeds of the 100-episode moving average so far)
+# progress(done, total, mean return of the last 100 episodes): episodes, or env steps (the
+# slowest seed's) where the config has a step budget
 Progress = Callable[[int, int, float], None]
 
 # Episode metrics as a sink sees them: (seeds, first episode, {column: (seeds, episodes) array}).
@@ -187,12 +189,13 @@ def train(
     parts, evaluations = [], []
     if checkpoint:
         checkpoint.bind(cfg)
+    unit = cfg.total_steps or cfg.episodes  # what progress counts: env steps under a budget
     for g, seeds in enumerate(groups):
-        offset = g * cfg.episodes
+        offset = g * unit
 
         def group_progress(done, total, ma, offset=offset):
             assert progress is not None  # only passed on where there is one
-            progress(offset + done, cfg.episodes * len(groups), ma)
+            progress(offset + done, unit * len(groups), ma)
 
         bar = group_progress if progress else None
         evaluator = _evaluator(cfg, spec, algo)
@@ -458,9 +461,12 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
             hooks.after(done - n, done, out, state, blocks, wall, episodes.extra)
             returns_so_far.append(out["return"])
             steps = steps + out["length"][:n_real].sum(1)
-            if progress:
+            if progress:  # episodes done, or under a step budget the slowest seed's steps
                 ma = _mean_moving_average(np.concatenate(returns_so_far, 1))
-                progress(done, cfg.episodes, ma)
+                if cfg.total_steps:
+                    progress(min(int(steps.min()), cfg.total_steps), cfg.total_steps, ma)
+                else:
+                    progress(done, cfg.episodes, ma)
             if np.all(out["diverged"][:n_real, -1]):
                 break  # every seed diverged
     finally:

@@ -50,3 +50,13 @@ def test_budget_left_saturates_and_spares_the_padding():
     left = budget_left(np.array([0, 390, 400, 10**11]), 10**12, 6)
     assert left.dtype == np.int32 and list(left[4:]) == [2**31 - 1] * 2
     assert list(budget_left(np.array([0, 390, 400, 450]), 400, 4)) == [400, 10, 0, -1]
+
+
+def test_progress_counts_env_steps_under_a_step_budget():
+    seen = []
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=500, total_steps=300,
+                           seeds=(0, 1), episodes_per_call=5)  # fmt: skip
+    r = bcrl.train(cfg, progress=lambda done, total, ma: seen.append((done, total)))
+    assert {t for _, t in seen} == {300}
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1][0] == 300
+    assert r.metrics.groupby("seed")["env_steps"].max().min() >= 300

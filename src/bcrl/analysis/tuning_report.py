@@ -51,7 +51,8 @@ def tuning_lines(exp, tunings: dict, png: Path | None, root: Path | None = None)
         f"best rate at an edge of the grid adds the next rate on the 1-3-10 ladder (at most "
         f"{t.extend} per arm); **edge** marks a choice still at an edge; *near-tie with R*: the "
         "runner-up R is not clearly apart (the 95% BCa interval of the two rates' IQM "
-        "difference over the tuning seeds reaches 0), so a verdict at the chosen rate may not "
+        "difference over the tuning seeds reaches 0, computed over every pair of the seeds' "
+        "resamples, so no random seed decides it), so a verdict at the chosen rate may not "
         "hold at R"
         + (
             "; *at the full budget*: so by the stored full-budget runs on the tuning seeds (the "

@@ -42,7 +42,7 @@ def cmd_train(args) -> int:
         _INTERRUPT["episode"] = done
         if not args.no_progress:
             if not bar:  # created on the first report: train() knows the total
-                bar.extend(_progress_bar(cfg.order, total))
+                bar.extend(_progress_bar(cfg.order, total, "step" if cfg.total_steps else "ep"))
             bar[0](done, total, ma)
 
     try:
@@ -136,10 +136,11 @@ def cmd_compare(args) -> int:
     return 1 if result.failures else 0
 
 
-def _progress_bar(label: str, total: int):
+def _progress_bar(label: str, total: int, unit: str = "ep"):
+    """A tqdm bar counting episodes, or env steps (unit "step") under a step budget."""
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=label, unit="ep", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(total=total, desc=label, unit=unit, file=sys.stderr, dynamic_ncols=True)
     first_seen: list[int] = []
 
     def progress(done, total, ma):
@@ -152,7 +153,8 @@ def _progress_bar(label: str, total: int):
             bar.refresh()
         else:
             bar.update(done - bar.n)
-        bar.set_postfix_str(f"mean return of the last {min(done, 100)} episodes {ma:.1f}")
+        window = "100 episodes" if unit == "step" else f"{min(done, 100)} episodes"
+        bar.set_postfix_str(f"mean return of the last {window} {ma:.1f}")
 
     return progress, bar.close
 

@@ -43,7 +43,14 @@ class Serial:
     def run(self, tasks, work, done, failed) -> None:
         for i, (cfg, seeds) in enumerate(tasks, 1):
             label = f"[{i}/{len(tasks)}] {store.config_key(cfg)} x{len(seeds)}"
-            bar = self.make_progress(label, cfg.episodes) if self.make_progress else None
+            bar = None
+            if self.make_progress:  # (label, total), and the unit "step" under a step budget
+                steps = cfg.total_steps
+                bar = (
+                    self.make_progress(label, steps, "step")
+                    if steps
+                    else self.make_progress(label, cfg.episodes)
+                )
             progress, close = bar if bar else (None, None)
             try:
                 seconds = work(cfg, seeds, progress)

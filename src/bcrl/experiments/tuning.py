@@ -169,10 +169,10 @@ def choose(rates, scores: dict, diverged: dict) -> float:
 def near_tie(t: ArmTuning) -> tuple[float, str] | None:
     """(the runner-up rate, "tuning budget" or "full budget") when the runner-up is not clearly
     apart from the chosen rate on the tuning seeds (the 95% BCa interval of IQM(chosen) -
-    IQM(runner-up) reaches 0), at the tuning budget or, where that was shorter, at the full
-    budget's stored runs; else None. A near-tie: a verdict at the chosen rate may not hold at
-    the runner-up's."""
-    from bcrl.stats import difference_ci
+    IQM(runner-up) reaches 0, exact: `stats.clearly_above`), at the tuning budget or, where
+    that was shorter, at the full budget's stored runs; else None. A near-tie: a verdict at
+    the chosen rate may not hold at the runner-up's."""
+    from bcrl.stats import clearly_above
 
     if t.chosen is None:
         return None
@@ -185,8 +185,7 @@ def near_tie(t: ArmTuning) -> tuple[float, str] | None:
         if t.chosen not in scores or not ok:
             continue
         second = max(sorted(ok), key=lambda r: (rate_score(scores[r]), -r))
-        _, lo, _ = difference_ci(scores[t.chosen], scores[second])
-        if lo <= 0:
+        if not clearly_above(scores[t.chosen], scores[second]):
             return second, budget
     return None
 
