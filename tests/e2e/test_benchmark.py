@@ -131,3 +131,15 @@ def test_the_kernel_build_table_in_docs_is_its_results_file():
     assert "\n".join(kernel_build.markdown_table(results)) in doc.split("## History")[0]
     ratio = results["portable_over_native"]
     assert f"({min(ratio.values()):.2f}-{max(ratio.values()):.2f}x it here" in doc
+
+
+def test_the_aa_table_in_the_tuning_guide_is_its_results_file():
+    from pathlib import Path
+
+    from benchmarks import aa_false_positives
+
+    root = Path(__file__).resolve().parents[2]
+    results = json.loads((root / "benchmarks" / "aa_false_positives.json").read_text())
+    doc = (root / "docs" / "guide" / "tuning.md").read_text()
+    assert "\n".join(aa_false_positives.markdown_table(results)) in doc
+    assert results["halves_n5"]["comparisons"] >= 100
