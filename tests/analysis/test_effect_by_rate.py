@@ -61,6 +61,9 @@ def test_only_panels_of_one_arm_at_orders_x_rates_are_grids():
     assert ebr.panel_grid(mixed) is None  # two arms: not one arm's grid
     one_rate = {k: v for k, v in runs.items() if v.config.lr == 1e-4}
     assert ebr.panel_grid(one_rate) is None
+    # a tuned panel: each order at its own rate is not a grid (its pairs are compared as usual)
+    tuned = {"forward": _run("forward", 3e-5, 0, 1), "backward": _run("backward", 1e-4, 0, 1)}
+    assert ebr.panel_grid(tuned) is None
 
 
 def test_the_figure_is_written(tmp_path):

@@ -95,7 +95,8 @@ def panel_grid(runs: dict[str, PanelRun]) -> dict[str, dict[float, PanelRun]] | 
     grid: dict[str, dict[float, PanelRun]] = {}
     for r in runs.values():
         grid.setdefault(r.config.order, {})[r.config.lr] = r
-    return grid if len({lr for g in grid.values() for lr in g}) > 1 else None
+    # every order at two or more rates (a tuned panel has each order at its own one rate)
+    return grid if len(grid) > 1 and all(len(g) > 1 for g in grid.values()) else None
 
 
 def tuning_grids(root: Path, exp, panel, tunings: dict) -> dict[str, dict[float, PanelRun]]:

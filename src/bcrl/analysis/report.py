@@ -179,6 +179,10 @@ def write_report(
             ]
         for panel in exp.panels:
             out += panel_table(data, exp, panel)
+            if effect_by_rate.panel_grid(data.panel_runs(exp.name, panel.id)) is not None:
+                continue  # one arm at orders x rates: compared rate by rate (Effect by rate),
+                # not pair by pair across rates, and outside the family (its same-rate pairs
+                # repeat other panels' configs)
             compared += comparisons(
                 data,
                 exp,
