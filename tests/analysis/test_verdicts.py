@@ -19,10 +19,11 @@ def test_holm_keeps_a_strong_effect_clear_and_demotes_a_marginal_one_in_a_large_
     # a shift whose 95% interval just excludes 0: clear alone, not among 30 comparisons
     marginal = compare.difference(BASE + 1.1, BASE)
     assert marginal.bca[0] > 0, "the fixture must exclude 0 at 95%"
-    nothing = compare.difference(BASE, RNG.normal(0, 1, 10))
+    # 28 null comparisons of their own runs (the same one 28 times would be one test)
+    nothing = [compare.difference(BASE, RNG.normal(0, 1, 10)) for _ in range(28)]
     alone = compare.holm([marginal])
     assert alone == [compare.CLEAR]
-    family = compare.holm([strong, marginal] + [nothing] * 28)
+    family = compare.holm([strong, marginal, *nothing])
     assert family[0] == compare.CLEAR
     assert family[1] == compare.WEAK
     assert compare.verdict(marginal, family[1]) == "backward better (weak)"
@@ -118,3 +119,13 @@ def test_a_runner_up_within_noise_of_the_chosen_rate_is_a_near_tie():
     apart = {1e-4: BASE + 10.0, 3e-4: BASE + 20.0, 1e-3: BASE}
     assert runner_up_tie(tuned(close)) == 1e-4
     assert runner_up_tie(tuned(apart)) is None
+
+
+def test_a_comparison_of_the_same_runs_twice_is_one_test_of_the_family():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(1.0, 1.0, 10), rng.normal(0.0, 1.0, 10)
+    d, again = compare.difference(a, b), compare.difference(a.copy(), b.copy())
+    other = compare.difference(rng.normal(0, 1, 10), rng.normal(0, 1, 10))
+    assert compare.family_size([d, again, other]) == 2
+    pair = compare.holm([d, other])  # the family without the repeat
+    assert compare.holm([d, again, other]) == [pair[0], pair[0], pair[1]]

@@ -102,9 +102,23 @@ def difference(x, y) -> Difference:
     )
 
 
+def _key(d: Difference) -> tuple[bytes, bytes]:
+    return np.asarray(d.x).tobytes(), np.asarray(d.y).tobytes()
+
+
 def holm(diffs: list[Difference], alpha: float = ALPHA) -> list[str]:
     """The strength word of each difference (CLEAR, WEAK, NONE or TOO_FEW), the family being
-    `diffs` less those with too few seeds."""
+    `diffs` less those with too few seeds, a comparison of the same runs counted once (two
+    panels that hold the same configs repeat one test, not two)."""
+    first: dict = {}
+    for i, d in enumerate(diffs):
+        first.setdefault(_key(d), i)
+    unique = sorted(set(first.values()))
+    words = dict(zip(unique, _holm([diffs[i] for i in unique], alpha), strict=True))
+    return [words[first[_key(d)]] for d in diffs]
+
+
+def _holm(diffs: list[Difference], alpha: float) -> list[str]:
     words = [TOO_FEW if d.n < MIN_SEEDS else NONE for d in diffs]
     family = sorted(
         (i for i, w in enumerate(words) if w != TOO_FEW), key=lambda i: diffs[i].p_value
@@ -122,7 +136,8 @@ def holm(diffs: list[Difference], alpha: float = ALPHA) -> list[str]:
 
 
 def family_size(diffs: list[Difference]) -> int:
-    return sum(d.n >= MIN_SEEDS for d in diffs)
+    """The comparisons Holm adjusts over: enough seeds, the same runs counted once."""
+    return len({_key(d) for d in diffs if d.n >= MIN_SEEDS})
 
 
 def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
