@@ -9,6 +9,7 @@ interval, which made `bcrl report` take minutes per store."""
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -122,8 +123,6 @@ EXACT_SEEDS = 6  # up to 6 seeds a side every resample is enumerated (6**6 = 46,
 def _resampled_iqms(x: np.ndarray) -> np.ndarray:
     """The IQM of each of the n**n resamples of x (every ordered draw, each equally likely),
     sorted: the bootstrap distribution itself, not a random share of it."""
-    import itertools
-
     n = len(x)
     idx = np.array(list(itertools.product(range(n), repeat=n)), dtype=np.int64)
     return np.sort(_iqm(x[idx], axis=1))
