@@ -41,6 +41,9 @@ class _Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", _Help)
+        # no prefix of an option stands for it: "--seed" was taken for "--seeds" until an
+        # option beginning the same way made it ambiguous (an added option broke command lines)
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
 
     def error(self, message):
@@ -142,11 +145,17 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
                 default=None,
                 help="N seeds, 0 .. N-1 (instead of --seeds)",
             )
+            if with_order:  # train: one seed, as SB3 and CleanRL spell it
+                p.add_argument(
+                    "--seed", type=_int, default=None, help="one seed N (the same as --seeds N)"
+                )
         elif isinstance(f.default, bool):
             p.add_argument(flag, action="store_true", help=text)
         elif isinstance(f.default, str) or f.name == "init_from":
             p.add_argument(flag, default=f.default, help=text)
-        elif isinstance(f.default, int) or f.name in ("seed_batch", "total_steps"):
+        elif f.name == "total_steps":  # also under the name SB3's learn() gives it
+            p.add_argument(flag, "--total-timesteps", type=_int, default=None, help=text)
+        elif isinstance(f.default, int) or f.name == "seed_batch":
             p.add_argument(flag, type=_int, default=f.default, help=text)
         elif f.name in ("lr", "value_lr") and not with_order:  # compare: a rate per order
             p.add_argument(
@@ -179,6 +188,11 @@ def _config(args, **override) -> TrainConfig:
 
 
 def _train_seeds(args) -> tuple[int, ...]:
+    seed = getattr(args, "seed", None)
+    if seed is not None:
+        if args.num_seeds is not None or args.seeds not in ("0", None):
+            raise ConfigError("give one of --seed, --seeds and --num-seeds")
+        return parse_seeds(str(seed))
     if args.num_seeds is None:
         return parse_seeds(args.seeds)
     if args.seeds not in ("0", None):
