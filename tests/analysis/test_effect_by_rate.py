@@ -71,3 +71,17 @@ def test_the_figure_is_written(tmp_path):
     cs = ebr.curves(grid, "p", "s")
     ebr.plot(cs, tmp_path / "e.png")
     assert (tmp_path / "e.png").stat().st_size > 1000
+
+
+def test_a_rate_with_fewer_than_five_seeds_is_left_out_of_the_headline():
+    grid = {
+        "backward": {
+            1e-4: _run("backward", 1e-4, 20, 200),
+            1e-3: _run("backward", 1e-3, 20, 300, seeds=2),
+        },
+        "forward": {1e-4: _run("forward", 1e-4, 20, 100), 1e-3: _run("forward", 1e-3, 20, 100)},
+    }
+    (c,) = ebr.curves(grid, "p", "s")
+    text = ebr.headline(c)
+    assert "clearly ahead at 1 of 1 rates (0.0001)" in text
+    assert "left out for fewer than 5 seeds: 0.001 (2)" in text

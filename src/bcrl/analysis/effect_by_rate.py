@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from bcrl import stats
-from bcrl.analysis.compare import fmt_ci
+from bcrl.analysis.compare import MIN_SEEDS, fmt_ci
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Run
 
@@ -135,8 +135,10 @@ def _who(p: Point, other: str) -> str:
 def headline(c: Curve) -> str:
     """Where the sign of the mean-return difference holds over the rates where both arms
     learned, and what it is where only one did."""
-    both = [p for p in c.points if all(p.learned)]
-    one = [p for p in c.points if any(p.learned) and not all(p.learned)]
+    few = [p for p in c.points if p.seeds < MIN_SEEDS]  # no verdict word from so few
+    counted = [p for p in c.points if p.seeds >= MIN_SEEDS]
+    both = [p for p in counted if all(p.learned)]
+    one = [p for p in counted if any(p.learned) and not all(p.learned)]
     parts = []
     if both:
         ahead = [f"{p.lr:g}" for p in both if p.mean[1] > 0]
@@ -160,9 +162,14 @@ def headline(c: Curve) -> str:
             else "not clearly apart"
         )
         parts.append(f"at {p.lr:g} only {_who(p, c.other).split()[0]} learned: backward {sign}")
-    neither = [f"{p.lr:g}" for p in c.points if not any(p.learned)]
+    neither = [f"{p.lr:g}" for p in counted if not any(p.learned)]
     if neither:
         parts.append(f"at {', '.join(neither)} neither learned")
+    if few:
+        parts.append(
+            "left out for fewer than "
+            f"{MIN_SEEDS} seeds: " + ", ".join(f"{p.lr:g} ({p.seeds})" for p in few)
+        )
     return "mean return: " + "; ".join(parts)
 
 
