@@ -170,34 +170,60 @@ def model_card(folder, cfg, spec, seeds, metrics=None, evaluations=None, episode
 class Policy:
     """A trained policy. act(obs) samples an action from the policy's distribution;
     deterministic=True takes the most likely one (a Gaussian's mean, clipped to the bounds).
-    A DQN agent always acts greedily."""
+    A DQN agent always acts greedily. obs is one observation or a batch (a leading axis), as
+    SB3's `predict` takes them."""
 
     config: TrainConfig
     env: envs.EnvSpec
     seed: int
     params: dict
 
+    def _rows(self, obs) -> tuple[np.ndarray, bool]:
+        """obs as (rows, obs_dim) float32, and whether it was one observation."""
+        x = np.asarray(obs, np.float32)
+        d = self.env.obs_dim
+        if x.shape == (d,):
+            return x.reshape(1, d), True
+        if x.ndim == 2 and x.shape[1] == d:
+            return x, False
+        raise ValueError(
+            f"obs has shape {tuple(x.shape)}; {self.env.id} takes ({d},) or (batch, {d})"
+        )
+
     def output(self, obs) -> np.ndarray:
-        """What the network gives for one observation: the action distribution's parameters
-        (logits, Gaussian means and log standard deviations) or a Q network's action values."""
-        x = np.asarray(obs, np.float32).reshape(1, -1)
-        batched = jax.tree.map(lambda p: np.asarray(p)[None], self.params)
-        return numpy_forward(batched, x, self.config.activation)[0]
+        """What the network gives for one observation (or each row of a batch): the action
+        distribution's parameters (logits, Gaussian means and log standard deviations) or a Q
+        network's action values."""
+        x, one = self._rows(obs)
+        # the one parameter set seen by every row (numpy_forward's leading axis), not copied
+        batched = jax.tree.map(
+            lambda p: np.broadcast_to(np.asarray(p), (len(x), *np.shape(p))), self.params
+        )
+        out = numpy_forward(batched, x, self.config.activation)
+        return out[0] if one else out
 
     @cached_property
     def dist(self):
         return policies.for_env(self.env, self.config.algo)
 
     def act(self, obs, deterministic: bool = False, rng: np.random.Generator | None = None):
-        """An action the env takes: an int for discrete actions, a clipped float32 array for
-        continuous ones."""
-        z = self.output(obs)[None]
+        """An action the env takes: an int (an int32 array for a batch) for discrete actions, a
+        clipped float32 array (one row per observation for a batch) for continuous ones. A
+        batch draws from `rng` row after row, as as many single calls would."""
+        x, one = self._rows(obs)
+        z = self.output(x)
         if deterministic or self.config.algo in VALUE_BASED:  # a Q network acts greedily
-            a = self.dist.np_mode(z)[0]
+            a = self.dist.np_mode(z)
         else:
             rng = rng if rng is not None else np.random.default_rng()
-            a = self.dist.np_sample([rng], z)[0]
-        return self.dist.np_env_action(a)
+            a = self.dist.np_sample([rng] * len(x), z)
+        if one:
+            return self.dist.np_env_action(a[0])
+        return a.astype(np.int32) if self.dist.discrete else self.dist.np_env_action(a)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """SB3's spelling: (action, None), the action as `act` gives it (no recurrent state)."""
+        return self.act(observation, deterministic=deterministic), None
 
 
 def load(path: str | Path, seed: int | None = None, *, trust_unsealed: bool = False) -> Policy:
