@@ -52,3 +52,17 @@ def test_a_wrong_shape_is_one_line_naming_the_expected_one(policy):
         ValueError, match=rf"obs has shape \(3, {d + 1}\); .* takes \({d},\) or \(batch, {d}\)"
     ):
         policy.act(np.zeros((3, d + 1)))
+
+
+def test_evaluate_says_at_the_command_that_it_samples(tmp_path, capsys):
+    from bcrl.cli import main
+
+    args = ["train", "--env", "CartPole-v1", "--episodes", "2", "--hidden", "8", "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "r"), "--save", str(tmp_path / "a")]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "a"), "--episodes", "2"]) == 0
+    assert (
+        "2 episodes (sampled actions; --deterministic for greedy): mean" in capsys.readouterr().out
+    )
+    assert main(["evaluate", str(tmp_path / "a"), "--episodes", "2", "--deterministic"]) == 0
+    assert "2 episodes (deterministic): mean" in capsys.readouterr().out

@@ -228,9 +228,10 @@ def cmd_evaluate(args) -> int:
     )  # fmt: skip
     s, env_id = ev.summary(), args.env or policy.env.id
     ran = ev.env_id if ev.env_id == env_id else f"{ev.env_id} (Gymnasium's, for {env_id})"
+    how = "deterministic" if args.deterministic else "sampled actions; --deterministic for greedy"
     line = (
-        f"{ran}, seed {policy.seed}'s policy, {s['episodes']} episodes"
-        f"{' (deterministic)' if args.deterministic else ''}: mean {s['mean']:.1f}, "
+        f"{ran}, seed {policy.seed}'s policy, {s['episodes']} episodes ({how}): "
+        f"mean {s['mean']:.1f}, "
         f"std {s['std']:.1f}, min {s['min']:.1f}, max {s['max']:.1f}"
     )
     if "at_or_above_threshold" in s:

@@ -78,7 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     agent = (
         ("--env", "default: the env it was trained on"),
-        ("--deterministic", "take the most likely action", FLAG),
+        (
+            "--deterministic",
+            "take the most likely action (without it actions are sampled "
+            "from the policy; SB3's evaluate_policy is greedy by default)",
+            FLAG,
+        ),
         AGENT_SEED,
         TRUST_UNSEALED,
         ("--eval-seed", argparse.SUPPRESS, INT),  # the old name of --seed
