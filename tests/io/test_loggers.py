@@ -130,3 +130,22 @@ def test_tensorboard_wandb_and_csv_together(tmp_path, monkeypatch):
     }
     assert {p.name for p in (tmp_path / "tb").iterdir()} == {"seed_0", "seed_1"}
     assert set(_csv_returns(tmp_path / "train.csv")) == {0, 1}
+
+
+def test_export_of_a_store_with_an_arm_missing_a_metric_warns_nothing(tmp_path):
+    """docs/demo's standard-update arm has no per-step gradient norms: pandas warned that such
+    empty columns would soon set the dtype (a FutureWarning leaking to every export)."""
+    import warnings
+    from pathlib import Path
+
+    import pandas as pd
+
+    from bcrl.analysis.store_runs import long_table
+
+    demo = Path(__file__).resolve().parents[2] / "docs" / "demo"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)
+        table = long_table(demo)
+    assert len(table) == 20 * 1000 and table["value_loss"].dtype.kind == "f"
+    assert list(table.columns[:2]) == ["config", "granularity"]
+    assert isinstance(table, pd.DataFrame)

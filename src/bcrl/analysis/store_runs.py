@@ -242,7 +242,11 @@ def long_table(root: Path, table: str = "episodes") -> pd.DataFrame:
             frames.append(f)
     if not frames:
         raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
-    return pd.concat(frames, ignore_index=True)
+    # a run without a metric (no value net: value_loss all NaN) joins without its empty column
+    # (pandas would soon let such a column set the dtype), the columns kept in their order
+    order = list(dict.fromkeys(c for f in frames for c in f.columns))
+    joined = pd.concat([f.dropna(axis=1, how="all") for f in frames], ignore_index=True)
+    return joined.reindex(columns=order)
 
 
 def train_folder_table(folder: Path, table: str = "episodes") -> pd.DataFrame:

@@ -186,7 +186,7 @@ def cmd_report(args) -> int:
 
     path = api.report(args.dir, args.out)
     figures = sorted(p.name for p in path.parent.glob("*.png"))
-    print(f"wrote {path} and {', '.join(figures)}")
+    print(f"wrote {path}" + (f" and {', '.join(figures)}" if figures else ""))
     return 0
 
 
