@@ -3,7 +3,7 @@ step per time step, t = T-1 down to 0 (Ko, "Backward Curriculum Reinforcement Le
 
 A reading reference in one file, in the style of PureJaxRL: JAX, Flax, Optax and gymnax only,
 no bcrl. It computes what `bcrl.train(TrainConfig(env="gymnax:CartPole-v1"))` computes for one
-seed on the JAX path (same networks, keys, rollout and update; tests/test_example.py checks the
+seed on the JAX path (same networks, keys, rollout and update; tests/e2e/test_example.py checks the
 episodes match), so the library's pieces can be read against it.
 
     python examples/backward_reinforce.py --seed 0 --episodes 300
@@ -121,11 +121,21 @@ def make_train(env_name="CartPole-v1"):
     return train
 
 
+def block_means(returns, block: int = 50) -> list[str]:
+    """'episodes 0-49: mean return ...' per block of 50 episodes; the last block, if shorter,
+    is labelled and averaged over the episodes it holds."""
+    out = []
+    for i in range(0, len(returns), block):
+        part = returns[i : i + block]
+        out.append(f"episodes {i}-{i + len(part) - 1}: mean return {sum(part) / len(part):.1f}")
+    return out
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=300)
     args = ap.parse_args()
     _, returns, _ = make_train()(args.seed, args.episodes)
-    for i in range(0, len(returns), 50):
-        print(f"episodes {i}-{i + 49}: mean return {sum(returns[i : i + 50]) / 50:.1f}")
+    for line in block_means(returns):
+        print(line)

@@ -45,3 +45,13 @@ def test_the_example_trains_as_bcrl_train_does():
         for b, c in zip(jax.tree.leaves(params), jax.tree.leaves(init), strict=True)
     )
     assert moved > 10 * ex.LR
+
+
+def test_the_example_prints_the_true_mean_of_a_budget_that_is_not_a_multiple_of_its_block():
+    mod = _example()
+    returns = [float(i) for i in range(30)]  # 30 episodes: one partial block
+    assert mod.block_means(returns) == ["episodes 0-29: mean return 14.5"]
+    assert mod.block_means([1.0] * 50 + [3.0] * 10) == [
+        "episodes 0-49: mean return 1.0",
+        "episodes 50-59: mean return 3.0",
+    ]
