@@ -398,8 +398,13 @@ def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[s
             if n > on_eval_seeds
             else "."
         ),
-        f"- Code: commit {counted(commits)}. (-dirty: the code differed from the commit; see "
-        "CHANGELOG.md for records older than that rule.)",
+        f"- Code: commit {counted(commits)}."
+        + (
+            " (-dirty: the code differed from the commit; see CHANGELOG.md for records older "
+            "than that rule.)"
+            if any(c.endswith("-dirty") for c in commits)
+            else ""
+        ),
         f"- Libraries: {counted(libs)}.",
         f"- Machine: {counted(machines)}.",
         f"- Updates computed by: {counted(kernels)}.",
