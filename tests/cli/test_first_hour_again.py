@@ -378,4 +378,9 @@ def test_plot_draws_a_short_run_beside_a_long_one_and_says_so(tmp_path, capsys):
 
     drawn = plot_learning_curves({"short": run(60), "long": run(200)}, tmp_path / "c.png")
     assert np.isfinite(drawn["short"][1]).any()  # drew nothing before: the window was 100
-    assert "short is shorter than 100 episodes" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "short has 60 episodes: its curve is a " in err and "(the others' 100-episode)" in err
+    # a 10-episode run beside a 25-episode one: named by its own length, not the window's
+    plot_learning_curves({"logs3": run(10), "long": run(25)}, tmp_path / "d.png")
+    err = capsys.readouterr().err
+    assert "logs3 has 10 episodes" in err and "shorter than" not in err

@@ -45,11 +45,12 @@ def plot_learning_curves(
         window = window_for(longest)
         for label, metrics in runs.items():
             # a run shorter than the common window gets its own (it drew no curve at all)
-            own = min(window, window_for(int(metrics.groupby("seed").size().max())))
+            n = int(metrics.groupby("seed").size().max())
+            own = min(window, window_for(n))
             if own < window:
                 print(
-                    f"bcrl: notice: {label} is shorter than {window} episodes; its curve is a "
-                    f"{own}-episode moving average",
+                    f"bcrl: notice: {label} has {n} episodes: its curve is a {own}-episode "
+                    f"moving average (the others' {window}-episode)",
                     file=sys.stderr,
                 )
             c = curves_by_episode(metrics, own)
