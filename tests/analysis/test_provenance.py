@@ -1,4 +1,4 @@
-"""A report's Provenance says only what its records hold."""
+"""A report says only what its records and specs hold: provenance, the reference's rate."""
 
 
 def test_the_dirty_note_is_printed_only_where_a_run_was_made_from_dirty_code():
@@ -9,3 +9,18 @@ def test_the_dirty_note_is_printed_only_where_a_run_was_made_from_dirty_code():
     assert "- Code: commit c7f74d1 (20 runs).\n" in demo and "-dirty:" not in demo
     repro = (root / "docs/reproduction/report.md").read_text()
     assert "-dirty (" in repro and "(-dirty: the code differed from the commit" in repro
+
+
+def test_the_reference_rate_is_called_best_only_where_it_was_chosen():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    # docs/demo gives its reference one rate (--reference-lr 1e-3): not a "best" one
+    assert (
+        "one optimizer step per episode at the learning rate given."
+        in (root / "docs/demo/report.md").read_text()
+    )
+    assert (
+        "one optimizer step per episode at its best learning rate."
+        in (root / "docs/reproduction/report.md").read_text()
+    )

@@ -109,12 +109,15 @@ def write_report(
         title = "# Why backward helps where it does: the per-step mechanism, one switch per panel"
     else:  # a store of other specs (the mechanism's, a user's) is titled by them
         title = "# " + "; ".join(e.title for e in everything)
+    # the reference's rate: the best of several, tuned, or the one rate a panel gives it
+    chosen = tunings or any(len(p.reference) > 1 for e in everything for p in e.panels)
+    where = "at its best learning rate" if chosen else "at the learning rate given"
     out = [
         title,
         "",
         f"Store: `{root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
         "seeds of the 100-episode moving average with a 95% bootstrap band; dotted: the "
-        "same algorithm with one optimizer step per episode at its best learning rate. "
+        f"same algorithm with one optimizer step per episode {where}. "
         "Episodes-to-solve counts an unsolved seed at the budget.",
         "",
     ]
