@@ -79,7 +79,8 @@ def test_messages_say_what_they_mean(tmp_path, capsys):
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "1", "--hidden", "8"]
     assert main([*args, "--out", str(tmp_path / "t"), "--no-progress"]) == 0
     out = capsys.readouterr().out
-    assert "1 episode x 1 seed in" in out and "IQM over 1 seed " in out
+    assert "1 episode x 1 seed in" in out and "One seed: its own scores, no interval" in out
+    assert "IQM over 1 seed" not in out  # a [95% CI] promised and not given
     args = ["compare", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
     orders = ["--orders", "forward,backward-then-forward:250"]
     assert (

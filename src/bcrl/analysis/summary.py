@@ -60,7 +60,11 @@ def lines(results: dict) -> list[str]:
         out.append(f"{label:<{w}} " + " ".join(f"{c:<26}" for c in cells).rstrip())
     n = min(len(v) for v in per.values())
     out.append(
-        f"IQM over {n} seed{'s' if n != 1 else ''} [95% bootstrap CI]"
+        (
+            "One seed: its own scores, no interval"
+            if n == 1
+            else f"IQM over {n} seeds [95% bootstrap CI]"
+        )
         + (
             f"; an unsolved seed counts at the budget ({budget} {unit})."
             if thr is not None
