@@ -39,3 +39,12 @@ def test_seed_and_total_timesteps(tmp_path, capsys):
     assert main([*args, "--seed", "3", "--seeds", "0-1", "--out", str(tmp_path / "c")]) == 2
     assert "give one of --seed, --seeds and --num-seeds" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+
+
+def test_no_help_line_gives_its_default_twice(capsys):
+    for name, sub in _subparsers(build_parser()).items():
+        text = sub.format_help()
+        for line in text.split("  -")[1:]:
+            assert line.count("(default:") <= 1, (name, line)
+    report = _subparsers(build_parser())["report"].format_help()
+    assert "compare" in report and "search" in report

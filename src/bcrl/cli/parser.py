@@ -165,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
         "search", "search over any config fields with pruning, from a [search] spec (Optuna)",
         cmd_search, ("spec", "a TOML file with [base] and [search] (see bcrl.experiments.search)"),
         ("--out", "the run store (its study: OUT/search.db)", REQUIRED),
-        ("--seeds", "evaluation seeds of the best trial (default: 0-9)", {"default": "0-9"}),
+        ("--seeds", "evaluation seeds of the best trial", {"default": "0-9"}),
         ("--no-evaluate", "do not train the best trial on them", FLAG),
         ("--seed-batch", "seeds per vmapped batch", INT),
     )  # fmt: skip
@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     command(
         "report", "write DIR/report.md and its figures, for any run store", cmd_report,
-        ("dir", "a run store written by `bcrl reproduce` or `bcrl sweep`"),
+        ("dir", "a run store written by `bcrl reproduce`, `sweep`, `compare` or `search`"),
         ("--out", "write report.md and its figures here instead (a store you cannot write)"),
     )  # fmt: skip
     return parser
