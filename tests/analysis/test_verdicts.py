@@ -129,3 +129,13 @@ def test_a_comparison_of_the_same_runs_twice_is_one_test_of_the_family():
     assert compare.family_size([d, again, other]) == 2
     pair = compare.holm([d, other])  # the family without the repeat
     assert compare.holm([d, again, other]) == [pair[0], pair[0], pair[1]]
+
+
+def test_the_family_line_says_when_no_comparison_can_have_a_verdict():
+    few = compare.difference(BASE[:2] + 1, BASE[:2])
+    assert compare.family_line([few, few]) == (
+        "No verdicts: every comparison has fewer than 5 seeds a side."
+    )
+    assert compare.family_line([compare.difference(BASE + 1, BASE)]) == (
+        "Family: the 1 comparison of this table."
+    )

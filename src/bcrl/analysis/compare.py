@@ -140,6 +140,14 @@ def family_size(diffs: list[Difference]) -> int:
     return len({_key(d) for d in diffs if d.n >= MIN_SEEDS})
 
 
+def family_line(diffs: list[Difference]) -> str:
+    """The line above a family's table: how many tests Holm adjusted over."""
+    n = family_size(diffs)
+    if n == 0:
+        return f"No verdicts: every comparison has fewer than {MIN_SEEDS} seeds a side."
+    return f"Family: the {n} comparison{'s' if n != 1 else ''} of this table."
+
+
 def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
     """'backward better (clear)', 'backward worse (weak)', 'no clear difference', or the
     reason there is no verdict."""

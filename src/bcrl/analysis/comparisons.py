@@ -136,7 +136,7 @@ def comparison_lines(rows: list[Comparison], words: list[str]) -> list[str]:
         "",
         f"Rule: {COMPARISON_RULE}",
         "",
-        f"Family: the {compare.family_size([r.diff for r in rows])} comparisons of this table.",
+        compare.family_line([r.diff for r in rows]),
         "",
         "| panel | comparison | mean-return difference, IQM [95% BCa CI] | "
         "P(backward > other) | episodes-to-solve difference | verdict |",

@@ -211,7 +211,7 @@ def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
         "",
         f"Rule: {ORDER_RULE}",
         "",
-        f"Family: the {compare.family_size([d for _, _, d in pairs])} comparisons of this table.",
+        compare.family_line([d for _, _, d in pairs]),
         "",
         "| at | comparison | mean-return difference, IQM [95% BCa CI] | P(backward > other) "
         "| verdict |",
