@@ -69,7 +69,9 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
             if thr is not None:
                 ax.axhline(thr, color="gray", ls="--", lw=1)
             ax.set_xlabel("episode" if row == 0 else "environment steps")
-            ax.set_ylabel("100-episode average return (IQM, 95% CI)")
+            windows = {window_for(r.config.episodes) for r in runs.values()}  # the curves' own
+            w = "-".join(map(str, sorted(windows)))
+            ax.set_ylabel(f"{w}-episode average return (IQM, 95% CI)")
             if row == 0:
                 ax.set_title(panel.title, fontsize=10)
             ax.legend(fontsize=7, loc="best")
