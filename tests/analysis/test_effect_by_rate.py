@@ -35,6 +35,8 @@ def test_the_curve_pairs_orders_at_common_rates_and_the_headline_counts_where_bo
     assert c.points[0].mean[1] > 0 and c.points[0].final[1] > 0  # 200 vs 100 at the end
     text = ebr.headline(c)
     assert "where both learned, clearly ahead at 1 of 1 rates (0.0001)" in text
+    assert "Final-100 return, where both learned: clearly ahead at 1 of 1 (0.0001)" in text
+    assert "disagree" not in text
     assert "at 0.001 only backward learned: backward clearly ahead" in text
     assert "at 0.01 neither learned" in text
     lines = "\n".join(ebr.lines([c], None))
@@ -85,3 +87,21 @@ def test_a_rate_with_fewer_than_five_seeds_is_left_out_of_the_headline():
     text = ebr.headline(c)
     assert "clearly ahead at 1 of 1 rates (0.0001)" in text
     assert "left out for fewer than 5 seeds: 0.001 (2)" in text
+
+
+def test_the_headline_says_where_the_two_scores_disagree():
+    """Backward flat at 0, then at 150 for its last 100 episodes: the same area under the curve
+    as forward's rise from 0 to 100, a higher end."""
+    rng = np.random.default_rng(11)
+    late = {"backward": {}, "forward": {}}
+    for lr in (1e-4, 1e-3):
+        b = _run("backward", lr, 0, 100)
+        late_rise = np.r_[np.zeros(200), np.full(100, 150.0)]
+        b.metrics = [pd.DataFrame({"return": late_rise + rng.normal(0, 5, 300)}) for _ in range(10)]
+        late["backward"][lr] = b
+        late["forward"][lr] = _run("forward", lr, 0, 100)
+    (c,) = ebr.curves(late, "p", "s")
+    text = ebr.headline(c)
+    assert "mean return: where both learned, clearly ahead at 0 of 2" in text
+    assert "Final-100 return, where both learned: clearly ahead at 2 of 2" in text
+    assert "(the two scores disagree)" in text

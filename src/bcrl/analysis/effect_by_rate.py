@@ -170,7 +170,21 @@ def headline(c: Curve) -> str:
             "left out for fewer than "
             f"{MIN_SEEDS} seeds: " + ", ".join(f"{p.lr:g} ({p.seeds})" for p in few)
         )
-    return "mean return: " + "; ".join(parts)
+    text = "mean return: " + "; ".join(parts)
+    if both:  # the other reading of "better", over the same rates; where it differs, said so
+        f_ahead = [f"{p.lr:g}" for p in both if p.final[1] > 0]
+        f_behind = [f"{p.lr:g}" for p in both if p.final[2] < 0]
+        m_sides = [(p.mean[1] > 0) - (p.mean[2] < 0) for p in both]
+        f_sides = [(p.final[1] > 0) - (p.final[2] < 0) for p in both]
+        text += (
+            f". Final-100 return, where both learned: clearly ahead at {len(f_ahead)} of "
+            f"{len(both)}"
+            + (f" ({', '.join(f_ahead)})" if f_ahead else "")
+            + f", clearly behind at {len(f_behind)}"
+            + (f" ({', '.join(f_behind)})" if f_behind else "")
+            + ("" if m_sides == f_sides else " (the two scores disagree)")
+        )
+    return text
 
 
 def lines(cs: list[Curve], png: Path | None) -> list[str]:
