@@ -4,7 +4,8 @@ comparisons from the committed stores, with no new training.
 - halves: every config with runs on all of the evaluation seeds 0-9 is split into seeds 0-4
   and 5-9, two independent samples of one arm, compared as backward against another arm is
   (`analysis.compare`: IQM difference of the mean return, BCa and percentile intervals,
-  Holm-adjusted within a family) at n = 5 a side;
+  Holm-adjusted within a family) at n = 5 a side; and the same for the arms that learned
+  (`analysis.effect_by_rate.learned` on their ten seeds);
 - kernels: the same config trained by the fused kernel (docs/demo) and by the JAX path
   (docs/reproduction) on the same seeds 0-4, whose trajectories agree to float32 rounding at
   first and then separate, at n = 5.
@@ -33,17 +34,27 @@ STORES = ("docs/reproduction", "docs/mechanism", "docs/beyond")
 FAMILY = 16
 
 
-def _mean_returns(root: Path, cfg: TrainConfig, seeds) -> np.ndarray | None:
+def _metrics(root: Path, cfg: TrainConfig, seeds) -> list | None:
     out = []
     for s in seeds:
         got = store.read_run(root, cfg, s)
         if got is None:
             return None
-        out.append(float(got[1]["return"].mean()))
-    return np.array(out)
+        out.append(got[1])
+    return out
 
 
-def halves() -> list[compare.Difference]:
+def _mean_returns(root: Path, cfg: TrainConfig, seeds) -> np.ndarray | None:
+    ms = _metrics(root, cfg, seeds)
+    return None if ms is None else np.array([float(m["return"].mean()) for m in ms])
+
+
+def halves(learners_only: bool = False) -> list[compare.Difference]:
+    """Seeds 0-4 against 5-9 of every config that has all ten; `learners_only`: of the configs
+    whose arm learned (effect_by_rate's rule, on all ten seeds)."""
+    from bcrl.analysis.data import PanelRun
+    from bcrl.analysis.effect_by_rate import learned
+
     diffs, seen = [], set()
     for name in STORES:
         root = ROOT / name
@@ -52,9 +63,11 @@ def halves() -> list[compare.Difference]:
             if seed != 0 or key in seen:
                 continue
             seen.add(key)
-            a, b = _mean_returns(root, cfg, range(5)), _mean_returns(root, cfg, range(5, 10))
-            if a is not None and b is not None:
-                diffs.append(compare.difference(a, b))
+            ms = _metrics(root, cfg, range(10))
+            if ms is None or (learners_only and not learned(PanelRun(key, cfg, ms, None))):
+                continue
+            means = np.array([float(m["return"].mean()) for m in ms])
+            diffs.append(compare.difference(means[:5], means[5:]))
     return diffs
 
 
@@ -92,7 +105,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="benchmarks/aa_false_positives.json")
     args = p.parse_args(argv)
-    out = {"halves_n5": rates(halves()), "fused_vs_jax_n5": rates(kernels())}
+    out = {
+        "halves_n5": rates(halves()),
+        "halves_of_learners_n5": rates(halves(learners_only=True)),
+        "fused_vs_jax_n5": rates(kernels()),
+    }
     write_result(out, args.out)
     return 0
 
@@ -108,7 +125,11 @@ def markdown_table(out: dict) -> list[str]:
         "families of 16 with a *clear* |",
         "|---|---|---:|---:|---:|---:|",
     ]
-    names = {"halves_n5": "one arm, seeds 0-4 vs 5-9", "fused_vs_jax_n5": "fused vs JAX path"}
+    names = {
+        "halves_n5": "one arm, seeds 0-4 vs 5-9",
+        "halves_of_learners_n5": "the same, arms that learned",
+        "fused_vs_jax_n5": "fused vs JAX path",
+    }
     for key, label in names.items():
         r = out[key]
         rows.append(
