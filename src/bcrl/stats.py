@@ -141,8 +141,8 @@ def _resample_pair(x: np.ndarray, y: np.ndarray, reps: int = 200_000):
 
 def _share_below(a: np.ndarray, b: np.ndarray, t: float, strict: bool) -> float:
     """P(A - B < t) (strict) or P(A - B <= t) over every pair of the sorted resamples a, b."""
-    side = "right" if strict else "left"
-    return float(np.mean(len(b) - np.searchsorted(b, a - t, side=side)) / len(b))
+    idx = np.searchsorted(b, a - t, side="right") if strict else np.searchsorted(b, a - t)
+    return float(np.mean(len(b) - idx) / len(b))
 
 
 def _acceleration(x: np.ndarray, y: np.ndarray) -> float:
