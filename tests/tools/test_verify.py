@@ -103,6 +103,9 @@ def test_the_record_names_what_differed():
     assert "kernel build build 'native' (here 'portable'), march 'native' (here 'x86-64-v2')" in (
         verify.differences(native, build, here, libs)
     )
+    assert verify.differences(native, None, here, libs)[0].startswith(
+        "the fused kernel's native build (here the JAX path"
+    )
     jax_run = {"config": {"kernel": "jax", "algo": "reinforce-baseline"}, "machine": here}
     assert verify.differences(jax_run, None, here, libs) == []
 

@@ -135,6 +135,11 @@ def differences(rec: dict, here_build: dict | None, here: dict, here_versions: d
     build = rec.get("kernel_build")
     if kernel_of(rec) == NATIVE_BEFORE_BUILDS:
         out.append(f"{NATIVE_BEFORE_BUILDS} (here the {here_build and here_build['build']} build)")
+    elif build is not None and here_build is None:
+        out.append(
+            f"the fused kernel's {build.get('build')} build (here the JAX path: the kernel did "
+            "not build, or --kernel jax)"
+        )
     elif build is not None and here_build is not None and build != here_build:
         changed = [k for k in build if build.get(k) != here_build.get(k)]
         out.append(
