@@ -99,7 +99,7 @@ def panel_grid(runs: dict[str, PanelRun]) -> dict[str, dict[float, PanelRun]] | 
     return grid if len(grid) > 1 and all(len(g) > 1 for g in grid.values()) else None
 
 
-def tuning_grids(root: Path, exp, panel, tunings: dict) -> dict[str, dict[float, PanelRun]]:
+def tuning_grids(root: Path, panel, tunings: dict) -> dict[str, dict[float, PanelRun]]:
     """A tuned panel's per-step arms on their tuning seeds: order -> rate -> the tuning runs
     (at the tuning budget), for the orders whose arms differ from backward's only in order."""
     by_order: dict[str, dict[float, PanelRun]] = {}

@@ -230,7 +230,7 @@ def _effect_by_rate(data: StoreData, original, exp, tunings, out_dir: Path) -> l
     cs = []
     if tunings is not None:
         for panel in original.panels:
-            grid = effect_by_rate.tuning_grids(data.root, original, panel, tunings)
+            grid = effect_by_rate.tuning_grids(data.root, panel, tunings)
             seeds = next(iter(tunings.values())).tune.seeds
             cs += effect_by_rate.curves(grid, panel.title, f"tuning seeds {_span(seeds)}")
     else:
