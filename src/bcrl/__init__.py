@@ -30,7 +30,8 @@ if TYPE_CHECKING:  # what a user's type checker sees; at run time these load on 
     from bcrl.io.agent import Policy, load
     from bcrl.training import TrainPlan, TrainResult
 
-__version__ = "0.2.0"
+from bcrl._version import __version__ as __version__
+
 # JAX-backed names load on first use, so `import bcrl` (and `bcrl --help`) stays fast.
 _LAZY = {
     "Policy": "bcrl.io.agent",

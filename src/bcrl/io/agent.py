@@ -27,7 +27,8 @@ import jax
 import numpy as np
 from flax import serialization
 
-from bcrl import __version__, envs
+from bcrl import envs
+from bcrl._version import __version__
 from bcrl.config import MAX_SEED, VALUE_BASED, TrainConfig
 from bcrl.core import policies
 from bcrl.core.networks import init_mlp, numpy_forward, policy_network
