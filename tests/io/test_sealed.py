@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from bcrl.config import TrainConfig
-from bcrl.io import store
+from bcrl.io import skipped, store
 
 CFG = TrainConfig(episodes=3, seeds=(0,))
 
@@ -29,7 +29,7 @@ def _edit(path, change):
 
 @pytest.fixture(autouse=True)
 def fresh_skips(monkeypatch):
-    monkeypatch.setattr(store, "SKIPPED", [])
+    skipped.reset()
     monkeypatch.setattr(store, "_VERIFIED", {})
 
 
@@ -59,7 +59,7 @@ def test_an_edited_record_is_quarantined_with_the_reason(tmp_path, change, why, 
     _edit(_write(tmp_path), change)
     assert store.read_run(tmp_path, CFG, 0) is None
     assert why in capsys.readouterr().err
-    assert (tmp_path / store.QUARANTINE).is_dir() and store.skipped_summary()
+    assert (tmp_path / store.QUARANTINE).is_dir() and skipped.summary()
 
 
 @pytest.mark.parametrize(
@@ -129,7 +129,7 @@ def test_a_truncated_or_invalid_record_is_skipped_by_the_store_table_with_a_warn
     found = configs_in(tmp_path)
     assert [s for s, _, _ in next(iter(found.values()))] == [0]
     assert "failed verification" in capsys.readouterr().err
-    assert "skipped 1 damaged run" in store.skipped_summary()
+    assert "skipped 1 damaged run" in skipped.summary()
 
 
 def test_every_97th_bit_flipped_in_a_record_is_detected(tmp_path):

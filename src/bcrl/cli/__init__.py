@@ -23,6 +23,7 @@ from bcrl.cli.options import (
 )
 from bcrl.cli.parser import _commands, build_parser
 from bcrl.errors import ConfigError
+from bcrl.io import skipped
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -48,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, help_text in _commands(parser):
             print(f"  {name:<10} {help_text}")
         return 0
-    if (st := sys.modules.get("bcrl.io.store")) is not None:
-        st.SKIPPED.clear()  # what an earlier call in this process skipped is not this one's
+    skipped.reset()  # what an earlier call in this process skipped is not this one's
     previous = _on_sigterm()
     try:
         return args.func(args)
@@ -107,12 +107,10 @@ def _restore_sigterm(previous) -> None:
 
 def _say_skipped() -> None:
     """One closing line on the runs skipped as damaged (each was also named as it was met)."""
-    st = sys.modules.get("bcrl.io.store")  # never imported just for this
-    line = st.skipped_summary() if st is not None else None
+    line = skipped.summary()
     if line:
         print(line, file=sys.stderr)
-    if st is not None:
-        st.SKIPPED.clear()  # per command, where main is called more than once
+    skipped.reset()  # per command, where main is called more than once
 
 
 def _interrupted_line(command: str | None = None, terminated: bool = False) -> str:

@@ -22,6 +22,7 @@ import pandas as pd
 
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
+from bcrl.io import skipped
 
 
 def _umask() -> int:
@@ -251,16 +252,13 @@ def _verify_file(path: Path, want: dict | None, rows, record: str = "run.json") 
 
 
 QUARANTINE = "quarantine"
-# Every run this process skipped as damaged, with the reason: what report, export and plot
-# sum up at their end.
-SKIPPED: list[tuple[str, str]] = []
 
 
 def quarantine(root: Path, d: Path, reason: str) -> Path | None:
     """Move a damaged run folder out of the store, with the reason beside it; in a store that
     cannot be written (read-only), leave it and skip it. Either way, say so in one line."""
 
-    SKIPPED.append((str(d), reason))
+    skipped.add(d, reason)
     dest = Path(root) / QUARANTINE / d.parent.name / d.name
     try:
         if dest.exists():
@@ -277,17 +275,6 @@ def quarantine(root: Path, d: Path, reason: str) -> Path | None:
         return None
     print(f"bcrl: warning: {d} failed verification ({reason}); moved to {dest}", file=sys.stderr)
     return dest
-
-
-def skipped_summary() -> str | None:
-    """One line on the runs skipped as damaged so far, or None."""
-    if not SKIPPED:
-        return None
-    reasons: dict[str, int] = {}
-    for _, r in SKIPPED:
-        reasons[r] = reasons.get(r, 0) + 1
-    why = "; ".join(f"{n} x {r}" for r, n in reasons.items())
-    return f"bcrl: skipped {len(SKIPPED)} damaged run(s): {why}"
 
 
 def _reseal_train_folder(out: Path) -> tuple[int, int]:
