@@ -8,8 +8,9 @@ Each framework trains in a process of its own; rejax and SB3 in venvs of their o
 
 - speed (`--part speed`; run it on idle cores): per repeat, every arm in turn, each a fresh
   process: import, train seed 100 (compiles; the whole process is timed to its end), seed 101
-  (the training loop alone), then ten seeds at once and ten more (the loop of ten; SB3 has no
-  batched seeds, so its ten-seed rate is its one-seed rate, not measured again). bcrl starts
+  (the training loop alone), then ten seeds at once and ten more (the loop of ten; bcrl in its
+  default batches of 2 seeds on a CPU, and again in one batch of ten as rejax vmaps them; SB3
+  has no batched seeds, so its ten-seed rate is its one-seed rate, not measured again). bcrl starts
   with no compiled programs (its fused kernel's library is built once, outside the clock).
 - returns (`--part returns`; timings not used, so `--jobs 2` may run two at once): seeds 0-9
   of every arm at the budget; each final policy plays `EVAL_EPISODES` episodes, sampled from
@@ -257,9 +258,9 @@ def bcrl_job(job: dict) -> dict:
     out: dict = {"import_s": time.time() - job["t0"]}
     fields = {k: tuple(v) if isinstance(v, list) else v for k, v in job["kwargs"].items()}
 
-    def run(seeds):
+    def run(seeds, **more):
         cfg = TrainConfig(
-            **fields, seeds=tuple(seeds), total_steps=job["steps"], episodes=job["steps"]
+            **fields, **more, seeds=tuple(seeds), total_steps=job["steps"], episodes=job["steps"]
         )
         t = time.perf_counter()
         res = api.train(cfg, progress=False)
@@ -269,14 +270,20 @@ def bcrl_job(job: dict) -> dict:
     def steps(res):
         return int(res.metrics["length"].sum())
 
-    if job["mode"] == "speed":
-        out["first_s"], _ = run([100])
+    if job["mode"] in ("speed", "whole"):
+        out["first_s"], res = run([100])
         out["whole_s"] = time.time() - job["t0"]
+        out["steps"] = steps(res)
+        if job["mode"] == "whole":
+            return out
         out["loop_s"], res = run([101])
         out["steps"] = steps(res)
         out["first10_s"], _ = run(range(10))
         out["loop10_s"], res = run(range(10, 20))
         out["steps10"] = steps(res)
+        run(range(10), seed_batch=10)  # all ten in one batch, as rejax vmaps them
+        out["loop10_one_batch_s"], res = run(range(10, 20), seed_batch=10)
+        out["steps10_one_batch"] = steps(res)
         out["kernel"] = res.kernel
         return out
     out["loop_s"], res = run(job["seeds"])
@@ -341,28 +348,45 @@ def summary(values: list[float]) -> dict:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
+LONG = {"ppo": 1_000_000}  # the whole process also at this budget: bcrl forward and rejax
+
+
+def long_jobs(algo: str) -> list[dict]:
+    out = [j for j in jobs(algo, "whole") if j["arm"] in ("bcrl forward", "rejax")]
+    for j in out:
+        j["steps"] = LONG[algo]
+    return out
+
+
 def speed(algos: list[str], repeats: int, peers: Path, fused_lib: Path | None) -> dict:
+    """Every arm's timings, repeats alternating over the arms; medians with min and max."""
     raw: dict = {}
     for _ in range(repeats):
         for algo in algos:
-            for job in jobs(algo, "speed"):
+            todo = [(algo, j) for j in jobs(algo, "speed")]
+            if algo in LONG:
+                todo += [(f"{algo} {LONG[algo]:,} steps", j) for j in long_jobs(algo)]
+            for key, job in todo:
                 r = run_job(job, peers, fused_lib)
-                raw.setdefault(algo, {}).setdefault(job["arm"], []).append(r)
+                raw.setdefault(key, {}).setdefault(job["arm"], []).append(r)
     out: dict = {}
-    for algo, arms in raw.items():
-        out[algo] = {}
+    for key, arms in raw.items():
+        out[key] = {}
         for arm, runs in arms.items():
-            row = {
-                "loop": summary([r["steps"] / r["loop_s"] for r in runs]),
-                "whole_s": summary([r["whole_s"] for r in runs]),
-                "compile_s": summary([r.get("first_s", r["loop_s"]) - r["loop_s"] for r in runs]),
-                "steps": runs[0]["steps"],
-            }
+            row = {"whole_s": summary([r["whole_s"] for r in runs]), "steps": runs[0]["steps"]}
+            if "loop_s" in runs[0]:
+                row["loop"] = summary([r["steps"] / r["loop_s"] for r in runs])
+                row["compile_s"] = summary(
+                    [r.get("first_s", r["loop_s"]) - r["loop_s"] for r in runs]
+                )
             if "loop10_s" in runs[0]:
                 row["loop10"] = summary([r["steps10"] / r["loop10_s"] for r in runs])
+            if "loop10_one_batch_s" in runs[0]:
+                rates = [r["steps10_one_batch"] / r["loop10_one_batch_s"] for r in runs]
+                row["loop10_one_batch"] = summary(rates)
             if "kernel" in runs[0]:
                 row["kernel"] = runs[0]["kernel"]
-            out[algo][arm] = row
+            out[key][arm] = row
     return out
 
 
@@ -417,6 +441,124 @@ def main(argv=None) -> int:
         out.setdefault("returns", {}).update(returns(algos, peers, fused_lib, args.jobs))
     write_result(out, args.out)
     return 0
+
+
+MATCHED = {"ppo": "bcrl forward", "a2c": "bcrl forward", "dqn": "bcrl uniform",
+           "sac": "bcrl uniform"}  # fmt: skip  # bcrl's arm the speed gates read
+
+
+def _cell(x: dict | None, fmt: str = ",.0f") -> str:
+    if x is None:
+        return "-"
+    return f"{x['median']:{fmt}} ({x['min']:{fmt}}-{x['max']:{fmt}})"
+
+
+def markdown_table(out: dict) -> list[str]:
+    """The results as docs/benchmarks.md shows them (a test compares the two)."""
+    rows: list[str] = []
+    speed, rets = out.get("speed", {}), out.get("returns", {})
+    for algo, a in ALGOS.items():
+        if algo not in speed and algo not in rets:
+            continue
+        rows += [
+            f"**{algo.upper()}**, {a['env']}, {a['steps']:,} env steps: {a['shared']}.",
+            "",
+            "| arm | loop, env steps/s, 1 seed | loop, 10 seeds | 10 seeds in one batch | "
+            "whole process, s | compiling, s | return at the budget, IQM [95% CI] |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        arms = dict.fromkeys([*speed.get(algo, {}), *rets.get(algo, {})])
+        for arm in arms:
+            sp, rt = speed.get(algo, {}).get(arm, {}), rets.get(algo, {}).get(arm)
+            ten = sp.get("loop10") or (sp.get("loop") if arm == "sb3" else None)
+            ret = "-" if rt is None else f"{rt['iqm']:.1f} [{rt['ci'][0]:.1f}, {rt['ci'][1]:.1f}]"
+            rows.append(
+                f"| {arm} | {_cell(sp.get('loop'))} | {_cell(ten)}"
+                f"{' (one after another)' if arm == 'sb3' and ten else ''} | "
+                f"{_cell(sp.get('loop10_one_batch'))} | "
+                f"{_cell(sp.get('whole_s'), '.1f')} | {_cell(sp.get('compile_s'), '.1f')} | {ret} |"
+            )
+        rows.append("")
+        rows += [f"- {d}" for d in a["differences"]]
+        rows.append("")
+    return rows[:-1]
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "**not met**"
+
+
+def gates(out: dict) -> list[str]:
+    """Every gate of #46 with its numbers, met or not."""
+    speed, rets, lines = out.get("speed", {}), out.get("returns", {}), []
+    for algo in ALGOS:
+        sp = speed.get(algo)
+        if not sp:
+            continue
+        b = sp[MATCHED[algo]]
+        name = f"{algo.upper()} ({MATCHED[algo]})"
+        if "rejax" in sp:
+            r = sp["rejax"]
+            x = b["loop"]["median"] / r["loop"]["median"]
+            lines.append(f"{name}: training loop {x:.2f}x rejax's (gate 0.5x): {_met(x >= 0.5)}")
+            x = b["loop10"]["median"] / r["loop10"]["median"]
+            one = b.get("loop10_one_batch")
+            also = f", in one batch {one['median'] / r['loop10']['median']:.2f}x" if one else ""
+            lines.append(f"{name}: 10 seeds {x:.2f}x rejax's vmapped rate{also} (gate 0.5x): "
+                         f"{_met(x >= 0.5)}")  # fmt: skip
+            bw, rw = b["whole_s"]["median"], r["whole_s"]["median"]
+            lines.append(f"{name}: whole process {bw:.1f} s, rejax {rw:.1f} s "
+                         f"(gate: at most rejax's): {_met(bw <= rw)}")  # fmt: skip
+        long = speed.get(f"{algo} {LONG.get(algo, 0):,} steps")
+        if long:
+            bw, rw = long["bcrl forward"]["whole_s"]["median"], long["rejax"]["whole_s"]["median"]
+            lines.append(f"{name}: whole process at {LONG[algo]:,} steps {bw:.1f} s, rejax "
+                         f"{rw:.1f} s (gate: at most rejax's): {_met(bw <= rw)}")  # fmt: skip
+        if "sb3" in sp:
+            x = b["loop"]["median"] / sp["sb3"]["loop"]["median"]
+            lines.append(f"{name}: training loop {x:.1f}x SB3's (gate 10x): {_met(x >= 10)}")
+        if "bcrl forward" in sp and "bcrl backward" in sp:
+            x = sp["bcrl forward"]["loop"]["median"] / sp["bcrl backward"]["loop"]["median"]
+            lines.append(f"{algo.upper()}: backward costs {x:.2f}x forward (gate 1.2x): "
+                         f"{_met(x <= 1.2)}")  # fmt: skip
+    for algo in ALGOS:
+        rt = rets.get(algo, {})
+        for arm, mine in rt.items():
+            for peer in ("rejax", "sb3"):
+                if not arm.startswith("bcrl") or peer not in rt:
+                    continue
+                (lo, hi), (plo, phi) = mine["ci"], rt[peer]["ci"]
+                say = "ahead" if lo > phi else "behind" if hi < plo else "within noise"
+                lines.append(
+                    f"{algo.upper()} {arm} vs {peer}: return {mine['iqm']:.1f} [{lo:.1f}, "
+                    f"{hi:.1f}] against {rt[peer]['iqm']:.1f} [{plo:.1f}, {phi:.1f}], {say}: "
+                    f"{_met(say != 'behind')}"
+                )
+    return lines
+
+
+PEER_NAMES = {"rejax": "rejax 0.1.3", "sb3": "Stable-Baselines3 2.9.2"}
+
+
+def guide_section(out: dict) -> list[str]:
+    """docs/guide/algorithms.md's per-algorithm account: the peers, the settings, every
+    difference, and the returns at the budget (a test compares the two)."""
+    rows: list[str] = []
+    for algo, a in ALGOS.items():
+        rt = out.get("returns", {}).get(algo)
+        if not rt:
+            continue
+        peers = " and ".join(PEER_NAMES[p] for p in PEER_NAMES if p in a)
+        scores = "; ".join(
+            f"{arm} {r['iqm']:.1f} [{r['ci'][0]:.1f}, {r['ci'][1]:.1f}]" for arm, r in rt.items()
+        )
+        rows += [
+            f"- **`{algo}`**, checked against {peers} on {a['env']} at {a['steps']:,} env "
+            f"steps: {a['shared']}. Return at the budget (IQM of 10 seeds [95% CI]): "
+            f"{scores}. How bcrl's version differs:",
+            *(f"  - {d}" for d in a["differences"]),
+        ]
+    return rows
 
 
 def _built_kernel() -> Path | None:

@@ -33,7 +33,7 @@ def rejax_job(job: dict) -> dict:
         skip_initial_evaluation=True,
         **job["kwargs"],
     )
-    if job["mode"] == "speed":  # nothing but training inside the clock
+    if job["mode"] in ("speed", "whole"):  # nothing but training inside the clock
         algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
 
     def run(fn, keys):
@@ -43,10 +43,12 @@ def rejax_job(job: dict) -> dict:
 
     one = jax.jit(algo.train)
     ten = jax.jit(jax.vmap(algo.train))
-    if job["mode"] == "speed":
-        first, ts, _ = run(one, jax.random.PRNGKey(100))
+    if job["mode"] in ("speed", "whole"):
+        out["first_s"], ts, _ = run(one, jax.random.PRNGKey(100))
         out["whole_s"] = time.time() - job["t0"]
-        out["first_s"] = first
+        out["steps"] = int(ts.global_step)
+        if job["mode"] == "whole":
+            return out
         out["loop_s"], ts, _ = run(one, jax.random.PRNGKey(101))
         out["steps"] = int(ts.global_step)
         keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(10))
