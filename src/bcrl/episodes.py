@@ -34,11 +34,11 @@ INT32_MAX = 2**31 - 1
 
 def budget_left(steps, total_steps: int, batch: int) -> np.ndarray:
     """Each batch seed's env steps left of its budget (int32, saturated; a seed with none left
-    is at or below 0); the batch's padding copies past the real seeds never run out."""
-    left = np.full(batch, INT32_MAX, np.int64)
+    is at or below 0). Past the real seeds, the batch's padding (a lone seed's twin, which
+    plays the same episodes) spends the first seed's budget with it, so a block can stop."""
     n = len(steps)
-    left[:n] = np.clip(total_steps - np.asarray(steps, np.int64), -1, INT32_MAX)
-    return left.astype(np.int32)
+    left = np.clip(total_steps - np.asarray(steps, np.int64), -1, INT32_MAX)
+    return np.concatenate([left, np.full(batch - n, left[0])]).astype(np.int32)
 
 
 def _select(active, new, old):
@@ -59,65 +59,83 @@ _keep_spent = jax.jit(_select)
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
 def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode, left=None):
     """`left`: each seed's env steps left of its budget (None: no budget); a seed trains the
-    episode (or round) that spends it, then keeps its state for the rest of the block."""
+    episode (or round) that spends it, then keeps its state for the rest of the block. Once
+    every seed of the batch has spent its budget, the block's remaining episodes are skipped
+    (their rows are zeros, past every seed's budget, and never read)."""
     env, env_params = env_bundle.env, env_bundle.params
     spec, n_envs = env_bundle.spec, algo.cfg.num_envs
 
-    def within_budget(step):
-        def stepped(carry, x):
-            state, left = carry
-            new, out = step(state, x)
-            if left is None:
-                return (new, None), out
-            active = left > 0
-            lengths = out[1]  # the episode's or round's lengths
-            return (_select(active, new, state), left - jnp.sum(lengths)), out
+    def one_episode(state, run_key, episode):
+        k_roll, k_order = _episode_keys(run_key, episode)
+        traj = gymnax_rollout(
+            env,
+            env_params,
+            algo.acting_output,
+            algo.dist,
+            algo.acting_params(state),
+            k_roll,
+            spec.max_steps,
+            spec.obs_dim,
+            algo.epsilon(episode),
+        )
+        state, info = algo.update(state, traj, episode, k_order)
+        return state, (traj.rewards.sum(), traj.length, *info.columns())
 
-        return stepped
+    def one_round(state, run_key, first):  # num_envs > 1: N episodes side by side
+        episodes = first + jnp.arange(n_envs)
+        k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
+        play = partial(
+            gymnax_rollout,
+            env,
+            env_params,
+            algo.acting_output,
+            algo.dist,
+            algo.acting_params(state),
+            max_len=spec.max_steps,
+            obs_dim=spec.obs_dim,
+            epsilon=algo.epsilon(first),
+        )
+        return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
 
-    def one_seed(state, run_key, left):
-        def one_episode(state, episode):
-            k_roll, k_order = _episode_keys(run_key, episode)
-            traj = gymnax_rollout(
-                env,
-                env_params,
-                algo.acting_output,
-                algo.dist,
-                algo.acting_params(state),
-                k_roll,
-                spec.max_steps,
-                spec.obs_dim,
-                algo.epsilon(episode),
-            )
-            state, info = algo.update(state, traj, episode, k_order)
-            return state, (traj.rewards.sum(), traj.length, *info.columns())
+    one = one_episode if n_envs == 1 else one_round
+    every_seed = jax.vmap(one, in_axes=(0, 0, None))  # the batch's seeds, one episode (round)
 
-        def one_round(state, first):  # num_envs > 1: N episodes side by side
-            episodes = first + jnp.arange(n_envs)
-            k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
-            play = partial(
-                gymnax_rollout,
-                env,
-                env_params,
-                algo.acting_output,
-                algo.dist,
-                algo.acting_params(state),
-                max_len=spec.max_steps,
-                obs_dim=spec.obs_dim,
-                epsilon=algo.epsilon(first),
-            )
-            return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
+    if n_envs == 1:
+        xs = first_episode + jnp.arange(n_episodes)
+    else:
+        xs = first_episode + n_envs * jnp.arange(n_episodes // n_envs)
+    if left is None:
 
-        if n_envs == 1:
-            (state, _), out = jax.lax.scan(
-                within_budget(one_episode), (state, left), first_episode + jnp.arange(n_episodes)
-            )
-            return state, out
-        rounds = first_episode + n_envs * jnp.arange(n_episodes // n_envs)
-        (state, _), out = jax.lax.scan(within_budget(one_round), (state, left), rounds)
-        return state, tuple(x.reshape(-1) for x in out)  # (rounds, N) -> episodes
+        def body(state, x):
+            return every_seed(state, run_keys, x)
 
-    return jax.vmap(one_seed, in_axes=(0, 0, None if left is None else 0))(state, run_keys, left)
+        state, out = jax.lax.scan(body, state, xs)
+    else:
+
+        def run(carry, x):
+            state, left_now = carry
+            new, out = every_seed(state, run_keys, x)
+            lengths = out[1]  # (seeds,) or (seeds, N): the episode's or round's lengths
+            spent = lengths if n_envs == 1 else lengths.sum(-1)
+            return (_select(left_now > 0, new, state), left_now - spent), out
+
+        # scan's own loop, which also ends once no seed has steps left: the same body, so
+        # the same bits as a run without a budget (a lax.cond around it rounds otherwise)
+        shapes = jax.eval_shape(run, (state, left), xs[0])[1]
+        rows = jax.tree.map(lambda s: jnp.zeros((len(xs), *s.shape), s.dtype), shapes)
+
+        def more(c):
+            return (c[0] < len(xs)) & jnp.any(c[1][1] > 0)
+
+        def body(c):
+            i, carry, rows = c
+            carry, out = run(carry, xs[i])
+            return i + 1, carry, jax.tree.map(lambda r, o: r.at[i].set(o), rows, out)
+
+        _, (state, _), out = jax.lax.while_loop(more, body, (jnp.int32(0), (state, left), rows))
+    # (episodes or rounds, seeds[, N]) -> (seeds, episodes)
+    out = tuple(jnp.swapaxes(x, 0, 1).reshape(x.shape[1], -1) for x in out)
+    return state, out
 
 
 class _EnvBundle:

@@ -25,6 +25,9 @@ CASES = [
     dict(env="CartPole-v1", seeds=(0, 1)),
     dict(env="CartPole-v1", seeds=(0, 1, 2, 3)),  # the fused kernel's two lanes
     dict(env="gymnax:CartPole-v1", seeds=(0, 1), algo="a2c", num_envs=2, kernel="jax"),
+    dict(env="gymnax:CartPole-v1", seeds=(0,), algo="dqn-ebu", granularity="chunk:8"),
+    dict(env="gymnax:Pendulum-v1", seeds=(0,), algo="sac", granularity="chunk:50",
+         replay_ratio=1, warmup_episodes=1),  # fmt: skip
 ]
 
 
@@ -46,10 +49,11 @@ def test_a_budget_run_stops_each_seed_where_its_episodes_run_would(case):
         np.testing.assert_array_equal(rows.drop(columns="wall_time_s").to_numpy(), other.to_numpy())
 
 
-def test_budget_left_saturates_and_spares_the_padding():
+def test_budget_left_saturates_and_the_padding_spends_with_the_first_seed():
     left = budget_left(np.array([0, 390, 400, 10**11]), 10**12, 6)
     assert left.dtype == np.int32 and list(left[4:]) == [2**31 - 1] * 2
     assert list(budget_left(np.array([0, 390, 400, 450]), 400, 4)) == [400, 10, 0, -1]
+    assert list(budget_left(np.array([390]), 400, 2)) == [10, 10]  # a lone seed and its twin
 
 
 def test_progress_counts_env_steps_under_a_step_budget():
@@ -60,3 +64,21 @@ def test_progress_counts_env_steps_under_a_step_budget():
     assert {t for _, t in seen} == {300}
     assert [d for d, _ in seen] == sorted(d for d, _ in seen) and seen[-1][0] == 300
     assert r.metrics.groupby("seed")["env_steps"].max().min() >= 300
+
+
+def test_a_compiled_block_stops_once_every_seed_has_spent_its_budget():
+    """Episodes past every seed's budget are not played: the block ends early (their rows
+    are zeros), where it once played them all and threw them away."""
+    from bcrl import training
+    from bcrl.episodes import GymnaxEpisodes
+
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=100, total_steps=60,
+                           seeds=(0, 1), episodes_per_call=100)  # fmt: skip
+    plan = training.make_plan(cfg)
+    init_keys, run_keys = training._seed_keys(np.array(cfg.seeds))
+    state = jax.vmap(plan.algo.init)(init_keys)
+    _, block = GymnaxEpisodes(cfg, plan.spec, plan.algo, run_keys).run(state, 0, 100, [0, 0])
+    lengths = block["length"]  # (seeds, episodes)
+    spent = np.argmax(np.cumsum(lengths, 1) >= 60, 1)  # the episode that spends each budget
+    assert (lengths[:, : spent.min() + 1] > 0).all()
+    assert (lengths[:, spent.max() + 1 :] == 0).all() and spent.max() < 99
