@@ -26,8 +26,14 @@ CASES = [
     dict(env="CartPole-v1", seeds=(0, 1, 2, 3)),  # the fused kernel's two lanes
     dict(env="gymnax:CartPole-v1", seeds=(0, 1), algo="a2c", num_envs=2, kernel="jax"),
     dict(env="gymnax:CartPole-v1", seeds=(0,), algo="dqn-ebu", granularity="chunk:8"),
-    dict(env="gymnax:Pendulum-v1", seeds=(0,), algo="sac", granularity="chunk:50",
-         replay_ratio=1, warmup_episodes=1),  # fmt: skip
+    dict(
+        env="gymnax:Pendulum-v1",
+        seeds=(0,),
+        algo="sac",
+        granularity="chunk:50",
+        replay_ratio=1,
+        warmup_episodes=1,
+    ),  # fmt: skip
 ]
 
 
