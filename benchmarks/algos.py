@@ -8,9 +8,11 @@ Each framework trains in a process of its own; rejax and SB3 in venvs of their o
 
 - speed (`--part speed`; run it on idle cores): per repeat, every arm in turn, each a fresh
   process: import, train seed 100 (compiles; the whole process is timed to its end), seed 101
-  (the training loop alone), then ten seeds at once and ten more (the loop of ten; bcrl in its
-  default batches of 2 seeds on a CPU, and again in one batch of ten as rejax vmaps them; SB3
-  has no batched seeds, so its ten-seed rate is its one-seed rate, not measured again). bcrl starts
+  (the training loop alone), then ten seeds 10-19 (the loop of ten; bcrl in its default
+  batches of 2 seeds on a CPU, which seed 100 compiled, and again in one batch of ten, as
+  rejax vmaps them, after a one-step run that compiles it; rejax after a run of seeds 0-9
+  that compiles). SB3 has no batched seeds: its ten-seed rate is its one-seed rate, not
+  measured again. SAC's speed runs are shorter than its returns runs (`speed_steps`). bcrl starts
   with no compiled programs (its fused kernel's library is built once, outside the clock).
 - returns (`--part returns`; timings not used, so `--jobs 2` may run two at once): seeds 0-9
   of every arm at the budget; each final policy plays `EVAL_EPISODES` episodes, sampled from
@@ -200,6 +202,7 @@ ALGOS: dict[str, dict] = {
     "sac": {
         "env": "Pendulum-v1",
         "steps": 10_000,
+        "speed_steps": 3_000,  # 2,000 optimizer steps: ten bcrl seeds at 10,000 take minutes
         "shared": "2x256 ReLU networks, Adam 3e-4, minibatches of 256, one optimizer step "
         "per env step, memory 10,000 transitions, learning from 1,000 steps, tau 0.005, "
         "gamma 0.99, learned temperature (target entropy -1)",
@@ -258,9 +261,9 @@ def bcrl_job(job: dict) -> dict:
     out: dict = {"import_s": time.time() - job["t0"]}
     fields = {k: tuple(v) if isinstance(v, list) else v for k, v in job["kwargs"].items()}
 
-    def run(seeds, **more):
+    def run(seeds, budget=job["steps"], **more):
         cfg = TrainConfig(
-            **fields, **more, seeds=tuple(seeds), total_steps=job["steps"], episodes=job["steps"]
+            **fields, **more, seeds=tuple(seeds), total_steps=budget, episodes=job["steps"]
         )
         t = time.perf_counter()
         res = api.train(cfg, progress=False)
@@ -278,10 +281,11 @@ def bcrl_job(job: dict) -> dict:
             return out
         out["loop_s"], res = run([101])
         out["steps"] = steps(res)
-        out["first10_s"], _ = run(range(10))
+        # ten seeds in batches of 2: the programs seed 100 compiled (a lone seed trains
+        # beside its twin), so no warm-up
         out["loop10_s"], res = run(range(10, 20))
         out["steps10"] = steps(res)
-        run(range(10), seed_batch=10)  # all ten in one batch, as rejax vmaps them
+        run(range(10), budget=1, seed_batch=10)  # compiles one batch of ten: one episode
         out["loop10_one_batch_s"], res = run(range(10, 20), seed_batch=10)
         out["steps10_one_batch"] = steps(res)
         out["kernel"] = res.kernel
@@ -310,7 +314,8 @@ def jobs(algo: str, mode: str) -> list[dict]:
         if peer in a:
             out.append({"framework": peer, "arm": peer, "env": a["env"], "kwargs": a[peer]})
     for j in out:
-        j.update(algo=algo, mode=mode, steps=a["steps"], seeds=SEEDS, threads=1,
+        steps = a.get("speed_steps", a["steps"]) if mode != "returns" else a["steps"]
+        j.update(algo=algo, mode=mode, steps=steps, seeds=SEEDS, threads=1,
                  eval_episodes=EVAL_EPISODES, deterministic=algo == "dqn")  # fmt: skip
     return out
 
@@ -461,7 +466,9 @@ def markdown_table(out: dict) -> list[str]:
         if algo not in speed and algo not in rets:
             continue
         rows += [
-            f"**{algo.upper()}**, {a['env']}, {a['steps']:,} env steps: {a['shared']}.",
+            f"**{algo.upper()}**, {a['env']}, {a['steps']:,} env steps"
+            + (f" (speed: {a['speed_steps']:,})" if "speed_steps" in a else "")
+            + f": {a['shared']}.",
             "",
             "| arm | loop, env steps/s, 1 seed | loop, 10 seeds | 10 seeds in one batch | "
             "whole process, s | compiling, s | return at the budget, IQM [95% CI] |",
