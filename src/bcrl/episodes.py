@@ -127,12 +127,14 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
         def more(c):
             return (c[0] < len(xs)) & jnp.any(c[1][1] > 0)
 
-        def body(c):
+        def play_next(c):
             i, carry, rows = c
             carry, out = run(carry, xs[i])
             return i + 1, carry, jax.tree.map(lambda r, o: r.at[i].set(o), rows, out)
 
-        _, (state, _), out = jax.lax.while_loop(more, body, (jnp.int32(0), (state, left), rows))
+        _, (state, _), out = jax.lax.while_loop(
+            more, play_next, (jnp.int32(0), (state, left), rows)
+        )
     # (episodes or rounds, seeds[, N]) -> (seeds, episodes)
     out = tuple(jnp.swapaxes(x, 0, 1).reshape(x.shape[1], -1) for x in out)
     return state, out
