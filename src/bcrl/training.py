@@ -202,6 +202,7 @@ def train(
         hooks = _Hooks(
             tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting
         )
+        hooks.total_steps, hooks.num_envs = cfg.total_steps, cfg.num_envs
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
     if checkpoint and not checkpoint.keep:  # kept until every batch is done: a resumed
@@ -412,6 +413,26 @@ class _Hooks:
         self.columns = columns  # names of the metric arrays of `after`
         self.evaluator = evaluator
         self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
+        self.total_steps: int | None = None  # the step budget, where there is one
+        self.num_envs = 1
+
+    def env_steps(self, out, blocks) -> tuple[np.ndarray, np.ndarray]:
+        """Each seed's env steps at the end of each episode of `out` (the last of `blocks`),
+        NaN past the round that spends its step budget (the rows the metrics drop), and its
+        env steps trained after them."""
+        n = len(self.seeds)
+        before = sum((b["length"][:n].sum(1) for b in blocks[:-1]), np.zeros(n, np.int64))
+        lengths = np.asarray(out["length"][:n], np.int64)
+        steps = before[:, None] + np.cumsum(lengths, 1)
+        kept = np.ones(steps.shape, bool)
+        if self.total_steps is not None:
+            start = steps - lengths  # before each episode; a round starts with its first
+            k = self.num_envs if lengths.shape[1] % self.num_envs == 0 else 1  # blocks: rounds
+            rounds = start.reshape(n, -1, k)[:, :, :1]
+            kept = np.broadcast_to(rounds < self.total_steps, rounds.shape[:2] + (k,))
+            kept = kept.reshape(n, -1)
+        trained = before + np.where(kept, lengths, 0).sum(1)
+        return np.where(kept, steps, np.nan), trained
 
     def eval_rows(self):
         return self.evaluator.rows if self.evaluator else None
@@ -423,12 +444,14 @@ class _Hooks:
     def after(self, first, done, out, state, blocks, wall_s, extra=None):
         """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
         n = len(self.seeds)
+        steps, trained = self.env_steps(out, blocks)
         if self.log:
-            self.log(self.seeds, first, {c: x[:n] for c, x in out.items()})
+            self.log(self.seeds, first, {**{c: x[:n] for c, x in out.items()}, "env_steps": steps})
         if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
             new = self.evaluator(self.seeds, done, state.params[self.acting])
             if hasattr(self.log, "evaluation"):
-                self.log.evaluation(new)
+                at = dict(zip(self.seeds, trained.tolist(), strict=True))
+                self.log.evaluation([{**r, "env_steps": at[r["seed"]]} for r in new])
         if self.checkpoint and self.checkpoint.due(done):
             extra = extra() if callable(extra) else extra
             self.checkpoint.save(

@@ -174,7 +174,9 @@ def test_cli_writes_eval_parquet_and_tensorboard_eval_tags(tmp_path):
     scalars = read_scalars(tmp_path / "tb" / "seed_0")
     got = [v for _, v in scalars["eval/deterministic/return_mean"]]
     np.testing.assert_allclose(got, ev[ev["mode"] == "deterministic"]["mean"], rtol=1e-6)
-    assert [s for s, _ in scalars["eval/sampled/length"]] == [5, 10]
+    steps = pd.read_parquet(out / "metrics.parquet")["env_steps"]
+    # at the env steps trained when each evaluation ran: after episodes 5 and 10
+    assert [s for s, _ in scalars["eval/sampled/length"]] == [steps[4], steps[9]]
 
 
 @pytest.mark.parametrize("bad, allowed", [("-1", "integer in [0, "), ("x", "")])

@@ -92,8 +92,10 @@ def test_tensorboard_logs_every_episode_per_seed(trained):
     m = pd.read_parquet(trained / "run" / "metrics.parquet")
     for seed in (0, 1):
         scalars = read_scalars(trained / "tb" / f"seed_{seed}")
+        steps = m[m.seed == seed]["env_steps"].tolist()  # the x-axis, as SB3's and CleanRL's
         for tag in ("episode/return", "episode/length", "loss/policy", "loss/value"):
-            assert [s for s, _ in scalars[tag]] == list(range(150)), tag
+            assert [s for s, _ in scalars[tag]] == steps, tag
+        assert [v for _, v in scalars["episode/index"]] == list(range(150))
         returns = [v for _, v in scalars["episode/return"]]
         np.testing.assert_allclose(returns, m[m.seed == seed]["return"], rtol=1e-6)
         norms = np.array([v for _, v in scalars["grad_norm/policy"]])

@@ -15,7 +15,7 @@ TRAIN = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "4", "--hidden", 
 
 def _csv_returns(path) -> dict[int, list[float]]:
     log = pd.read_csv(path)
-    assert list(log.columns) == ["seed", "episode", "metric", "value"]
+    assert list(log.columns) == ["seed", "episode", "env_steps", "metric", "value"]
     ret = log[log.metric == "episode/return"].sort_values(["seed", "episode"])
     return {int(s): g.value.tolist() for s, g in ret.groupby("seed")}
 
@@ -33,10 +33,15 @@ def test_tensorboard_and_csv_log_the_same_points_in_one_run(logged):
     m = pd.read_parquet(logged / "run" / "metrics.parquet")
     csv = _csv_returns(logged / "log" / "train.csv")
     for seed in (0, 1):
-        stored = m[m.seed == seed].sort_values("episode")["return"].tolist()
-        tb = [v for _, v in read_scalars(logged / "tb" / f"seed_{seed}")["episode/return"]]
+        rows = m[m.seed == seed].sort_values("episode")
+        stored = rows["return"].tolist()
+        scalars = read_scalars(logged / "tb" / f"seed_{seed}")
+        tb = [v for _, v in scalars["episode/return"]]
         np.testing.assert_allclose(csv[seed], stored, rtol=0)  # repr(float): exact
         np.testing.assert_allclose(tb, stored, rtol=1e-6)
+        # the x-axis is env steps, as SB3's and CleanRL's; the episode rides beside it
+        assert [s for s, _ in scalars["episode/return"]] == rows["env_steps"].tolist()
+        assert [v for _, v in scalars["episode/index"]] == rows["episode"].tolist()
     log = pd.read_csv(logged / "log" / "train.csv")
     assert {"loss/policy", "loss/value", "grad_norm/policy"} <= set(log.metric)
     assert not log.duplicated(["seed", "episode", "metric"]).any()
@@ -124,9 +129,9 @@ def test_tensorboard_wandb_and_csv_together(tmp_path, monkeypatch):
     args = [*TRAIN, "--seeds", "0-1", "--out", str(tmp_path / "o"), "--no-progress"]
     args += ["--tensorboard", str(tmp_path / "tb"), "--wandb", "bcrl-test"]
     assert main([*args, "--csv", str(tmp_path / "train.csv")]) == 0
+    m = pd.read_parquet(tmp_path / "o" / "metrics.parquet")
     assert {k: sorted(set(v)) for k, v in logged.items()} == {
-        "seed_0": [0, 1, 2, 3],
-        "seed_1": [0, 1, 2, 3],
+        f"seed_{s}": m[m.seed == s]["env_steps"].tolist() for s in (0, 1)
     }
     assert {p.name for p in (tmp_path / "tb").iterdir()} == {"seed_0", "seed_1"}
     assert set(_csv_returns(tmp_path / "train.csv")) == {0, 1}
@@ -149,3 +154,36 @@ def test_export_of_a_store_with_an_arm_missing_a_metric_warns_nothing(tmp_path):
     assert len(table) == 20 * 1000 and table["value_loss"].dtype.kind == "f"
     assert list(table.columns[:2]) == ["config", "granularity"]
     assert isinstance(table, pd.DataFrame)
+
+
+def test_a_step_budget_run_logs_no_episode_past_a_seeds_budget(tmp_path):
+    """The metrics end each seed at the round that spends its budget while its batch trains
+    on; the loggers end there too (the block's later rows, once played and thrown away, are
+    now not even played)."""
+    out, log = tmp_path / "run", tmp_path / "train.csv"
+    args = [*TRAIN[:3], "--hidden", "8", "--episodes", "60", "--total-steps", "150",
+            "--seeds", "0-2", "--num-envs", "2", "--algo", "a2c", "--episodes-per-call", "30",
+            "--out", str(out), "--csv", str(log), "--no-progress"]  # fmt: skip
+    assert main(args) == 0
+    m = pd.read_parquet(out / "metrics.parquet")
+    logged = pd.read_csv(log).query("metric == 'episode/return'")
+    for seed in (0, 1, 2):
+        mine = logged[logged.seed == seed].sort_values("episode")
+        rows = m[m.seed == seed]
+        assert mine.episode.tolist() == rows.episode.tolist()
+        assert mine.env_steps.tolist() == rows.env_steps.tolist()
+        np.testing.assert_array_equal(mine.value, rows["return"])
+
+
+def test_a_csv_log_begun_before_env_steps_goes_on_in_its_own_columns(tmp_path):
+    from bcrl.io.loggers import TAGS, CsvSink
+
+    path = tmp_path / "log.csv"
+    path.write_text("seed,episode,metric,value\n0,0,episode/return,1.0\n")
+    cols = {c: np.array([[1.0, 2.0]]) for c in TAGS} | {"diverged": np.array([[0, 0]])}
+    sink = CsvSink(path, append=True)
+    sink((0,), 1, cols | {"env_steps": np.array([[5.0, 9.0]])})
+    sink.close()
+    log = pd.read_csv(path)
+    assert list(log.columns) == ["seed", "episode", "metric", "value"]
+    assert log.query("metric == 'episode/return'").episode.tolist() == [0, 1, 2]

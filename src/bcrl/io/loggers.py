@@ -1,6 +1,11 @@
 """Live training curves, in any combination (`Loggers`): TensorBoard (one event file per seed,
 DIR/seed_<k>, tensorboardX, no TensorFlow needed), Weights & Biases (one run per seed) and a CSV
-file (one row per point); one point per episode, written as each block of episodes finishes."""
+file (one row per point); one point per episode, written as each block of episodes finishes.
+
+The x-axis is env steps, as SB3's and CleanRL's curves are (their `global_step`): each point's
+step is the seed's env steps at the end of that episode, and `episode/index` carries the
+episode beside it. An episode past a seed's `--total-steps` budget (its batch trains on) is
+not logged: the metrics do not keep it either."""
 
 from __future__ import annotations
 
@@ -23,6 +28,7 @@ TAGS = {
     "value_grad_norm": "grad_norm/value",
     "updates": "train/optimizer_steps",
 }
+EPISODE_TAG = "episode/index"
 
 
 class EpisodeSink:
@@ -32,7 +38,9 @@ class EpisodeSink:
     def __init__(self):
         self.diverged: set[int] = set()  # seeds whose run ended; later episodes are not logged
 
-    def write(self, seed: int, values: dict[str, float], episode: int) -> None:
+    def write(self, seed: int, values: dict[str, float], episode: int, step: int | None) -> None:
+        """One point: `step` is the seed's env steps (None where not known: the x-axis is then
+        the episode)."""
         raise NotImplementedError
 
     def flush(self, seed: int) -> None:
@@ -47,20 +55,29 @@ class EpisodeSink:
             if diverged.any():
                 self.diverged.add(seed)  # the diverging episode is the last one logged
             tags = {**TAGS, **{c: f"diagnostics/{c}" for c in DIAGNOSTIC_COLUMNS if c in columns}}
+            steps = columns.get("env_steps")  # NaN: past the seed's step budget
             for i in range(n):
+                if steps is not None and not np.isfinite(steps[j][i]):
+                    continue
                 values = {
                     tag: float(columns[c][j][i])
                     for c, tag in tags.items()
                     if np.isfinite(columns[c][j][i])
                 }
-                self.write(seed, values, first_episode + i)
+                episode = first_episode + i
+                values[EPISODE_TAG] = float(episode)
+                step = int(steps[j][i]) if steps is not None else None
+                self.write(seed, values, episode, step)
             self.flush(seed)
 
     def evaluation(self, rows: list[dict]) -> None:
-        """Evaluation during training: eval/<mode>/<statistic> at the training episode count."""
+        """Evaluation during training: eval/<mode>/<statistic> at the training episode count
+        (and the env steps trained, where the row has them)."""
         for r in rows:
             values = {f"eval/{r['mode']}/return_{k}": r[k] for k in ("mean", "std", "min", "max")}
-            self.write(r["seed"], {**values, f"eval/{r['mode']}/length": r["length"]}, r["episode"])
+            values[f"eval/{r['mode']}/length"] = r["length"]
+            step = r.get("env_steps")
+            self.write(r["seed"], values, r["episode"], None if step is None else int(step))
         for seed in {r["seed"] for r in rows}:
             self.flush(seed)
 
@@ -83,10 +100,10 @@ class TensorBoardSink(EpisodeSink):
             self.writers[seed] = SummaryWriter(str(self.directory / f"seed_{seed}"))
         return self.writers[seed]
 
-    def write(self, seed, values, episode):
+    def write(self, seed, values, episode, step):
         w = self._writer(seed)
         for tag, value in values.items():
-            w.add_scalar(tag, value, episode)
+            w.add_scalar(tag, value, episode if step is None else step)
 
     def flush(self, seed):
         self._writer(seed).flush()
@@ -119,8 +136,8 @@ def wandb_usable() -> str | None:
 
 class WandbSink(EpisodeSink):
     """`--wandb PROJECT`: one Weights & Biases run per seed (named seed_<k>, grouped by the
-    config's store key, the config as its run config), the same keys as TensorBoard, with the
-    episode as the step. WANDB_MODE=offline (or no login) keeps everything on disk."""
+    config's store key, the config as its run config), the same keys as TensorBoard, with env
+    steps as the step. WANDB_MODE=offline (or no login) keeps everything on disk."""
 
     def __init__(self, project: str, cfg, directory: str | Path | None = None):
         super().__init__()
@@ -143,8 +160,8 @@ class WandbSink(EpisodeSink):
             )
         return self.runs[seed]
 
-    def write(self, seed, values, episode):
-        self._run(seed).log(values, step=episode)
+    def write(self, seed, values, episode, step):
+        self._run(seed).log(values, step=episode if step is None else step)
 
     def close(self) -> None:
         for run in self.runs.values():
@@ -152,27 +169,36 @@ class WandbSink(EpisodeSink):
 
 
 class CsvSink(EpisodeSink):
-    """`--csv FILE`: the points TensorBoard gets, one row each (seed, episode, metric, value),
-    flushed per block, so the file is readable while training runs and after a crash. Long
-    form because evaluation points come at other episodes than training ones; for a wide table,
-    `pd.read_csv(FILE).pivot_table(index=["seed", "episode"], columns="metric")`. Written
-    through the csv module (quoting), not by hand."""
+    """`--csv FILE`: the points TensorBoard gets, one row each (seed, episode, env_steps,
+    metric, value), flushed per block, so the file is readable while training runs and after a
+    crash. Long form because evaluation points come at other episodes than training ones; for
+    a wide table, `pd.read_csv(FILE).pivot_table(index=["seed", "episode"], columns="metric")`.
+    Written through the csv module (quoting), not by hand."""
 
-    COLUMNS = ("seed", "episode", "metric", "value")
+    COLUMNS = ("seed", "episode", "env_steps", "metric", "value")
 
     def __init__(self, path: str | Path, append: bool = False):
         super().__init__()
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fresh = not (append and self.path.is_file())
+        # a log begun before env steps were logged goes on in its own four columns
+        self.with_steps = fresh or "env_steps" in self.path.open().readline()
         self.file = open(self.path, "w" if fresh else "a", newline="")  # noqa: SIM115
         self.writer = csv.writer(self.file)
         if fresh:
             self.writer.writerow(self.COLUMNS)
 
-    def write(self, seed, values, episode):
+    def write(self, seed, values, episode, step):
         for metric, value in values.items():
-            self.writer.writerow((seed, episode, metric, repr(float(value))))
+            if metric == EPISODE_TAG:
+                continue  # the episode has its column
+            row = (
+                (seed, episode, "" if step is None else step)
+                if self.with_steps
+                else (seed, episode)
+            )
+            self.writer.writerow((*row, metric, repr(float(value))))
 
     def flush(self, seed):
         self.file.flush()
