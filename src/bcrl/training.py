@@ -482,7 +482,8 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
             blocks.append(out)
             done += n
             hooks.after(done - n, done, out, state, blocks, wall, episodes.extra)
-            returns_so_far.append(out["return"])
+            played = (out["length"][:n_real] > 0).any(0)  # a stopped block's rest: not played
+            returns_so_far.append(out["return"][:, played])
             steps = steps + out["length"][:n_real].sum(1)
             if progress:  # episodes done, or under a step budget the slowest seed's steps
                 ma = _mean_moving_average(np.concatenate(returns_so_far, 1))
