@@ -43,6 +43,7 @@ def test_train_writes_metrics_and_config_and_prints_solve_episodes(tmp_path):
         "0,2",
         "--out",
         str(out),
+        "--progress",  # stderr is a pipe here: the bar shows only when asked
     )
     assert r.returncode == 0, r.stderr
     assert "seed 0: not solved" in r.stdout and "seed 2: not solved" in r.stdout
@@ -129,3 +130,12 @@ def test_compare_prints_both_orders_side_by_side_and_saves_a_plot(tmp_path, caps
 
     rows = pd.read_csv(tmp_path / "x.csv")
     assert set(rows.order) == {"forward", "backward"} and set(rows.seed) == {0, 1}
+
+
+def test_the_cli_progress_bar_shows_on_a_terminal_or_when_asked(tmp_path, capsys):
+    """Redirected to a file (here: captured), stderr gets no bar unless --progress asks."""
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "3", "--hidden", "8"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert "mean return of the last" not in capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "b"), "--progress"]) == 0
+    assert "mean return of the last 3 episodes" in capsys.readouterr().err

@@ -12,6 +12,7 @@ from bcrl.cli.options import (
     _exec,
     _positive_rate,
     _seed_list,
+    shows_progress,
 )
 from bcrl.config import TrainConfig, parse_seeds
 
@@ -40,7 +41,7 @@ def cmd_train(args) -> int:
 
     def progress(done, total, ma):
         _INTERRUPT["episode"] = done
-        if not args.no_progress:
+        if shows_progress(args):
             if not bar:  # created on the first report: train() knows the total
                 bar.extend(_progress_bar(cfg.order, total, "step" if cfg.total_steps else "ep"))
             bar[0](done, total, ma)
@@ -128,7 +129,7 @@ def cmd_compare(args) -> int:
         reference=False if args.no_reference else (True if args.reference_lr else None),
         reference_lr=args.reference_lr,
         workers=args.workers,
-        make_progress=None if args.no_progress else _progress_bar,
+        make_progress=_progress_bar if shows_progress(args) else None,
     )
     print("\n".join(result.lines))
     figures = sorted(p.name for p in result.report.parent.glob("compare*.png"))
@@ -172,7 +173,7 @@ def cmd_reproduce(args) -> int:
         seeds,
         quick=args.quick,
         **_exec(args, "workers", "seed_batch"),
-        make_progress=None if args.no_progress else _progress_bar,
+        make_progress=_progress_bar if shows_progress(args) else None,
     )
     for name, t in summary["timings"].items():
         print(f"{name}: {t:.0f} s of training in total")
@@ -298,7 +299,7 @@ def cmd_sweep(args) -> int:
         args.spec,
         args.out,
         **_exec(args, *EXEC_SWEEP),
-        make_progress=None if args.no_progress else _progress_bar,
+        make_progress=_progress_bar if shows_progress(args) else None,
     )
     print(
         f"{summary['name']}: {summary['runs']} runs trained now, {summary['planned']} in the "

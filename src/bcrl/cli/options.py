@@ -166,7 +166,22 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
             )
         else:  # numbers, and the optional ones (value_lr, max_grad_norm)
             p.add_argument(flag, type=_float, default=f.default, help=text)
+    _add_progress_options(p)
+
+
+def _add_progress_options(p: argparse.ArgumentParser) -> None:
+    """The progress bar shows where someone watches (stderr a terminal), as bcrl.train does;
+    --progress shows it anyway (a log file), --no-progress never."""
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--progress",
+        action="store_true",
+        help="a progress bar even when stderr is not a terminal (default: only on a terminal)",
+    )
+
+
+def shows_progress(args) -> bool:
+    return not args.no_progress and (args.progress or sys.stderr.isatty())
 
 
 def _config(args, **override) -> TrainConfig:
@@ -278,7 +293,7 @@ def _add(p: argparse.ArgumentParser, *options: tuple) -> None:
 
 def _add_exec_options(p: argparse.ArgumentParser, *names: str, **defaults) -> None:
     """One option per named ExecOptions field, with its default (or the command's own) and
-    help; `seed_batch` also brings --no-progress."""
+    help; `seed_batch` also brings --no-progress and --progress."""
     for f in dataclasses.fields(ExecOptions):
         if f.name in names:
             kind = str if f.name in ("backend", "address") else _int
@@ -286,7 +301,7 @@ def _add_exec_options(p: argparse.ArgumentParser, *names: str, **defaults) -> No
             text = defaults.get(f.name + "_help", ExecOptions.help(f.name))
             p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=default, help=text)
     if "seed_batch" in names:
-        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+        _add_progress_options(p)
 
 
 def _exec(args, *names: str) -> dict:
