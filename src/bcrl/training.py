@@ -415,13 +415,20 @@ class _Hooks:
         self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
         self.total_steps: int | None = None  # the step budget, where there is one
         self.num_envs = 1
+        self._before: np.ndarray | None = None  # env steps of the blocks counted so far
+        self._counted = 0
 
     def env_steps(self, out, blocks) -> tuple[np.ndarray, np.ndarray]:
         """Each seed's env steps at the end of each episode of `out` (the last of `blocks`),
         NaN past the round that spends its step budget (the rows the metrics drop), and its
         env steps trained after them."""
         n = len(self.seeds)
-        before = sum((b["length"][:n].sum(1) for b in blocks[:-1]), np.zeros(n, np.int64))
+        if self._before is None:
+            self._before, self._counted = np.zeros(n, np.int64), 0
+        for block in blocks[self._counted : len(blocks) - 1]:  # each block counted once
+            self._before = self._before + np.asarray(block["length"][:n], np.int64).sum(1)
+        self._counted = len(blocks) - 1
+        before = self._before
         lengths = np.asarray(out["length"][:n], np.int64)
         steps = before[:, None] + np.cumsum(lengths, 1)
         kept = np.ones(steps.shape, bool)
@@ -444,12 +451,12 @@ class _Hooks:
     def after(self, first, done, out, state, blocks, wall_s, extra=None):
         """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
         n = len(self.seeds)
-        steps, trained = self.env_steps(out, blocks)
-        if self.log:
+        if self.log:  # an evaluation is logged only where there is a log
+            steps, trained = self.env_steps(out, blocks)
             self.log(self.seeds, first, {**{c: x[:n] for c, x in out.items()}, "env_steps": steps})
         if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
             new = self.evaluator(self.seeds, done, state.params[self.acting])
-            if hasattr(self.log, "evaluation"):
+            if self.log and hasattr(self.log, "evaluation"):
                 at = dict(zip(self.seeds, trained.tolist(), strict=True))
                 self.log.evaluation([{**r, "env_steps": at[r["seed"]]} for r in new])
         if self.checkpoint and self.checkpoint.due(done):

@@ -187,3 +187,17 @@ def test_a_csv_log_begun_before_env_steps_goes_on_in_its_own_columns(tmp_path):
     log = pd.read_csv(path)
     assert list(log.columns) == ["seed", "episode", "metric", "value"]
     assert log.query("metric == 'episode/return'").episode.tolist() == [0, 1, 2]
+
+
+def test_env_steps_go_on_where_a_resumed_run_left_them(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = [*TRAIN[:3], "--hidden", "8", "--seeds", "0-1", "--checkpoint-every", "2",
+            "--out", "run", "--csv", "log.csv", "--no-progress"]  # fmt: skip
+    assert main([*args, "--episodes", "4"]) == 0
+    assert main([*args, "--episodes", "8", "--resume"]) == 0  # extended from its checkpoint
+    m = pd.read_parquet("run/metrics.parquet")
+    log = pd.read_csv("log.csv").query("metric == 'episode/return'")
+    for seed in (0, 1):
+        mine = log[log.seed == seed].sort_values("episode")
+        assert mine.env_steps.tolist() == m[m.seed == seed].env_steps.tolist()
+        assert mine.episode.tolist() == list(range(8))
