@@ -457,3 +457,31 @@ def test_memory_estimate_counts_both_networks_and_adam():
     # parameters, their gradients and Adam's 2 moments, for 3 seeds
     assert parameter_bytes(cfg, resolve(cfg.env)) == (72 + 61) * 4 * 4 * 3
     assert np.isfinite(parameter_bytes(cfg, resolve(cfg.env)))
+
+
+def test_a_writer_that_leaves_takes_its_lock_file_and_empty_folder_with_it(tmp_path):
+    made, kept = tmp_path / "made", tmp_path / "kept"
+    with store.StoreLock(made):
+        assert (made / ".lock").read_text().strip() == str(os.getpid())
+    assert not made.exists()  # the lock made it and nothing else was written
+    kept.mkdir()
+    with pytest.raises(KeyboardInterrupt), store.StoreLock(kept):
+        (kept / "x.json").write_text("{}")
+        raise KeyboardInterrupt  # Ctrl-C
+    assert sorted(p.name for p in kept.iterdir()) == ["x.json"]
+
+
+def test_a_lock_file_left_by_kill_9_is_taken_over(tmp_path):
+    out = tmp_path / "st"
+    out.mkdir()
+    (out / ".lock").write_text("999999999\n")  # a dead writer's: no flock on it
+    with store.StoreLock(out):
+        assert (out / ".lock").read_text().strip() == str(os.getpid())
+    assert not (out / ".lock").exists()
+
+
+def test_a_finished_train_leaves_no_lock(tmp_path):
+    out = tmp_path / "run"
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--hidden", "8"]
+    assert main([*args, "--out", str(out), "--no-progress"]) == 0
+    assert ".lock" not in {p.name for p in out.iterdir()}

@@ -501,38 +501,66 @@ def remove_stale_temp_files(root: Path) -> int:
 
 class StoreLock:
     """One writer per store: an exclusive flock on DIR/.lock, released when the process
-    ends (however it ends). A second writer gets a ConfigError naming the holder's pid."""
+    ends (however it ends). A second writer gets a ConfigError naming the holder's pid. The
+    lock file goes with the writer that leaves normally (a Ctrl-C included), and so does a
+    folder the lock made that nothing else was written into; after kill -9 the file stays, with
+    no lock on it, and the next writer takes it."""
 
     def __init__(self, root: Path):
         self.path = Path(root) / ".lock"
         self.fd: int | None = None
+        self.made_folder = False
 
     def __enter__(self):
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
-        except OSError as e:  # EPERM under /sys, EROFS: said before any work
-            raise ConfigError(
-                f"output folder {str(self.path.parent)!r} cannot be made or written ({e.strerror})"
-            ) from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-            os.close(fd)
-            raise ConfigError(
-                f"{self.path.parent} is in use by pid {holder}; wait for it or choose another --out"
-            ) from None
+        self.made_folder = not self.path.parent.exists()
+        while True:
+            fd = self._open()
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise ConfigError(
+                    f"{self.path.parent} is in use by pid {holder}; wait for it or choose "
+                    "another --out"
+                ) from None
+            if self._still_there(fd):
+                break
+            os.close(fd)  # its holder finished and unlinked it after we opened it: again
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self.fd = fd
         return self
 
+    def _open(self) -> int:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            return os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        except OSError as e:  # EPERM under /sys, EROFS: said before any work
+            raise ConfigError(
+                f"output folder {str(self.path.parent)!r} cannot be made or written ({e.strerror})"
+            ) from None
+
+    def _still_there(self, fd: int) -> bool:
+        try:
+            return os.fstat(fd).st_ino == os.stat(self.path).st_ino
+        except FileNotFoundError:
+            return False
+
     def __exit__(self, *exc):
         assert self.fd is not None  # entered
+        try:
+            self.path.unlink()  # while it is held: no one can have taken it since
+        except OSError:
+            pass
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)
         self.fd = None
+        if self.made_folder:
+            try:
+                self.path.parent.rmdir()  # only if empty: nothing was written
+            except OSError:
+                pass
 
 
 def claim_folder(root: Path, manifest: str, what: str, record: dict, same, write: bool) -> None:
