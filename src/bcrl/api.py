@@ -627,9 +627,11 @@ def export_agent(
     format: str = "onnx",
     agent_seed: int | None = None,
     trust_unsealed: bool = False,
+    say=None,
 ) -> Policy:
     """What `bcrl export-agent` does: a saved agent's policy as an ONNX model (input obs,
-    outputs the network's output and the greedy action). Returns the policy."""
+    outputs the network's output and the greedy action). Returns the policy. `say(line)`
+    hears, once every input is checked, that the conversion (a minute or more) begins."""
     from bcrl.tools import export_onnx
 
     if format not in export_onnx.FORMATS:
@@ -641,5 +643,7 @@ def export_agent(
     from bcrl.io.agent import load
 
     policy = load(path, seed=agent_seed, trust_unsealed=trust_unsealed)
+    if say:
+        say(f"converting seed {policy.seed}'s policy to ONNX (jax2onnx traces it: a while)")
     export_onnx.export(policy, out)
     return policy

@@ -42,7 +42,9 @@ def test_onnx_policy_acts_as_the_loaded_agent(tmp_path, capsys, env, algo, activ
     folder = _saved(tmp_path / "agent", env, algo, activation=activation)
     out = tmp_path / "policy.onnx"
     assert main(["export-agent", str(folder), "--out", str(out), "--agent-seed", "3"]) == 0
-    assert "seed 3's" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "seed 3's" in said.out
+    assert said.err.startswith("bcrl export-agent: converting seed 3's")  # before the wait
     policy = agent.load(folder, seed=3)
     obs = np.random.default_rng(0).normal(size=(100, policy.env.obs_dim)).astype(np.float32)
     session = ort.InferenceSession(str(out))

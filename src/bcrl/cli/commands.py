@@ -264,6 +264,7 @@ def cmd_export_agent(args) -> int:
     policy = api.export_agent(
         args.path, args.out, format=args.format, agent_seed=args.agent_seed,
         trust_unsealed=args.trust_unsealed,
+        say=lambda line: print(f"bcrl export-agent: {line}", file=sys.stderr, flush=True),
     )  # fmt: skip
     print(
         f"wrote {args.out}: seed {policy.seed}'s {policy.config.algo} policy on {policy.env.id} "
