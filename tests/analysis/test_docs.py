@@ -15,7 +15,10 @@ def test_the_custom_env_example_runs(capsys):
     out = capsys.readouterr().out
     assert "forward mean episode length" in out and "backward mean episode length" in out
     for result in scope["results"].values():
-        assert len(result.metrics) == 60 and set(result.metrics.seed) == {0, 1}
+        assert len(result.metrics) == 120 and set(result.metrics.seed) == {0, 1}
+        by_seed = result.metrics.groupby("seed")["length"]
+        # what the example shows: each seed's walk is shorter at the end than at the start
+        assert (by_seed.apply(lambda x: x.tail(10).mean() < x.head(10).mean())).all()
 
 
 def test_the_gymnax_instance_example_runs(capsys):
