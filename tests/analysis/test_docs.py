@@ -75,3 +75,12 @@ def test_every_relative_link_of_a_page_outside_the_site_resolves(page):
     path = ROOT / page
     bad = [t for t in _relative_links(path) if t and not (path.parent / t).exists()]
     assert not bad, f"{page} links to missing files: {bad}"
+
+
+def test_a_figure_title_is_wrapped_to_the_figure_not_cut_off():
+    from bcrl.analysis.figures import _wrapped
+
+    title = "CartPole-v1 reinforce-baseline, lr forward 3e-05, backward 0.0001, " * 3
+    lines = _wrapped(title, 8, 11).splitlines()
+    assert len(lines) > 1 and " ".join(lines) == title.strip()
+    assert max(map(len, lines)) <= int(8 * 72 / (0.55 * 11)) - 4  # fits 8 inches at 11 pt

@@ -43,6 +43,13 @@ def step_curves(run: PanelRun, n_points: int = 300):
     return x, np.array(rows)
 
 
+def _wrapped(text: str, inches: float, points: float) -> str:
+    """`text` in lines that fit `inches` of width at a font of `points` (about 0.55 em a
+    character), so a long title is neither cut off at the figure's edges nor overlapping."""
+    width = max(20, int(inches * 72 / (0.55 * points)) - 4)
+    return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False))
+
+
 def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
     import matplotlib
 
@@ -50,7 +57,8 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     n = len(exp.panels)
-    fig, axes = plt.subplots(2, n, figsize=(max(5 * n, 8), 7.5), squeeze=False)
+    width = max(5 * n, 8)
+    fig, axes = plt.subplots(2, n, figsize=(width, 7.5), squeeze=False)
     for j, panel in enumerate(exp.panels):
         runs = dict(data.panel_runs(exp.name, panel.id))
         ref = data.reference(exp.name, panel.id)
@@ -72,10 +80,10 @@ def plot_experiment(data: StoreData, exp: Experiment, path: Path) -> None:
             windows = {window_for(r.config.episodes) for r in runs.values()}  # the curves' own
             w = "-".join(map(str, sorted(windows)))
             ax.set_ylabel(f"{w}-episode average return (IQM, 95% CI)")
-            if row == 0:
-                ax.set_title(panel.title, fontsize=10)
+            if row == 0 and panel.title != exp.title:  # a compare's one panel: said above
+                ax.set_title(_wrapped(panel.title, width / n, 9), fontsize=9)
             ax.legend(fontsize=7, loc="best")
-    fig.suptitle(f"{exp.title} ({len(data.seeds)} seeds)")
+    fig.suptitle(_wrapped(f"{exp.title} ({len(data.seeds)} seeds)", width, 11), fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
