@@ -1,7 +1,10 @@
 """Every interval the front page, the guide pages and the store READMEs quote ('+57 [27, 87]')
-is one a committed report prints, at the quoted precision: a regenerated report that moves a
-number fails here until the sentence quoting it is updated."""
+is one a committed report prints (or the peer benchmark's committed results,
+benchmarks/algos.json, whose account the algorithms guide generates), at the quoted precision:
+a regenerated report that moves a number fails here until the sentence quoting it is
+updated."""
 
+import json
 import re
 from pathlib import Path
 
@@ -35,7 +38,8 @@ def _report_triples() -> list[tuple[float, float, float]]:
     out = []
     for report in ROOT.glob("docs/*/report.md"):
         out += [tuple(map(_num, m)) for m in TRIPLE.findall(report.read_text())]
-    return out
+    peers = json.loads((ROOT / "benchmarks" / "algos.json").read_text())["returns"]
+    return out + [(r["iqm"], *r["ci"]) for arms in peers.values() for r in arms.values()]
 
 
 def quoted(page: str) -> list[tuple[str, str, str]]:
