@@ -96,6 +96,9 @@ def _start(argv, tmp_path):
         stderr=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
+        # a suite started in the background (`cmd &`) ignores SIGINT and children inherit it,
+        # as in test_first_hour: the Ctrl-C under test is the default one
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 
 
@@ -131,9 +134,7 @@ def test_a_stopped_sweep_says_what_is_kept_and_leaks_nothing(tmp_path, sig, code
     )
     proc = _start(["sweep", str(spec), "--out", "store", "--workers", "2", "--no-progress"],
                   tmp_path)  # fmt: skip
-    # once training has begun (a first checkpoint): on a cold machine the sweep may still be
-    # starting its workers seconds after sweep.json, and one SIGINT sent then was lost (the
-    # sweep ran to the end, exit 0; seen once in CI, not understood: see the session notes)
+    # once training has begun (a first checkpoint), not a fixed time after sweep.json
     _wait_for(tmp_path / "store" / "checkpoints", proc)
     time.sleep(1)
     proc.send_signal(sig)
