@@ -6,7 +6,7 @@ on the host) and does what a block leaves: checkpoints, metric sinks, snapshots,
 the step budget and the all-diverged stop.
 
 One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
-seed batches, worked out once) to its result. It is one module (~510 lines) because the loop,
+seed batches, worked out once) to its result. It is one module (~545 lines) because the loop,
 the hooks it calls and the batch bookkeeping that makes results independent of batching and
 resumable bit for bit all read the same private state (`BatchProgress`, `_Hooks`); split
 apart, each piece would export that state. The pre-flight checks (memory, compilation cache,
@@ -200,9 +200,9 @@ def train(
         bar = group_progress if progress else None
         evaluator = _evaluator(cfg, spec, algo)
         hooks = _Hooks(
-            tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting
-        )
-        hooks.total_steps, hooks.num_envs = cfg.total_steps, cfg.num_envs
+            tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting,
+            cfg.total_steps, cfg.num_envs,
+        )  # fmt: skip
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
     if checkpoint and not checkpoint.keep:  # kept until every batch is done: a resumed
@@ -407,14 +407,16 @@ class _Hooks:
     """What a batch does besides training: checkpoints, metric logging, snapshots,
     evaluation."""
 
-    def __init__(self, seeds, columns, checkpoint, log, snapshots, evaluator=None, acting="policy"):
+    def __init__(
+        self, seeds, columns, checkpoint, log, snapshots, evaluator=None, acting="policy",
+        total_steps: int | None = None, num_envs: int = 1,
+    ):  # fmt: skip
         self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
         self.acting = acting  # the network the evaluator plays
         self.columns = columns  # names of the metric arrays of `after`
         self.evaluator = evaluator
         self.intervals = [h.every for h in (checkpoint, snapshots, evaluator) if h]
-        self.total_steps: int | None = None  # the step budget, where there is one
-        self.num_envs = 1
+        self.total_steps, self.num_envs = total_steps, num_envs  # the step budget, if any
         self._before: np.ndarray | None = None  # env steps of the blocks counted so far
         self._counted = 0
 

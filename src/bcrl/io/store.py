@@ -2,7 +2,7 @@
 file that looks complete. Files get the permissions the umask allows (0644 under 022), and a
 temp file's name carries its writer's pid, so cleanup removes only those of dead processes.
 
-One module (~570 lines) for one job, the files a run leaves: atomic writes, the run store's
+One module (~590 lines) for one job, the files a run leaves: atomic writes, the run store's
 and the train folder's layout, seals and verification, quarantine, the folder lock and folder
 claiming. The store's
 readers and writers share its layout and seal rules, which one file keeps in step."""
