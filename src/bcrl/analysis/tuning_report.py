@@ -336,7 +336,8 @@ def plot_tuning(exp, tunings: dict, path: Path) -> None:
             line = ax.errorbar(
                 rates,
                 est[:, 0],
-                yerr=[est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]],
+                # an interval of tied scores can round an ulp past its point
+                yerr=np.maximum(0, [est[:, 0] - est[:, 1], est[:, 2] - est[:, 0]]),
                 marker="o",
                 ms=3,
                 capsize=2,
