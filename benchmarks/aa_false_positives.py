@@ -4,8 +4,10 @@ comparisons from the committed stores, with no new training.
 - halves: every config with runs on all of the evaluation seeds 0-9 is split into seeds 0-4
   and 5-9, two independent samples of one arm, compared as backward against another arm is
   (`analysis.compare`: IQM difference of the mean return, BCa and percentile intervals,
-  Holm-adjusted within a family) at n = 5 a side; and the same for the arms that learned
-  (`analysis.effect_by_rate.learned` on their ten seeds);
+  Holm-adjusted within a family) at n = 5 a side; the same for the arms that learned
+  (`analysis.compare.learned` on their ten seeds); and all of them under the rule as the
+  reports apply it, where a comparison in which neither half learned gets no verdict and
+  leaves the family;
 - kernels: the same config trained by the fused kernel (docs/demo) and by the JAX path
   (docs/reproduction) on the same seeds 0-4, whose trajectories agree to float32 rounding at
   first and then separate, at n = 5.
@@ -49,12 +51,10 @@ def _mean_returns(root: Path, cfg: TrainConfig, seeds) -> np.ndarray | None:
     return None if ms is None else np.array([float(m["return"].mean()) for m in ms])
 
 
-def halves(learners_only: bool = False) -> list[compare.Difference]:
+def halves(learners_only: bool = False, rule: bool = False) -> list[compare.Difference]:
     """Seeds 0-4 against 5-9 of every config that has all ten; `learners_only`: of the configs
-    whose arm learned (effect_by_rate's rule, on all ten seeds)."""
-    from bcrl.analysis.data import PanelRun
-    from bcrl.analysis.effect_by_rate import learned
-
+    whose arm learned (on all ten seeds); `rule`: each half's `learned` goes with its
+    difference, so the verdict rule leaves out the comparisons where neither half learned."""
     diffs, seen = [], set()
     for name in STORES:
         root = ROOT / name
@@ -64,10 +64,15 @@ def halves(learners_only: bool = False) -> list[compare.Difference]:
                 continue
             seen.add(key)
             ms = _metrics(root, cfg, range(10))
-            if ms is None or (learners_only and not learned(PanelRun(key, cfg, ms, None))):
+            if ms is None:
                 continue
-            means = np.array([float(m["return"].mean()) for m in ms])
-            diffs.append(compare.difference(means[:5], means[5:]))
+            returns = [m["return"].to_numpy() for m in ms]
+            floor = compare.learned_floor(cfg.env)
+            if learners_only and not compare.learned(returns, floor):
+                continue
+            means = np.array([float(r.mean()) for r in returns])
+            learned = (compare.learned(returns[:5], floor), compare.learned(returns[5:], floor))
+            diffs.append(compare.difference(means[:5], means[5:], learned if rule else None))
     return diffs
 
 
@@ -85,7 +90,7 @@ def kernels() -> list[compare.Difference]:
 
 
 def rates(diffs: list[compare.Difference]) -> dict:
-    alone = [compare.holm([d])[0] for d in diffs]
+    alone = [compare.holm([d])[0] for d in diffs]  # NEITHER_LEARNED counts as no word
     rng = np.random.default_rng(0)  # families drawn from the A/A comparisons
     families = [
         compare.holm([diffs[i] for i in rng.choice(len(diffs), FAMILY, replace=False)])
@@ -108,6 +113,7 @@ def main(argv=None) -> int:
     out = {
         "halves_n5": rates(halves()),
         "halves_of_learners_n5": rates(halves(learners_only=True)),
+        "halves_under_the_rule_n5": rates(halves(rule=True)),
         "fused_vs_jax_n5": rates(kernels()),
     }
     write_result(out, args.out)
@@ -128,6 +134,7 @@ def markdown_table(out: dict) -> list[str]:
     names = {
         "halves_n5": "one arm, seeds 0-4 vs 5-9",
         "halves_of_learners_n5": "the same, arms that learned",
+        "halves_under_the_rule_n5": "the same, all arms, neither-learned left out",
         "fused_vs_jax_n5": "fused vs JAX path",
     }
     for key, label in names.items():

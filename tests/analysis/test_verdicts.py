@@ -139,3 +139,72 @@ def test_the_family_line_says_when_no_comparison_can_have_a_verdict():
     assert compare.family_line([compare.difference(BASE + 1, BASE)]) == (
         "Family: the 1 comparison of this table."
     )
+
+
+def test_a_comparison_where_neither_arm_learned_gets_no_verdict_and_leaves_the_family():
+    # two idle arms a few tenths apart with almost no spread (the A/A's false clears: A2C with
+    # one-step targets at about 10.5 on every seed) would be clear; here they say nothing
+    idle = compare.difference(10.5 + 0.01 * BASE + 0.3, 10.5 + 0.01 * BASE, (False, False))
+    assert compare.holm([compare.difference(idle.x, idle.y)]) == [compare.CLEAR]
+    marginal = compare.difference(BASE + 1.1, BASE, (True, True))
+    words = compare.holm([marginal, idle])
+    assert words == [compare.CLEAR, compare.NEITHER_LEARNED]
+    assert words[0] == compare.holm([marginal])[0]  # the idle row does not grow the family
+    assert compare.verdict(idle, words[1]) == "neither arm learned: no verdict"
+    assert compare.family_size([marginal, idle]) == 1
+    assert compare.family_line([marginal, idle]) == (
+        "Family: the 1 comparison of this table, less 1 where neither arm learned (no verdict)."
+    )
+    assert compare.family_line([idle]) == (
+        "No verdicts: in every comparison neither arm learned, or an arm has too few seeds."
+    )
+    # one arm that learned keeps the comparison in the family
+    one = compare.difference(idle.x, idle.y, (True, False))
+    assert compare.holm([one]) == [compare.CLEAR]
+
+
+def test_an_arm_learned_when_its_last_episodes_are_clearly_above_its_first():
+    rng = np.random.default_rng(1)
+    rising = [np.linspace(20, 200, 300) + rng.normal(0, 5, 300) for _ in range(5)]
+    flat = [np.full(300, 9.4) + rng.normal(0, 0.5, 300) for _ in range(5)]
+    collapsed = [np.r_[np.linspace(20, 200, 150), np.full(150, 9.3)] for _ in range(5)]
+    assert compare.learned(rising)
+    assert not compare.learned(flat)
+    assert not compare.learned(collapsed)  # ends below where it began
+    # the windows: a fifth of the shortest run, so 10-episode runs compare 2 against 2
+    assert compare.learned([np.r_[[10.0, 11.0], np.zeros(6), [50.0, 52.0]]] * 5)
+    # per seed: 6 of 10 seeds that learn within 50 episodes beside 4 that never do is an arm
+    # that learned (navix's backward arm), though IQM(last) - IQM(first) over seeds spans 0
+    fast = np.r_[np.linspace(0, 0.95, 50), np.full(450, 0.95)] + rng.normal(0, 0.02, 500)
+    bimodal = [fast] * 6 + [np.zeros(500)] * 4
+    first, last = (
+        np.array([x[s].mean() for x in bimodal]) for s in (slice(100), slice(-100, None))
+    )
+    assert stats.difference_ci(last, first)[1] < 0  # the unpaired interval reaches below 0
+    assert compare.learned(bimodal)
+    run = PanelRun("r", TrainConfig(), [pd.DataFrame({"return": r}) for r in rising], None)
+    assert run.learned
+
+
+def test_on_deepsea_an_arm_that_only_learns_to_avoid_the_move_cost_did_not_learn():
+    avoid = [np.r_[np.full(100, -0.01), np.full(400, -0.0005)] for _ in range(5)]
+    found = [np.r_[np.full(100, -0.01), np.full(400, 0.97)] for _ in range(5)]
+    floor = compare.learned_floor("gymnax:DeepSea-bsuite?size=10")
+    assert floor == 0.0
+    assert compare.learned(avoid) and not compare.learned(avoid, floor)
+    assert compare.learned(found, floor)
+    assert compare.learned_floor("gymnax:CartPole-v1") is None
+    frames = [pd.DataFrame({"return": r}) for r in avoid]
+    cfg = TrainConfig(env="gymnax:DeepSea-bsuite?size=10")
+    assert not PanelRun("r", cfg, frames, None).learned
+
+
+def test_under_a_step_budget_to_solve_counts_env_steps_and_an_unsolved_seed_the_budget():
+    cfg = TrainConfig(env="gymnax:CartPole-v1", episodes=100_000, total_steps=1_000)
+    solves = pd.DataFrame({"return": [5.0, 7.0, 12.0, 13.0], "env_steps": [5, 12, 24, 37]})
+    never = pd.DataFrame({"return": [5.0, 6.0, 4.0], "env_steps": [300, 650, 1_000]})
+    run = PanelRun("r", cfg, [solves, never], threshold=10.0, window=1)
+    assert run.solve_unit == "env steps"
+    assert run.solve.tolist() == [24.0, 1_000.0]  # not the episode cap of 100,000
+    by_episodes = PanelRun("r", cfg.replace(total_steps=None), [solves, never], 10.0, window=1)
+    assert by_episodes.solve.tolist() == [3.0, 100_000.0]

@@ -260,7 +260,8 @@ def test_backward_comparisons_follow_the_stated_rule_and_pair_by_config():
 
     def run(mean, order, hidden, seeds=10):
         rng = np.random.default_rng(int(mean))
-        ms = [pd.DataFrame({"return": rng.normal(mean, 1.0, 50)}) for _ in range(seeds)]
+        ramp = np.linspace(-10, 10, 50)  # every arm learns: the rule compares learners only
+        ms = [pd.DataFrame({"return": rng.normal(mean, 1.0, 50) + ramp}) for _ in range(seeds)]
         return PanelRun("x", TrainConfig(episodes=50, order=order, hidden=hidden), ms, 100.0)
 
     a, b = (128, 128), (256, 256, 256)  # two networks: their runs never pair across

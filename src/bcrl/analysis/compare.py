@@ -12,7 +12,10 @@ area under the learning curve, which also ranks runs that never reach a threshol
   the order of their bootstrap p-values);
 - **weak**: a 95% interval excludes 0, unadjusted, but the comparison is not clear;
 - **no clear difference**: neither 95% interval excludes 0;
-- fewer than MIN_SEEDS seeds on a side: the intervals, but no verdict word.
+- fewer than MIN_SEEDS seeds on a side: the intervals, but no verdict word;
+- neither arm learned (`learned`): the intervals, no verdict, and out of the family, since a
+  difference between two arms that stay where they started carries no information about the
+  order (the A/A comparisons found every false *clear* there: benchmarks/aa_false_positives.py).
 """
 
 from __future__ import annotations
@@ -28,7 +31,13 @@ ALPHA = 0.05
 MIN_SEEDS = 5  # fewer seeds per arm carry no verdict: 2 seeds give 3 distinct resamples
 
 CLEAR, WEAK, NONE, TOO_FEW = "clear", "weak", "no clear difference", "too few seeds"
+NEITHER_LEARNED = "neither arm learned"
 
+LEARNED_RULE = (
+    "an arm learned when the IQM over seeds of its last W episodes' mean return less its "
+    "first W's is clearly above 0 (95% bootstrap interval), W a fifth of the run, at most 100, "
+    "and, on DeepSea, when its last W's IQM is above 0, which only the treasure pays"
+)
 RULE = (
     "IQM(backward) - IQM(other) of the mean return over all episodes (the area under the "
     "learning curve); 95% BCa bootstrap interval across seeds (the percentile interval beside "
@@ -36,7 +45,9 @@ RULE = (
     "Holm-Bonferroni adjusted at 5% (taken in the order of their bootstrap p-values): "
     "**clear** when the adjusted test rejects 0 under both interval methods, *weak* when a "
     "95% interval excludes 0 unadjusted only, else no clear difference. Arms with fewer than "
-    f"{MIN_SEEDS} seeds get no verdict. P(backward > other) is the probability of improvement "
+    f"{MIN_SEEDS} seeds get no verdict, and so does a comparison where neither arm learned "
+    f"({LEARNED_RULE}): it is left out of the family. "
+    "P(backward > other) is the probability of improvement "
     "(a run of backward scoring higher than a run of the other, ties counting 1/2) on the same "
     "scores."
 )
@@ -53,10 +64,15 @@ class Difference:
     percentile: tuple[float, float]
     p_value: float
     improvement: tuple[float, float, float]  # P(x > y) [95% CI]
+    learned: tuple[bool, bool] | None = None  # (x, y) learned (`learned`); None: not known
 
     @property
     def n(self) -> int:
         return min(len(self.x), len(self.y))
+
+    @property
+    def neither_learned(self) -> bool:
+        return self.learned == (False, False)
 
     @property
     def intervals_disagree(self) -> bool:
@@ -87,7 +103,33 @@ def _side(lo: float, hi: float) -> int:
     return 1 if lo > 0 else -1 if hi < 0 else 0
 
 
-def difference(x, y) -> Difference:
+# Returns an arm must pass to have learned, where improving on its start is not enough.
+# DeepSea: only the treasure pays more than 0; an arm that learns to avoid the move cost
+# improves from -0.01 to 0 and still never finds it.
+LEARNED_FLOORS = {"DeepSea-bsuite": 0.0}
+
+
+def learned_floor(env_id: str) -> float | None:
+    """The stated floor of an env (`gymnax:DeepSea-bsuite?size=10` -> 0.0), None for most."""
+    return LEARNED_FLOORS.get(env_id.split(":", 1)[-1].split("?", 1)[0])
+
+
+def learned(returns, floor: float | None = None) -> bool:
+    """Whether an arm learned: per seed, the mean return of its last W episodes minus its first
+    W's (W a fifth of the shortest run, at most 100, so short runs compare windows that do not
+    overlap), and the IQM of those improvements clearly above 0 (its 95% bootstrap interval);
+    where the env states a floor, the IQM of the last W's above it too. `returns`: one array
+    of episode returns per seed."""
+    returns = [np.asarray(r, float) for r in returns]
+    w = max(1, min(100, min(len(x) for x in returns) // 5))
+    last = np.array([x[-w:].mean() for x in returns])
+    _, lo, _ = stats.iqm_ci(last - np.array([x[:w].mean() for x in returns]))
+    return bool(lo > 0) and (floor is None or stats.iqm(last) > floor)
+
+
+def difference(x, y, learned: tuple[bool, bool] | None = None) -> Difference:
+    """IQM(x) - IQM(y) of per-seed scores; `learned` (each arm learned, where known) takes a
+    comparison of two arms that learned nothing out of the family."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     point, lo, hi = stats.difference_ci(x, y)
     _, plo, phi = stats.difference_ci(x, y, method="percentile")
@@ -99,6 +141,7 @@ def difference(x, y) -> Difference:
         (plo, phi),
         stats.difference_p_value(x, y),
         stats.probability_of_improvement(x, y),
+        learned,
     )
 
 
@@ -107,9 +150,10 @@ def _key(d: Difference) -> tuple[bytes, bytes]:
 
 
 def holm(diffs: list[Difference], alpha: float = ALPHA) -> list[str]:
-    """The strength word of each difference (CLEAR, WEAK, NONE or TOO_FEW), the family being
-    `diffs` less those with too few seeds, a comparison of the same runs counted once (two
-    panels that hold the same configs repeat one test, not two)."""
+    """The strength word of each difference (CLEAR, WEAK, NONE, TOO_FEW or NEITHER_LEARNED),
+    the family being `diffs` less those with too few seeds or where neither arm learned, a
+    comparison of the same runs counted once (two panels that hold the same configs repeat one
+    test, not two)."""
     first: dict = {}
     for i, d in enumerate(diffs):
         first.setdefault(_key(d), i)
@@ -119,10 +163,11 @@ def holm(diffs: list[Difference], alpha: float = ALPHA) -> list[str]:
 
 
 def _holm(diffs: list[Difference], alpha: float) -> list[str]:
-    words = [TOO_FEW if d.n < MIN_SEEDS else NONE for d in diffs]
-    family = sorted(
-        (i for i, w in enumerate(words) if w != TOO_FEW), key=lambda i: diffs[i].p_value
-    )
+    words = [
+        TOO_FEW if d.n < MIN_SEEDS else NEITHER_LEARNED if d.neither_learned else NONE
+        for d in diffs
+    ]
+    family = sorted((i for i, w in enumerate(words) if w == NONE), key=lambda i: diffs[i].p_value)
     m, stopped = len(family), False
     for rank, i in enumerate(family):
         d = diffs[i]
@@ -136,16 +181,23 @@ def _holm(diffs: list[Difference], alpha: float) -> list[str]:
 
 
 def family_size(diffs: list[Difference]) -> int:
-    """The comparisons Holm adjusts over: enough seeds, the same runs counted once."""
-    return len({_key(d) for d in diffs if d.n >= MIN_SEEDS})
+    """The comparisons Holm adjusts over: enough seeds, an arm that learned, the same runs
+    counted once."""
+    return len({_key(d) for d in diffs if d.n >= MIN_SEEDS and not d.neither_learned})
 
 
 def family_line(diffs: list[Difference]) -> str:
     """The line above a family's table: how many tests Holm adjusted over."""
     n = family_size(diffs)
+    idle = len({_key(d) for d in diffs if d.n >= MIN_SEEDS and d.neither_learned})
+    if n == 0 and idle:
+        return "No verdicts: in every comparison neither arm learned, or an arm has too few seeds."
     if n == 0:
         return f"No verdicts: every comparison has fewer than {MIN_SEEDS} seeds a side."
-    return f"Family: the {n} comparison{'s' if n != 1 else ''} of this table."
+    out = f"Family: the {n} comparison{'s' if n != 1 else ''} of this table"
+    if idle:
+        out += f", less {idle} where neither arm learned (no verdict)"
+    return out + "."
 
 
 def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
@@ -153,6 +205,8 @@ def verdict(d: Difference, strength: str, subject: str = "backward") -> str:
     reason there is no verdict."""
     if strength == TOO_FEW:
         return f"{d.n} seeds: too few for a verdict"
+    if strength == NEITHER_LEARNED:
+        return f"{NEITHER_LEARNED}: no verdict"
     if strength == NONE:
         return NONE
     way = side(d) or (1 if d.point > 0 else -1)

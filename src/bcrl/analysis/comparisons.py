@@ -92,10 +92,11 @@ def comparisons(
         for other_label, other in others:
             solve = (
                 _fmt(*stats.difference_ci(bwd.solve, other.solve))
+                + (" env steps" if bwd.solve_unit != "episodes" else "")
                 if bwd.threshold is not None
                 else "n/a"
             )
-            d = compare.difference(bwd.mean_return, other.mean_return)
+            d = compare.difference(bwd.mean_return, other.mean_return, (bwd.learned, other.learned))
             alts = []
             for side, run in (("backward", bwd), (other_label, other)):
                 if run.config in runner_up:

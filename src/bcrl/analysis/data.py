@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bcrl.analysis import compare
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Run
@@ -41,9 +42,33 @@ class PanelRun:
         ]
 
     @property
+    def solve_unit(self) -> str:
+        """What `solve` counts: 'episodes', or 'env steps' under a step budget."""
+        return "episodes" if self.config.total_steps is None else "env steps"
+
+    @property
     def solve(self) -> np.ndarray:
-        """Episodes-to-solve per seed; an unsolved seed counts at the episode budget."""
-        return np.array([self.config.episodes if e is None else e for e in self._solved()], float)
+        """Episodes-to-solve per seed, an unsolved seed at the episode budget; under a step
+        budget, the env steps until the solving episode's end, an unsolved seed at the budget
+        (the episode cap of a step budget is not a budget any run reaches)."""
+        if self.config.total_steps is None:
+            return np.array(
+                [self.config.episodes if e is None else e for e in self._solved()], float
+            )
+        return np.array(
+            [
+                self.config.total_steps if e is None else m["env_steps"].to_numpy()[e - 1]
+                for e, m in zip(self._solved(), self.metrics, strict=True)
+            ],
+            float,
+        )
+
+    @property
+    def learned(self) -> bool:
+        """The arm learned (`compare.learned`: its last episodes clearly above its first)."""
+        return compare.learned(
+            [m["return"].to_numpy() for m in self.metrics], compare.learned_floor(self.config.env)
+        )
 
     @property
     def solved_mask(self) -> np.ndarray:

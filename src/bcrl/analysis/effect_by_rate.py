@@ -3,10 +3,10 @@ orders of the same arm were trained at the same learning rates, IQM(backward) - 
 the mean return (area under the curve) and of the final-100 return at each rate, with the 95%
 BCa interval across seeds; a table, a figure and a headline that says where the sign holds.
 
-An arm learned at a rate when the BCa interval of IQM(last W) - IQM(first W episodes' return)
-across its seeds lies above 0, W a fifth of the run, at most 100. The headline counts the rates
-where both arms learned; a rate where only one did is named apart (backward rescuing forward's
-collapse, say); a rate where neither did says nothing and is only shown.
+An arm learned at a rate by `compare.learned` (its last episodes' return clearly above its
+first's), the rule that also keeps comparisons of two idle arms out of a family. The headline
+counts the rates where both arms learned; a rate where only one did is named apart (backward
+rescuing forward's collapse, say); a rate where neither did says nothing and is only shown.
 Tuning seeds give the curve for every tuned panel (each grid rate is trained there); a panel
 whose arms are orders x rates gives it on the evaluation seeds."""
 
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from bcrl import stats
-from bcrl.analysis.compare import MIN_SEEDS, fmt_ci
+from bcrl.analysis.compare import LEARNED_RULE, MIN_SEEDS, fmt_ci
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Run
 
@@ -42,17 +42,6 @@ class Curve:
     points: tuple[Point, ...]
 
 
-def learned(r: PanelRun) -> bool:
-    """IQM of the last W episodes' return clearly above the first W's (BCa over seeds), W = a
-    fifth of the run, at most 100 (so short runs compare windows that do not overlap)."""
-    returns = [m["return"].to_numpy() for m in r.metrics]
-    w = max(1, min(100, min(len(x) for x in returns) // 5))
-    first = np.array([x[:w].mean() for x in returns])
-    last = np.array([x[-w:].mean() for x in returns])
-    _, lo, _ = stats.difference_ci(last, first)
-    return lo > 0
-
-
 def curves(grid: dict[str, dict[float, PanelRun]], panel: str, seeds: str) -> list[Curve]:
     """grid: order -> rate -> runs of one arm. A curve per order compared with backward, over
     the rates both were trained at (two or more)."""
@@ -74,7 +63,7 @@ def curves(grid: dict[str, dict[float, PanelRun]], panel: str, seeds: str) -> li
                     lr,
                     stats.difference_ci(b.mean_return, o.mean_return),
                     stats.difference_ci(b.final, o.final),
-                    (learned(b), learned(o)),
+                    (b.learned, o.learned),
                     min(len(b.metrics), len(o.metrics)),
                 )
             )
@@ -195,11 +184,9 @@ def lines(cs: list[Curve], png: Path | None) -> list[str]:
         "### Effect by rate",
         "",
         "IQM(backward) - IQM(other) at every rate both orders were trained at [95% BCa CI "
-        "across seeds], the mean return over all episodes and the final-100 return. An arm "
-        "learned at a rate when the IQM of its last W episodes' return is clearly above its "
-        "first W's (the interval of the difference above 0; W a fifth of the run, at most "
-        "100); the headline counts the rates where both did. The intervals are per rate, not "
-        "corrected across rates.",
+        "across seeds], the mean return over all episodes and the final-100 return. At each "
+        f"rate, {LEARNED_RULE}; the headline counts the rates where both did. The intervals "
+        "are per rate, not corrected across rates.",
         "",
     ]
     if png is not None:

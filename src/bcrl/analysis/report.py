@@ -44,9 +44,10 @@ def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
     # returns mix how well an order explores with how well it learns)
     evaluated = all(r.evaluations is not None for _, r in rows)
     lines = [
-        f"**{panel.title}** (episode budget {_budgets(panel)})",
+        f"**{panel.title}** ({_budgets(panel)})",
         "",
-        "| config | seeds | episodes-to-solve, IQM [95% CI] | solved | mean return, IQM [95% CI] "
+        f"| config | seeds | {_solve_unit(rows)}-to-solve, IQM [95% CI] | solved | "
+        "mean return, IQM [95% CI] "
         "| final 100-ep avg, IQM [95% CI] | diverged |"
         + (" final evaluation, deterministic, IQM [95% CI] |" if evaluated else ""),
         "|---|---|---|---|---|---|---|" + ("---|" if evaluated else ""),
@@ -349,11 +350,23 @@ def _by_name(experiments, tunings):
 
 
 def _budgets(panel) -> str:
-    """'3000', or each run's own budget where they differ (Figure 5(b))."""
+    """'episode budget 3000', each run's own where they differ (Figure 5(b)), or a step
+    budget with its episode cap."""
+    steps = {r.config.total_steps for r in panel.runs}
+    if steps != {None} and len(steps) == 1:
+        caps = {r.config.episodes for r in panel.runs}
+        cap = f", at most {caps.pop()} episodes" if len(caps) == 1 else ""
+        return f"budget {next(iter(steps)):,} env steps{cap}"
     budgets = {r.label: r.config.episodes for r in panel.runs}
     if len(set(budgets.values())) == 1:
-        return str(next(iter(budgets.values())))
-    return ", ".join(f"{label} {b}" for label, b in budgets.items())
+        return f"episode budget {next(iter(budgets.values()))}"
+    return "episode budget " + ", ".join(f"{label} {b}" for label, b in budgets.items())
+
+
+def _solve_unit(rows) -> str:
+    """'episodes' or 'env-steps' (under a step budget): what the table's to-solve counts."""
+    units = {r.solve_unit for _, r in rows}
+    return units.pop().replace(" ", "-") if len(units) == 1 else "episodes or env-steps"
 
 
 def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[str]:

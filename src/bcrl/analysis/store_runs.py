@@ -191,7 +191,11 @@ def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
     if "order" not in fields:
         return []
     pairs = [
-        (cfg, other_cfg, compare.difference(bwd.mean_return, other.mean_return))
+        (
+            cfg,
+            other_cfg,
+            compare.difference(bwd.mean_return, other.mean_return, (bwd.learned, other.learned)),
+        )
         for cfg, bwd in prs.items()
         if cfg.order == "backward"
         for other_cfg, other in prs.items()

@@ -48,10 +48,14 @@ def lines(results: dict) -> list[str]:
     if thr is not None:
         cols = [f"solved (MA{WINDOW} >= {thr:g})", f"{unit.replace(' ', '-')}-to-solve", *cols]
     out = [f"{'':<{w}} " + " ".join(f"{c:<26}" for c in cols).rstrip()]
-    per = {}
+    per, learned = {}, {}
     for label, res in results.items():
         s = _scores(res)
         per[label] = s
+        returns = [
+            g.sort_values("episode")["return"].to_numpy() for _, g in res.metrics.groupby("seed")
+        ]
+        learned[label] = compare.learned(returns, compare.learned_floor(res.config.env))
         cells = [_ci([m for _, m, _ in s]), _ci([f for _, _, f in s])]
         if thr is not None:
             solved = [e for e, _, _ in s if e is not None]
@@ -83,7 +87,9 @@ def lines(results: dict) -> list[str]:
 
         def diff(a, b, k):
             return compare.difference(
-                np.array([x[k] for x in per[a]]), np.array([x[k] for x in per[b]])
+                np.array([x[k] for x in per[a]]),
+                np.array([x[k] for x in per[b]]),
+                (learned[a], learned[b]),
             )
 
         means = [diff(a, b, 1) for a, b in pairs]
@@ -93,11 +99,12 @@ def lines(results: dict) -> list[str]:
                 f"{a} - {b}: mean return {_fmt(d_mean.ci())}, final return "
                 f"{_fmt(diff(a, b, 2).ci())}: {compare.verdict(d_mean, word, a)}"
             )
-        others = pairs
-        family = f", Holm-adjusted over the {len(others)}" if len(others) > 1 else ""
+        size = compare.family_size(means)
+        family = f", Holm-adjusted over the {size}" if size > 1 else ""
         out.append(
             f"Differences: IQM(a) - IQM(b) [95% BCa CI]; verdict on the mean return{family} "
-            f"(clear / weak / no clear difference; none under {compare.MIN_SEEDS} seeds)."
+            f"(clear / weak / no clear difference; none under {compare.MIN_SEEDS} seeds or "
+            "where neither arm learned)."
         )
     return out
 
