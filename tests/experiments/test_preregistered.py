@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from bcrl.experiments import spec
+from bcrl.experiments import spec, tuning
 from bcrl.io import store
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,7 +30,9 @@ def test_no_new_run_of_a_study_predates_its_spec(path):
     first = _first_commit(path)
     if first is None:
         pytest.skip(f"{path.name} is not committed yet")
-    keys = {store.config_key(c) for c in spec.load(str(path)).configs()}
+    exp = spec.load(str(path))  # a tuned spec's configs: its tuning runs and chosen rates
+    roots = sorted(p for p in ROOT.glob("docs/*") if (p / "runs").is_dir())
+    keys = {store.config_key(c) for r in roots for c in tuning.stored_configs(r, exp)}
     for run in sorted(ROOT.glob("docs/*/runs/*/seed_*/run.json")):
         if run.parent.parent.name not in keys:
             continue
