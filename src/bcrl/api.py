@@ -38,17 +38,23 @@ def train(
     log=None,
     snapshots=None,
     env=None,
+    loggers=None,
+    callbacks=None,
 ) -> TrainResult:
     """`bcrl.train`: `training.train` (the same arguments; `cfg` a TrainConfig or its
     `training.make_plan`), with a progress bar where someone
     watches: progress=None shows one when stderr is a terminal or a notebook runs the code
     (tqdm.auto picks the widget), True always, False never; a callable(done, total, moving
-    average) gets the progress instead. Returns the TrainResult."""
+    average) gets the progress instead. `loggers`: the sinks `bcrl train` writes through
+    (`bcrl.io.loggers`: TensorBoardSink(DIR), WandbSink(PROJECT), CsvSink(FILE)), closed
+    when training ends; `callbacks`: `bcrl.callbacks.Callback`s (StopAtReward(475), yours).
+    Returns the TrainResult."""
     import sys
 
     from bcrl import training
 
     plan = cfg if isinstance(cfg, training.TrainPlan) else training.make_plan(cfg, env)
+    sinks = _sinks(plan.cfg, loggers, log)
     if progress is None:
         progress = sys.stderr.isatty() or "ipykernel" in sys.modules
     close = None
@@ -66,10 +72,32 @@ def train(
     elif progress is False:
         progress = None
     try:
-        return training.train(plan, progress, checkpoint, resume, log, snapshots)
+        return training.train(plan, progress, checkpoint, resume, sinks, snapshots, None, callbacks)
     finally:
         if close is not None:
             close()
+        if loggers:
+            for sink in loggers:
+                sink.close()
+
+
+def _sinks(cfg, loggers, log):
+    """`log` and the `loggers` list as one metrics sink (None without either); a W&B sink made
+    without a config gets the run's."""
+    if not loggers:
+        return log
+    from bcrl.io.loggers import EpisodeSink, Loggers, WandbSink
+
+    loggers = list(loggers)
+    for sink in loggers:
+        if not isinstance(sink, EpisodeSink):
+            raise TypeError(
+                f"loggers take bcrl.io.loggers sinks (TensorBoardSink, WandbSink, CsvSink), "
+                f"got {sink!r}"
+            )
+        if isinstance(sink, WandbSink) and sink.cfg is None:
+            sink.cfg = cfg
+    return Loggers(loggers + ([log] if log is not None else []))
 
 
 def train_to(

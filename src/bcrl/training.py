@@ -29,6 +29,7 @@ import pandas as pd
 
 from bcrl import cache, envs
 from bcrl.algos import Algorithm, TrainState, fused, make_algorithm
+from bcrl.callbacks import CallbackError, Callbacks
 from bcrl.config import TrainConfig
 from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.errors import ConfigError
@@ -167,6 +168,7 @@ def train(
     log: MetricsSink | None = None,
     snapshots: Snapshots | None = None,
     env=None,
+    callbacks=None,
 ) -> TrainResult:
     """Train every seed of `cfg` (a config, or its `make_plan`), in vmapped batches of
     `seeds_per_batch` seeds; returns metrics and the final states. Results do not depend on
@@ -178,7 +180,8 @@ def train(
     has an `evaluation(rows)` method, each evaluation's rows; `snapshots` sees the state every
     N episodes. `env`: your own env, registered under `cfg.env` first (`envs.register`: a
     gymnax Environment, or (env, params), under a gymnax: id, or a callable returning a
-    Gymnasium env)."""
+    Gymnasium env). `callbacks`: `bcrl.callbacks.Callback`s, told each episode and
+    evaluation; one that returns False ends its batch's training (`bcrl.callbacks`)."""
     the_plan = cfg if isinstance(cfg, TrainPlan) else make_plan(cfg, env)
     cfg, spec, algo, groups = the_plan.cfg, the_plan.spec, the_plan.algo, the_plan.batches
     cfg.check_intervals(
@@ -201,7 +204,7 @@ def train(
         evaluator = _evaluator(cfg, spec, algo)
         hooks = _Hooks(
             tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting,
-            cfg.total_steps, cfg.num_envs,
+            cfg.total_steps, cfg.num_envs, Callbacks(callbacks, seeds) if callbacks else None,
         )  # fmt: skip
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
         evaluations.append(evaluator)
@@ -409,9 +412,10 @@ class _Hooks:
 
     def __init__(
         self, seeds, columns, checkpoint, log, snapshots, evaluator=None, acting="policy",
-        total_steps: int | None = None, num_envs: int = 1,
+        total_steps: int | None = None, num_envs: int = 1, callbacks=None,
     ):  # fmt: skip
         self.seeds, self.checkpoint, self.log, self.snapshots = seeds, checkpoint, log, snapshots
+        self.callbacks = callbacks  # bcrl.callbacks.Callbacks of this batch, or None
         self.acting = acting  # the network the evaluator plays
         self.columns = columns  # names of the metric arrays of `after`
         self.evaluator = evaluator
@@ -450,26 +454,43 @@ class _Hooks:
         """Episodes to run before the next hook is due (at most `limit`)."""
         return min([limit] + [(done // k + 1) * k - done for k in self.intervals])
 
-    def after(self, first, done, out, state, blocks, wall_s, extra=None):
-        """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n))."""
-        n = len(self.seeds)
-        if self.log:  # an evaluation is logged only where there is a log
+    def after(self, first, done, out, state, blocks, wall_s, extra=None) -> bool:
+        """After episodes first .. done-1 (their metrics `out`, each (batch seeds, n)); True
+        where a callback asked to stop."""
+        n, stop, at = len(self.seeds), False, {}
+        if self.log or self.callbacks:
             steps, trained = self.env_steps(out, blocks)
-            self.log(self.seeds, first, {**{c: x[:n] for c, x in out.items()}, "env_steps": steps})
-        if self.evaluator and self.evaluator.due(done):  # before the checkpoint that keeps it
-            new = self.evaluator(self.seeds, done, state.params[self.acting])
-            if self.log and hasattr(self.log, "evaluation"):
-                at = dict(zip(self.seeds, trained.tolist(), strict=True))
-                self.log.evaluation([{**r, "env_steps": at[r["seed"]]} for r in new])
+            block = {**{c: x[:n] for c, x in out.items()}, "env_steps": steps}
+            at = dict(zip(self.seeds, trained.tolist(), strict=True))  # env steps trained
+        if self.log:  # an evaluation is logged only where there is a log
+            self.log(self.seeds, first, block)
+        try:
+            if self.callbacks:
+                stop = self.callbacks.episodes(self.seeds, first, block)
+            if self.evaluator and self.evaluator.due(done):  # before the checkpoint keeps it
+                new = self.evaluator(self.seeds, done, state.params[self.acting])
+                rows = [{**r, "env_steps": at[r["seed"]]} for r in new] if at else new
+                if self.log and hasattr(self.log, "evaluation"):
+                    self.log.evaluation(rows)
+                if self.callbacks:
+                    stop |= self.callbacks.evaluations(rows)
+        except CallbackError:
+            if self.checkpoint:  # what was trained is kept: --resume goes on from it
+                self._save(done, state, blocks, wall_s, extra)
+            raise
         if self.checkpoint and self.checkpoint.due(done):
-            extra = extra() if callable(extra) else extra
-            self.checkpoint.save(
-                self.seeds,
-                BatchProgress(done, state, blocks, wall_s, extra, False, self.eval_rows()),
-                self.columns,
-            )
+            self._save(done, state, blocks, wall_s, extra)
         if self.snapshots and done % self.snapshots.every == 0:
             self.snapshots.fn(self.seeds, done, jax.tree.map(lambda x: x[:n], state))
+        return stop
+
+    def _save(self, done, state, blocks, wall_s, extra) -> None:
+        extra = extra() if callable(extra) else extra
+        self.checkpoint.save(
+            self.seeds,
+            BatchProgress(done, state, blocks, wall_s, extra, False, self.eval_rows()),
+            self.columns,
+        )
 
 
 def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
@@ -490,7 +511,7 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
             out = out.at(done, wall)
             blocks.append(out)
             done += n
-            hooks.after(done - n, done, out, state, blocks, wall, episodes.extra)
+            stop = hooks.after(done - n, done, out, state, blocks, wall, episodes.extra)
             played = (out["length"][:n_real] > 0).any(0)  # a stopped block's rest: not played
             returns_so_far.append(out["return"][:, played])
             steps = steps + out["length"][:n_real].sum(1)
@@ -500,8 +521,8 @@ def _episode_loop(cfg, episodes, start, n_real, progress, t0, hooks):
                     progress(min(int(steps.min()), cfg.total_steps), cfg.total_steps, ma)
                 else:
                     progress(done, cfg.episodes, ma)
-            if np.all(out["diverged"][:n_real, -1]):
-                break  # every seed diverged
+            if stop or np.all(out["diverged"][:n_real, -1]):
+                break  # a callback asked to stop, or every seed diverged
     finally:
         episodes.close()
     return state, blocks

@@ -29,6 +29,18 @@ def test_the_gymnax_instance_example_runs(capsys):
     assert len(ev) == 2 * 2 * 2 and "deterministic" in capsys.readouterr().out
 
 
+def test_the_loggers_and_callbacks_example_stops_early_and_logs(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)[2]
+    scope: dict = {}
+    exec(compile(code, str(DOC), "exec"), scope)
+    out = capsys.readouterr().out
+    sizes = scope["result"].metrics.groupby("seed").size()
+    assert "episodes trained per seed" in out and (sizes < 1000).all()  # StopAtReward stopped
+    assert set(scope["best"].best) == {0, 1}
+    assert (tmp_path / "runs" / "api-log.csv").stat().st_size > 0
+
+
 ROOT = Path(__file__).resolve().parents[2]
 STORES = sorted(p.parent.relative_to(ROOT) for p in ROOT.glob("docs/*/reproduce.json"))
 

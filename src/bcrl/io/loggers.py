@@ -31,6 +31,30 @@ TAGS = {
 EPISODE_TAG = "episode/index"
 
 
+def episode_points(seeds, first_episode: int, columns: dict, diverged: set[int]):
+    """Per seed of a block, its (episode, env steps or None, {column: value}) points: each seed
+    up to the episode at which it diverged (added to `diverged`; later blocks give it none),
+    none past its step budget (env steps NaN), non-finite values left out. Loggers and
+    callbacks (`bcrl.callbacks`) read a block through this one function."""
+    steps = columns.get("env_steps")  # NaN: past the seed's step budget
+    names = [c for c in columns if c not in ("env_steps", "diverged")]
+    for j, seed in enumerate(seeds):
+        if seed in diverged:
+            continue
+        died = columns["diverged"][j].astype(bool)
+        n = int(np.argmax(died)) + 1 if died.any() else len(died)
+        if died.any():
+            diverged.add(seed)  # the diverging episode is the last one given
+        points = []
+        for i in range(n):
+            if steps is not None and not np.isfinite(steps[j][i]):
+                continue
+            values = {c: float(columns[c][j][i]) for c in names if np.isfinite(columns[c][j][i])}
+            step = int(steps[j][i]) if steps is not None else None
+            points.append((first_episode + i, step, values))
+        yield seed, points
+
+
 class EpisodeSink:
     """A `bcrl.train` metrics sink: one point per seed, episode and TAGS entry, each seed
     stopping after the episode at which it diverged. Subclasses say where a point goes."""
@@ -47,27 +71,12 @@ class EpisodeSink:
         pass
 
     def __call__(self, seeds, first_episode: int, columns: dict) -> None:
-        for j, seed in enumerate(seeds):
-            if seed in self.diverged:
-                continue
-            diverged = columns["diverged"][j].astype(bool)
-            n = int(np.argmax(diverged)) + 1 if diverged.any() else len(diverged)
-            if diverged.any():
-                self.diverged.add(seed)  # the diverging episode is the last one logged
-            tags = {**TAGS, **{c: f"diagnostics/{c}" for c in DIAGNOSTIC_COLUMNS if c in columns}}
-            steps = columns.get("env_steps")  # NaN: past the seed's step budget
-            for i in range(n):
-                if steps is not None and not np.isfinite(steps[j][i]):
-                    continue
-                values = {
-                    tag: float(columns[c][j][i])
-                    for c, tag in tags.items()
-                    if np.isfinite(columns[c][j][i])
-                }
-                episode = first_episode + i
-                values[EPISODE_TAG] = float(episode)
-                step = int(steps[j][i]) if steps is not None else None
-                self.write(seed, values, episode, step)
+        tags = {**TAGS, **{c: f"diagnostics/{c}" for c in DIAGNOSTIC_COLUMNS if c in columns}}
+        for seed, points in episode_points(seeds, first_episode, columns, self.diverged):
+            for episode, step, values in points:
+                named = {tags[c]: v for c, v in values.items() if c in tags}
+                named[EPISODE_TAG] = float(episode)
+                self.write(seed, named, episode, step)
             self.flush(seed)
 
     def evaluation(self, rows: list[dict]) -> None:
@@ -139,7 +148,7 @@ class WandbSink(EpisodeSink):
     config's store key, the config as its run config), the same keys as TensorBoard, with env
     steps as the step. WANDB_MODE=offline (or no login) keeps everything on disk."""
 
-    def __init__(self, project: str, cfg, directory: str | Path | None = None):
+    def __init__(self, project: str, cfg=None, directory: str | Path | None = None):
         super().__init__()
         self.project, self.cfg, self.directory = project, cfg, directory
         self.runs: dict = {}  # seed -> wandb run
