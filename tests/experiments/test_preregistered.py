@@ -24,20 +24,35 @@ def _first_commit(path: Path) -> str | None:
     return lines[-1] if done.returncode == 0 and lines else None
 
 
+def _keys(path: Path) -> set[str]:
+    exp = spec.load(str(path))  # a tuned spec's configs: its tuning runs and chosen rates
+    roots = sorted(p for p in ROOT.glob("docs/*") if (p / "runs").is_dir())
+    return {store.config_key(c) for r in roots for c in tuning.stored_configs(r, exp)}
+
+
+def _descends(first: str, commit: str) -> bool:
+    return _git("merge-base", "--is-ancestor", first, commit).returncode == 0
+
+
 @pytest.mark.skipif(_git("rev-parse", "HEAD").returncode != 0, reason="not a git checkout")
 @pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
 def test_no_new_run_of_a_study_predates_its_spec(path):
+    """A run the spec shares with another study spec (study-ppo-grid reuses study-ppo's
+    evaluation runs) counts as that one's if it was trained at or after that one's commit."""
     first = _first_commit(path)
     if first is None:
         pytest.skip(f"{path.name} is not committed yet")
-    exp = spec.load(str(path))  # a tuned spec's configs: its tuning runs and chosen rates
-    roots = sorted(p for p in ROOT.glob("docs/*") if (p / "runs").is_dir())
-    keys = {store.config_key(c) for r in roots for c in tuning.stored_configs(r, exp)}
+    keys = _keys(path)
+    others = [(c, _keys(p)) for p in STUDIES if p != path and (c := _first_commit(p))]
     for run in sorted(ROOT.glob("docs/*/runs/*/seed_*/run.json")):
-        if run.parent.parent.name not in keys:
+        key = run.parent.parent.name
+        if key not in keys:
             continue
         if _git("cat-file", "-e", f"{first}:{run.relative_to(ROOT)}").returncode == 0:
             continue  # held before the spec: reused from an earlier one
         commit = store.read_json(run)["versions"]["git_commit"].removesuffix("-dirty")
-        descends = _git("merge-base", "--is-ancestor", first, commit).returncode == 0
-        assert descends, f"{run} was trained at {commit}, before {path.name} ({first})"
+        registered = [first] + [c for c, k in others if key in k]
+        assert any(_descends(c, commit) for c in registered), (
+            f"{run} was trained at {commit}, before {path.name} ({first}) and before any "
+            "other study spec that holds its config"
+        )
