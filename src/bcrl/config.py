@@ -16,7 +16,9 @@ import re
 import struct
 from dataclasses import dataclass
 
+from bcrl import registry
 from bcrl.core.order import Granularity, Order
+from bcrl.core.order import syntax as order_syntax
 from bcrl.errors import ConfigError
 
 MAX_SEED = 2**31 - 1  # seeds become int32 PRNG keys
@@ -25,8 +27,8 @@ MAX_EPISODES = 10**8
 MAX_TOTAL_STEPS = 10**12
 MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
 MAX_NUM_ENVS = 4096  # per seed; their episodes are held in memory together
-ALGOS = ("reinforce", "reinforce-baseline", "a2c", "ppo", "dqn", "dqn-ebu", "sac")
-VALUE_BASED = ("dqn", "dqn-ebu")  # their network gives action values; acting is greedy
+ALGOS = registry.names()  # each algorithm's flags: bcrl.registry, declared once
+VALUE_BASED = registry.names(value_based=True)  # their network gives action values; greedy
 EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
 OPTIMIZERS = ("adam", "sgd")
 ACTIVATIONS = ("relu", "tanh")  # bcrl.core.networks implements each
@@ -35,8 +37,8 @@ GRADIENT_AT = ("current", "episode-start")
 KERNELS = ("auto", "jax", "fused")
 
 
-REINFORCE = ("reinforce", "reinforce-baseline")
-FUSED = (*REINFORCE, "a2c")  # the algorithms the fused kernel computes (--kernel)
+REINFORCE = registry.names(returns=True)
+FUSED = registry.names(fused=True)  # the algorithms the fused kernel computes (--kernel)
 
 
 def fused_gap(cfg) -> str | None:
@@ -60,13 +62,18 @@ def on_fused_kernel(cfg) -> bool:
     return cfg.kernel in ("auto", "fused") and fused_gap(cfg) is None
 
 
-WITH_VALUE_NET = ("reinforce-baseline", "a2c", "ppo")
-WITH_CRITIC = (*WITH_VALUE_NET, "sac")
-DQNS = VALUE_BASED
-REPLAY = (*DQNS, "sac")  # they learn from a replay memory of whole episodes
+WITH_VALUE_NET = registry.names(value_net=True)
+WITH_CRITIC = registry.names(critic=True)
+DQNS = registry.names(epsilon=True)
+REPLAY = registry.names(replay=True)  # they learn from a replay memory of whole episodes
 
 
-def _option(default, help: str, applies: tuple[str, ...] = ALGOS):
+def _words(names: tuple[str, ...]) -> str:
+    """'a, b and c': algorithm names in a sentence."""
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _option(default, help, applies: tuple[str, ...] = ALGOS):
     """A field with its help text and the algorithms it applies to: the CLI option, its
     --help and the notice for an option an algorithm ignores all come from here."""
     return dataclasses.field(default=default, metadata={"help": help, "applies": applies})
@@ -130,12 +137,14 @@ class TrainConfig:
     )
     algo: str = _option(
         "reinforce-baseline",
-        "reinforce | reinforce-baseline | a2c | ppo | dqn | dqn-ebu | sac",
+        registry.syntax,  # called when the help is read: the registry as it is then
     )
     order: str = _option(
         "backward",
-        "forward | backward | random | backward-then-forward:K | anneal:K (dqn-ebu, sac: "
-        "the order of a replayed episode's minibatches; sac random: uniform replay)",
+        lambda: (
+            f"{order_syntax()} (dqn-ebu, sac: the order of a replayed episode's "
+            "minibatches; sac random: uniform replay)"
+        ),
     )
     granularity: str = _option(
         "step", "step (one optimizer step per timestep) | chunk:K | episode (one summed step)"
@@ -250,12 +259,13 @@ class TrainConfig:
         None,
         "start each seed's policy from a saved agent's (a `train --save` folder, the same "
         "seeds, network and env); the rest of the state starts fresh",
-        ("reinforce", "reinforce-baseline", "a2c", "ppo"),
+        registry.names(replay=False),  # on-policy: a replay learner's state is its memory too
     )
 
     @classmethod
     def help(cls, name: str) -> str:
-        return cls.__dataclass_fields__[name].metadata["help"]
+        text = cls.__dataclass_fields__[name].metadata["help"]
+        return text() if callable(text) else text  # help made from a registry when asked
 
     @classmethod
     def applies(cls, name: str) -> tuple[str, ...]:
@@ -425,7 +435,7 @@ class TrainConfig:
         number("clip_eps", 1e-6, 1.0)
         if self.max_grad_norm is not None:
             number("max_grad_norm", 1e-12, math.inf)
-        reinforce = self.algo.startswith("reinforce")
+        reinforce = self.algo in REINFORCE
         for name, allowed in (
             ("baseline", BASELINES),
             ("gradient_at", GRADIENT_AT),
@@ -436,21 +446,19 @@ class TrainConfig:
                 option = name.replace("_", "-")
                 raise ConfigError(f"unknown {option} {v!r}; allowed: {', '.join(allowed)}")
         if self.kernel == "fused" and self.algo not in FUSED:
-            raise ConfigError(
-                f"kernel {self.kernel!r} applies to reinforce, reinforce-baseline and a2c only"
-            )
+            raise ConfigError(f"kernel {self.kernel!r} applies to {_words(FUSED)} only")
         if self.baseline != "live" and self.algo != "reinforce-baseline":
             raise ConfigError(f"baseline {self.baseline!r} needs algo reinforce-baseline")
         if self.diagnostics and not reinforce:
-            raise ConfigError("diagnostics apply to reinforce and reinforce-baseline only")
+            raise ConfigError(f"diagnostics apply to {_words(REINFORCE)} only")
         if self.gradient_at != "current" and not reinforce:
             raise ConfigError(
-                f"gradient-at {self.gradient_at!r} applies to reinforce and reinforce-baseline only"
+                f"gradient-at {self.gradient_at!r} applies to {_words(REINFORCE)} only"
             )
         if not reinforce and (self.normalize_returns or self.discount_policy_gradient):
             raise ConfigError(
-                f"normalize-returns and discount-policy-gradient apply to reinforce and "
-                f"reinforce-baseline only, not to algo {self.algo!r}"
+                f"normalize-returns and discount-policy-gradient apply to {_words(REINFORCE)} "
+                f"only, not to algo {self.algo!r}"
             )
         if self.algo == "dqn" and self.order != "forward":
             raise ConfigError(

@@ -20,6 +20,7 @@ RANK = {
     "bcrl.cache": 0,  # where rebuildable files go (standard library only)
     "bcrl.core": 1,
     "bcrl.stats": 1,  # pure statistics: used by tuning and plots as well as reports
+    "bcrl.registry": 1,  # the algorithms' names and flags: pure data, read by config and up
     "bcrl": 2,  # the package's __init__: the config and the lazy API names
     "bcrl.config": 2,
     "bcrl.envs": 3,
@@ -29,6 +30,7 @@ RANK = {
     "bcrl.periodic_eval": 6,
     "bcrl.episodes": 6,  # the training loop's two backends
     "bcrl.training": 6,
+    "bcrl.callbacks": 6,  # what the training loop tells a user's callbacks
     "bcrl.tools": 7,
     "bcrl.experiments": 7,
     "bcrl.analysis": 8,

@@ -3,27 +3,16 @@ episode's steps in the order and granularity given by `bcrl.core.order`."""
 
 from __future__ import annotations
 
+import importlib
+
 from bcrl.algos.common import Algorithm, TrainState, UpdateInfo
+from bcrl.registry import ALGORITHMS
 
 
 def algorithm_class(algo: str) -> type[Algorithm]:
-    """The class that implements `--algo` NAME."""
-    from bcrl.algos.a2c import A2C
-    from bcrl.algos.dqn import DQN
-    from bcrl.algos.ppo import PPO
-    from bcrl.algos.reinforce import Reinforce
-    from bcrl.algos.sac import SAC
-
-    by_name: dict[str, type[Algorithm]] = {
-        "reinforce": Reinforce,
-        "reinforce-baseline": Reinforce,
-        "a2c": A2C,
-        "ppo": PPO,
-        "dqn": DQN,
-        "dqn-ebu": DQN,
-        "sac": SAC,
-    }
-    return by_name[algo]
+    """The class that implements `--algo` NAME (`bcrl.registry` says which)."""
+    module, _, name = ALGORITHMS[algo].cls.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def make_algorithm(cfg, spec) -> Algorithm:

@@ -82,7 +82,7 @@ class SAC(replay.ReplayAlgorithm):
             "alpha": make_optimizer(cfg, cfg.lr),
         }
         self.minibatch_size = self.granularity.steps_per_update or spec.max_steps
-        self.uniform = self.order.kind == "random"
+        self.uniform = self.order.shuffles  # random order: the usual uniform replay
         self.target_entropy = -float(self.squashed.dim)
 
     def init(self, key: jax.Array) -> SACState:

@@ -26,6 +26,7 @@ import numpy as np
 
 from bcrl import stats
 from bcrl.config import TrainConfig
+from bcrl.registry import ALGORITHMS
 
 ALPHA = 0.05
 MIN_SEEDS = 5  # fewer seeds per arm carry no verdict: 2 seeds give 3 distinct resamples
@@ -236,7 +237,8 @@ def order_pair(backward: TrainConfig, other: TrainConfig, rates_may_differ: bool
     where each arm has its own tuned rate, the rates), or uniform-replay DQN beside DQN-EBU."""
     a, b = backward.result_fields().to_dict(), other.result_fields().to_dict()
     differ = {k for k in a if a[k] != b[k]}
-    allowed = (_PAIRED if rates_may_differ else {"order"}) | (
-        {"algo"} if {a["algo"], b["algo"]} == {"dqn-ebu", "dqn"} else set()
+    control = (
+        b["algo"] == ALGORITHMS[a["algo"]].control or a["algo"] == ALGORITHMS[b["algo"]].control
     )
+    allowed = (_PAIRED if rates_may_differ else {"order"}) | ({"algo"} if control else set())
     return "order" in differ and differ <= allowed

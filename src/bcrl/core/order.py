@@ -20,8 +20,38 @@ from bcrl.errors import ConfigError
 if TYPE_CHECKING:  # JAX is imported where it runs: parsing an order (the CLI) stays light
     import jax
 
-ORDER_KINDS = ("forward", "backward", "random", "backward-then-forward", "anneal")
-_COUNTED = ("backward-then-forward", "anneal")  # kinds that take an episode count
+
+@dataclass(frozen=True)
+class OrderKind:
+    """What an order's name means beside `ordered_steps`: how it is written, and whether it
+    shuffles (each episode its own permutation, drawn per episode; SAC reads it as uniform
+    replay). Parsing, its messages, the help and those rules read this table."""
+
+    name: str
+    counted: bool = False  # written NAME:K, K an episode count
+    shuffles: bool = False
+
+    @property
+    def written(self) -> str:
+        return f"{self.name}:K" if self.counted else self.name
+
+
+KINDS = {
+    k.name: k
+    for k in (
+        OrderKind("forward"),
+        OrderKind("backward"),
+        OrderKind("random", shuffles=True),
+        OrderKind("backward-then-forward", counted=True),
+        OrderKind("anneal", counted=True),
+    )
+}
+ORDER_KINDS = tuple(KINDS)
+
+
+def syntax(sep: str = " | ") -> str:
+    """'forward | backward | random | backward-then-forward:K | anneal:K'."""
+    return sep.join(k.written for k in KINDS.values())
 
 
 MAX_COUNT = 2**31 - 1  # counts become int32 in compiled code
@@ -52,12 +82,9 @@ class Order:
     @classmethod
     def parse(cls, text: str) -> Order:
         name, _, arg = text.partition(":")
-        if name not in ORDER_KINDS:
-            raise ConfigError(
-                f"unknown order {text!r}; allowed: forward, backward, random, "
-                "backward-then-forward:K, anneal:K"
-            )
-        if name in _COUNTED:
+        if name not in KINDS:
+            raise ConfigError(f"unknown order {text!r}; allowed: {syntax(', ')}")
+        if KINDS[name].counted:
             k = count(arg)
             if k is None:
                 raise ConfigError(
@@ -71,6 +98,10 @@ class Order:
 
     def __str__(self) -> str:
         return f"{self.kind}:{self.horizon}" if self.horizon else self.kind
+
+    @property
+    def shuffles(self) -> bool:
+        return KINDS[self.kind].shuffles
 
 
 @dataclass(frozen=True)
@@ -163,7 +194,7 @@ def schedule(
     if length.ndim == 1:
         n = length.shape[0]
         keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
-        if order.kind != "random":  # one draw per round (anneal): every episode alike
+        if not order.shuffles:  # one draw per round (anneal): every episode alike
             keys = jnp.broadcast_to(key, keys.shape)
         each = jax.vmap(lambda n, k: schedule(order, granularity, n, max_len, episode, k))(
             length, keys
