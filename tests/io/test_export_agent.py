@@ -78,6 +78,7 @@ def test_export_agent_refuses_bad_input_before_any_work(tmp_path, capsys):
 
 
 def test_every_saved_agent_gets_a_model_card(tmp_path):
+    yaml = pytest.importorskip("yaml")
     out = tmp_path / "agent"
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "6", "--hidden", "8"]
     args += ["--seeds", "0-1", "--out", str(tmp_path / "run"), "--no-progress"]
@@ -87,7 +88,19 @@ def test_every_saved_agent_gets_a_model_card(tmp_path):
 
     m = pd.read_parquet(tmp_path / "run" / "metrics.parquet")
     card = (out / "README.md").read_text()
-    assert card.startswith("# bcrl agent: reinforce-baseline on gymnax:CartPole-v1")
+    _, header, card = card.split("---\n", 2)  # the Hub's YAML model-card metadata first
+    meta = yaml.safe_load(header)
+    assert meta["library_name"] == "bcrl"
+    assert {"gymnax:CartPole-v1", "reinforce-baseline", "order-backward"} <= set(meta["tags"])
+    [result] = meta["model-index"][0]["results"]
+    assert result["dataset"]["name"] == "gymnax:CartPole-v1"
+    [metric] = result["metrics"]
+    ev = pd.read_parquet(tmp_path / "run" / "eval.parquet")
+    det = ev[(ev["mode"] == "deterministic") & (ev.episode == 6)]
+    pooled = ((det["std"] ** 2 + (det["mean"] - det["mean"].mean()) ** 2).mean()) ** 0.5
+    assert metric["value"] == f"{det['mean'].mean():.2f} +/- {pooled:.2f}"
+    assert metric["name"] == "mean_reward (deterministic evaluation)"
+    assert card.lstrip("\n").startswith("# bcrl agent: reinforce-baseline on gymnax:CartPole-v1")
     assert "order `backward`" in card and "lr 0.0001" in card and "6 episodes per seed" in card
     for seed in (0, 1):
         mean = m[m.seed == seed]["return"].mean()

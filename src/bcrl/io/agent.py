@@ -17,6 +17,7 @@ on load, not obeyed. Agents saved before sealing load with a one-line warning.
 from __future__ import annotations
 
 import hashlib
+import json
 import sys
 from dataclasses import dataclass
 from functools import cached_property
@@ -85,6 +86,50 @@ def save(
     store.write_text(out / "README.md", card)
 
 
+def hub_metadata(cfg, spec, seeds, metrics=None, evaluations=None) -> list[str]:
+    """The Hugging Face Hub's model-card header (YAML between --- lines, as SB3's and CleanRL's
+    shared agents carry): library, tags (env, algorithm, order, granularity) and the mean
+    reward with its std, "mean +/- std" as huggingface_sb3 writes it, from the last
+    deterministic evaluation (pooled over the seeds' episodes) or, without one, the seeds'
+    last 100 training episodes. Strings are written as JSON, which is YAML."""
+    q = json.dumps
+    name, value = None, None
+    if evaluations is not None and len(evaluations):
+        e = evaluations[(evaluations["mode"] == "deterministic") & evaluations.seed.isin(seeds)]
+        last = e[e.episode == e.groupby("seed").episode.transform("max")]
+        if len(last):  # pooled over equal episode counts: within- plus between-seed spread
+            mean = float(last["mean"].mean())
+            var = float((last["std"] ** 2 + (last["mean"] - mean) ** 2).mean())
+            name, value = "mean_reward (deterministic evaluation)", (mean, var**0.5)
+    if value is None and metrics is not None and len(metrics):
+        m = metrics[metrics.seed.isin(seeds)].sort_values("episode")
+        last100 = m.groupby("seed").tail(100)["return"]
+        if len(last100):
+            name = "mean_reward (last 100 training episodes)"
+            value = (float(last100.mean()), float(last100.std(ddof=0)))
+    tags = ["reinforcement-learning", "bcrl", spec.id, cfg.algo, f"order-{cfg.order}",
+            f"granularity-{cfg.granularity}"]  # fmt: skip
+    out = ["---", "library_name: bcrl", "tags:", *(f"- {q(t)}" for t in tags)]
+    if value is not None:
+        out += [
+            "model-index:",
+            f"- name: {q(f'{cfg.algo}-{spec.id}')}",
+            "  results:",
+            "  - task:",
+            "      type: reinforcement-learning",
+            "      name: reinforcement-learning",
+            "    dataset:",
+            f"      name: {q(spec.id)}",
+            f"      type: {q(spec.id)}",
+            "    metrics:",
+            "    - type: mean_reward",
+            f"      value: {q(f'{value[0]:.2f} +/- {value[1]:.2f}')}",
+            f"      name: {q(name)}",
+            "      verified: false",
+        ]
+    return [*out, "---", ""]
+
+
 def model_card(folder, cfg, spec, seeds, metrics=None, evaluations=None, episodes=None) -> str:
     """What a saved agent is and how to use it, in Markdown: env, algorithm, order, rates,
     seeds, what each seed reached in training (mean return over its last 100 episodes, and the
@@ -94,6 +139,7 @@ def model_card(folder, cfg, spec, seeds, metrics=None, evaluations=None, episode
     episodes = cfg.episodes if episodes is None else episodes
     rates = f"lr {cfg.lr:g}" + (f", value lr {cfg.value_lr:g}" if cfg.value_lr else "")
     lines = [
+        *hub_metadata(cfg, spec, seeds, metrics, evaluations),
         f"# bcrl agent: {cfg.algo} on {spec.id}",
         "",
         f"Trained with bcrl {__version__}: `{cfg.algo}`, order `{cfg.order}`, granularity "
