@@ -433,7 +433,7 @@ def reproduce(
             lock=False,
             **({} if log is None else {"log": log}),  # type: ignore[arg-type]
         )
-    summary["timings"] = runner.figure_timings(out, exps)
+    summary["timings"] = runner.figure_timings(out, exps, seeds)
     # the store's whole report, as `bcrl report` writes it (one writer): the manifest lists
     # every experiment the store holds, not only this call's
     summary["report"] = report(out)

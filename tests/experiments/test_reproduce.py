@@ -473,3 +473,32 @@ def test_an_env_without_a_threshold_reports_no_solve_times():
     found = comparisons(data, exp, panel, with_reference=False)
     (row,) = [r for r in comparison_lines(found, ["clear"]) if r.startswith("| figX")]
     assert row.split(" | ")[4] == "n/a" and "**backward better (clear)**" in row
+
+
+def test_a_config_two_specs_share_on_other_seeds_credits_each_its_own_batches(tmp_path):
+    """A grid spec that trains, on the evaluation seeds, a config another spec tuned on its
+    tuning seeds gets those batches' time (it was credited 0 s: study-ppo-grid)."""
+    tuned = tmp_path / "tuned.toml"
+    tuned.write_text(
+        SMALL.replace('name = "small"', 'name = "tuned"').replace(
+            "[defaults]", "[tune]\nlrs = [1e-4, 1e-3, 1e-2]\nseeds = [100, 101]\nextend = 0\n[defaults]"
+        )
+    )
+    runs = ", ".join(
+        f'{{ label = "{o} {lr}", order = "{o}", lr = {lr} }}'
+        for o in ("forward", "backward")
+        for lr in ("1e-4", "1e-3", "1e-2")
+    )
+    grid = tmp_path / "grid.toml"
+    grid.write_text(SMALL.replace('name = "small"', 'name = "grid"').split("runs = ")[0]
+                    + f"runs = [{runs}]\n")  # fmt: skip
+    exps = [spec.load(str(tuned)), spec.load(str(grid))]
+    root = tmp_path / "store"
+    runner.reproduce(exps, root, [0, 1], log=lambda s: None, options=ExecOptions(seed_batch=2))
+    batches = {}
+    for path in root.glob("runs/*/seed_*/run.json"):
+        rec = store.read_json(path)
+        batches[path.parent.parent.name, tuple(rec["batch_seeds"])] = rec["batch_wall_time_s"]
+    times = runner.figure_timings(root, exps, [0, 1])
+    assert times["grid"] > 0  # a rate neither chosen nor a runner-up, on seeds 0-1: the grid's
+    assert sum(times.values()) == pytest.approx(sum(batches.values()))

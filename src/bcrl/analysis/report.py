@@ -468,4 +468,4 @@ def write_store_report(root: Path, dest: Path | None = None) -> Path:
         source = n if spec.packaged(n) else str(root / runner.SPECS / f"{n}.toml")
         exps.append(spec.load(source, quick=quick))
     seeds = seeds_in_store(root, exps)
-    return write_report(root, exps, seeds, runner.figure_timings(root, exps), dest)
+    return write_report(root, exps, seeds, runner.figure_timings(root, exps, seeds), dest)

@@ -93,28 +93,28 @@ MANIFEST = "reproduce.json"
 SPECS = "specs"  # a store's copies of the spec files it was trained from
 
 
-def figure_timings(root: Path, experiments: list[Experiment]) -> dict[str, float]:
+def figure_timings(root: Path, experiments: list[Experiment], seeds=None) -> dict[str, float]:
     """Training seconds per figure: the wall time of each finished seed batch, from its runs'
     records (a batch resumed from a checkpoint includes the time before it, so runs spread
     over several invocations count in full), summed over the figure's batches. Batches run
-    side by side add up: with W workers the elapsed time is about this over W. A config shared
-    by figures counts for the first that lists it."""
-    from bcrl.experiments.tuning import stored_configs
+    side by side add up: with W workers the elapsed time is about this over W. A figure's
+    batches are those of its configs on its seeds (a tuned one's tuning runs on the tuning
+    seeds, its chosen and runner-up rates on `seeds`, the evaluation seeds; None: any seed);
+    a batch two figures share counts for the first that lists it."""
+    from bcrl.experiments.tuning import owned_runs
 
     out, seen = {}, set()
     for exp in experiments:
         total = 0.0
-        for cfg in stored_configs(root, exp):
+        for cfg, own in owned_runs(root, exp, seeds).items():
             key = store.config_key(cfg)
-            if key in seen:
-                continue
-            seen.add(key)
-            batches = {}
             for path in sorted((Path(root) / store.RUNS / key).glob("seed_*/run.json")):
                 rec = store.read_json(path)
                 batch = tuple(rec.get("batch_seeds", [rec["seed"]]))
-                batches[batch] = rec.get("batch_wall_time_s", 0.0)
-            total += sum(batches.values())
+                if (own is not None and rec["seed"] not in own) or (key, batch) in seen:
+                    continue
+                seen.add((key, batch))
+                total += rec.get("batch_wall_time_s", 0.0)
         out[exp.name] = total
     return out
 

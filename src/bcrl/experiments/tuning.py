@@ -280,6 +280,30 @@ def resolve(exp, tunings: dict):
     return replace(exp, panels=tuple(panels), resolved=True) if panels else None
 
 
+def owned_runs(root, exp, seeds=None) -> dict[TrainConfig, set[int] | None]:
+    """`stored_configs` with the seeds each is trained on for `exp`: a tuning run's tuning
+    seeds, an evaluated config's `seeds` (None: any seed)."""
+    every = None if seeds is None else set(seeds)
+    if exp.resolved:
+        return {c: every for c in exp.configs()}
+    out: dict[TrainConfig, set[int] | None] = {}
+
+    def add(cfg, these):
+        have = out.get(cfg, set())
+        out[cfg] = None if these is None or have is None else have | set(these)
+
+    tunings = tune_experiment(root, exp)
+    for t in tunings.values():
+        tune = t.tune or exp.tune
+        for lr in t.rates:
+            add(tune.run_config(t.arm, lr), tune.seeds)
+        if t.chosen is not None:
+            add(t.config(), every)
+    for cfg in runner_ups(tunings).values():
+        add(cfg, every)
+    return out
+
+
 def stored_configs(root, exp) -> list[TrainConfig]:
     """Every config an experiment trains: a tuned one's tuning runs tried so far and its
     chosen configs, a plain one's runs."""
