@@ -74,3 +74,57 @@ def test_ray_backend_gives_the_local_metrics_and_survives_a_dying_worker(tmp_pat
             a = store.read_metrics(tmp_path / "local", cfg, s).drop(columns="wall_time_s")
             b = store.read_metrics(tmp_path / "ray", cfg, s).drop(columns="wall_time_s")
             assert a.equals(b)
+
+
+TWO_NODES = SPEC.replace('name = "ray-small"', 'name = "ray-two-nodes"').replace(
+    'order = ["forward", "backward"]', 'order = ["forward", "backward"]\nlr = [1e-4, 3e-4]'
+)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:os.fork")  # the cluster's node processes exec at once
+def test_a_two_node_cluster_loses_its_second_node_mid_sweep_and_the_store_completes(tmp_path):
+    """A real Ray cluster on this machine (a head node and a second node, each its own raylet
+    and object store, as `ray start --head` and `ray start --address` make them), a sweep
+    through `--address`, the second node killed while it trains: its tasks are retried on the
+    head and the store equals the local backend's."""
+    from ray.cluster_utils import Cluster
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(TWO_NODES)
+    exp, seeds = sweep.load(spec)
+    runner.reproduce([exp], tmp_path / "local", seeds, log=lambda s: None)
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    try:
+        second = cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        out = tmp_path / "ray"
+        finished_then: list[int] = []
+
+        def kill_second_node():
+            deadline = time.time() + 120
+            while time.time() < deadline and not list(out.glob("runs/*/seed_*/run.json")):
+                time.sleep(0.05)  # the first task's runs are in: both nodes are training
+            finished_then.append(len(list(out.glob("runs/*/seed_*/run.json"))))
+            cluster.remove_node(second, allow_graceful=False)
+
+        killer = threading.Thread(target=kill_second_node)
+        killer.start()
+        summary = runner.reproduce(
+            [exp],
+            out,
+            seeds,
+            log=lambda s: None,
+            options=ExecOptions(workers=2, backend="ray", address=cluster.address),
+        )
+        killer.join()
+    finally:
+        cluster.shutdown()
+    total = len(exp.configs()) * len(seeds)
+    assert finished_then and 0 < finished_then[0] < total  # killed while the sweep ran
+    assert summary["failures"] == {} and summary["runs"] == total
+    for cfg in exp.configs():
+        for s in seeds:
+            a = store.read_metrics(tmp_path / "local", cfg, s).drop(columns="wall_time_s")
+            b = store.read_metrics(out, cfg, s).drop(columns="wall_time_s")
+            assert a.equals(b)

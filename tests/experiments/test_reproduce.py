@@ -479,11 +479,8 @@ def test_a_config_two_specs_share_on_other_seeds_credits_each_its_own_batches(tm
     """A grid spec that trains, on the evaluation seeds, a config another spec tuned on its
     tuning seeds gets those batches' time (it was credited 0 s: study-ppo-grid)."""
     tuned = tmp_path / "tuned.toml"
-    tuned.write_text(
-        SMALL.replace('name = "small"', 'name = "tuned"').replace(
-            "[defaults]", "[tune]\nlrs = [1e-4, 1e-3, 1e-2]\nseeds = [100, 101]\nextend = 0\n[defaults]"
-        )
-    )
+    tune = "[tune]\nlrs = [1e-4, 1e-3, 1e-2]\nseeds = [100, 101]\nextend = 0\n[defaults]"
+    tuned.write_text(SMALL.replace('name = "small"', 'name = "tuned"').replace("[defaults]", tune))
     runs = ", ".join(
         f'{{ label = "{o} {lr}", order = "{o}", lr = {lr} }}'
         for o in ("forward", "backward")
