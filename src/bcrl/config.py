@@ -610,6 +610,16 @@ def check_fields(where: str, d, allowed) -> None:
         )
 
 
+def seeds_text(seeds) -> str:
+    """'seed 3', 'seeds 0-4' or 'seeds 1,5,9': seeds as the messages name them."""
+    seeds = list(seeds)
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return f"seeds {','.join(map(str, seeds))}"
+
+
 def parse_seeds(value) -> tuple[int, ...]:
     """The one seed parser: text '0-9' -> 0..9, '3' -> (3,), '0,4,7', parts combined
     ('0-2,7'); or a list of distinct seeds. (A bare count is each command's own notation.)"""

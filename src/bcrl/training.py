@@ -30,7 +30,7 @@ import pandas as pd
 from bcrl import cache, envs
 from bcrl.algos import Algorithm, TrainState, fused, make_algorithm
 from bcrl.callbacks import CallbackError, Callbacks
-from bcrl.config import TrainConfig
+from bcrl.config import TrainConfig, seeds_text
 from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.errors import ConfigError
 from bcrl.io import agent, store
@@ -371,7 +371,7 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
         if saved is not None:  # one line per batch: each resumes from its own checkpoint
             start = saved
             print(
-                f"{_seeds_text(seeds)}: resumed at episode {start.episodes_done} of {cfg.episodes}",
+                f"{seeds_text(seeds)}: resumed at episode {start.episodes_done} of {cfg.episodes}",
                 flush=True,
             )
     if hooks.evaluator:
@@ -395,15 +395,6 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
                 hooks.columns,
             )
     return _first_seeds(state, len(seeds)), blocks
-
-
-def _seeds_text(seeds) -> str:
-    seeds = list(seeds)
-    if len(seeds) == 1:
-        return f"seed {seeds[0]}"
-    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
-        return f"seeds {seeds[0]}-{seeds[-1]}"
-    return f"seeds {','.join(map(str, seeds))}"
 
 
 class _Hooks:

@@ -145,6 +145,8 @@ def _progress_bar(label: str, total: int, unit: str = "ep"):
     first_seen: list[int] = []
 
     def progress(done, total, ma):
+        if total != bar.total:  # a task of several seed batches counts all of theirs
+            bar.total = total
         if not first_seen:
             # The first call follows compilation (and, resumed, the checkpoint's episodes):
             # the bar starts there, so its rate and ETA count training only.

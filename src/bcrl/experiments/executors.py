@@ -13,12 +13,14 @@ import multiprocessing
 import os
 import signal
 import socket
+import threading
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Protocol
 
-from bcrl.config import ExecOptions, TrainConfig
+from bcrl.config import ExecOptions, TrainConfig, seeds_text
 from bcrl.errors import ConfigError
 from bcrl.io import store
 
@@ -75,7 +77,13 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _init_worker(parent: int) -> None:
+_PROGRESS = None  # a worker's end of the pool's progress queue (None: nobody watches)
+PROGRESS_EVERY_S = 0.5  # the most often a worker reports a task's progress
+
+
+def _init_worker(parent: int, progress=None) -> None:
+    global _PROGRESS
+    _PROGRESS = progress
     _die_with_parent(parent)
     # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
     # workers), so a worker does not take it as its task's error and start the next task.
@@ -84,25 +92,74 @@ def _init_worker(parent: int) -> None:
     os.environ.setdefault("BCRL_FUSED_THREADS", "1")  # the fused kernel too: a core per worker
 
 
+def _reporting(work, i: int, cfg, seeds):
+    """`work` in a worker, its progress sent to the parent at most every PROGRESS_EVERY_S."""
+    queue, last = _PROGRESS, [0.0]
+    if queue is None:
+        return work(cfg, seeds)
+
+    def progress(done, total, ma):
+        now = time.monotonic()
+        if now - last[0] >= PROGRESS_EVERY_S or done >= total:
+            last[0] = now
+            queue.put((i, done, total, ma))
+
+    return work(cfg, seeds, progress)
+
+
+def _show(queue, make_progress, labels: dict) -> None:
+    """The parent's reader of the workers' progress: a bar per task in flight (make_progress's),
+    closed when its task ends ((i, None)); None ends the reader."""
+    bars: dict[int, tuple] = {}
+    while (msg := queue.get()) is not None:
+        i, done, *rest = msg
+        if done is None:
+            if i in bars and bars[i][1]:
+                bars.pop(i)[1]()
+            continue
+        if i not in bars:
+            label, cfg = labels[i]
+            steps = cfg.total_steps
+            bars[i] = (
+                make_progress(label, steps, "step") if steps else make_progress(label, cfg.episodes)
+            )
+        bars[i][0](done, *rest)
+    for _, close in bars.values():
+        if close:
+            close()
+
+
 class Processes:
     """`workers` spawned local processes, one task each at a time (JAX does not survive
-    fork)."""
+    fork). With `make_progress`, each task in flight shows its bar as it trains (the workers
+    send their progress to this process)."""
 
-    def __init__(self, workers: int):
-        self.workers = workers
+    def __init__(self, workers: int, make_progress=None):
+        self.workers, self.make_progress = workers, make_progress
 
     def run(self, tasks, work, done, failed) -> None:
         ctx = multiprocessing.get_context("spawn")
+        queue = ctx.Queue() if self.make_progress else None
         pool = ProcessPoolExecutor(
-            self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+            self.workers, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(), queue)
         )
+        reader = None
+        if queue is not None:
+            labels = {
+                i: (f"{store.config_key(cfg)} {seeds_text(seeds)}", cfg)
+                for i, (cfg, seeds) in enumerate(tasks, 1)
+            }
+            reader = threading.Thread(target=_show, args=(queue, self.make_progress, labels))
+            reader.start()
         try:
             futures = {
-                pool.submit(work, cfg, seeds): (i, cfg, seeds)
+                pool.submit(_reporting, work, i, cfg, seeds): (i, cfg, seeds)
                 for i, (cfg, seeds) in enumerate(tasks, 1)
             }
             for f in as_completed(futures):
                 i, cfg, seeds = futures[f]
+                if queue is not None:
+                    queue.put((i, None))  # its bar closes before the task's line is printed
                 try:
                     done(i, cfg, seeds, f.result())
                 except Exception as e:  # noqa: BLE001 - one failed config must not stop the rest
@@ -115,6 +172,10 @@ class Processes:
                 p.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+        finally:
+            if queue is not None and reader is not None:
+                queue.put(None)
+                reader.join()
         pool.shutdown()
 
 
@@ -172,7 +233,9 @@ def make(options: ExecOptions, make_progress=None) -> Executor:
     """The executor for a backend ('local' or 'ray') and a worker count."""
     if options.backend == "ray":
         return Ray(options.workers, options.address)
-    return Processes(options.workers) if options.workers > 1 else Serial(make_progress)
+    if options.workers > 1:
+        return Processes(options.workers, make_progress)
+    return Serial(make_progress)
 
 
 def check_reachable(address: str | None, timeout_s: float = 5.0) -> None:

@@ -254,7 +254,7 @@ def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
         f"bcrl reproduce: {len(todo)} configs, {total} runs to do in {root}"
         + (f" with {options.workers} workers" if options.workers > 1 else "")
     )
-    done, t0 = 0, time.perf_counter()
+    done, ended, t0 = 0, 0, time.perf_counter()  # runs trained; tasks ended (in that order)
     failures: dict[str, str] = {}
     executor = executors.make(options, make_progress)
     # parallel executors take one task per seed batch, the serial one a config at a time
@@ -263,7 +263,8 @@ def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
     )
 
     def finished(i, cfg, missing, seconds):
-        nonlocal done
+        nonlocal done, ended
+        ended += 1
         key = store.config_key(cfg)
         if key not in failures:  # another batch of the config may have failed
             (root / store.RUNS / key / "failed.json").unlink(missing_ok=True)
@@ -272,17 +273,19 @@ def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
         if done < total:  # the runs so far, at their mean pace over the elapsed time
             eta = (time.perf_counter() - t0) / done * (total - done)
             left = f"; about {_duration(eta)} left for this step's {total - done} runs"
-        log(f"[{i}/{len(tasks)}] {key} x{len(missing)}: {seconds:.1f}s{left}")
+        log(f"[{ended}/{len(tasks)}] {key} x{len(missing)}: {seconds:.1f}s{left}")
 
     def failed(i, cfg, error: BaseException):
         # Recorded beside the runs but not as run.json: a later call retries it.
+        nonlocal ended
+        ended += 1
         key = store.config_key(cfg)
         failures[key] = f"{type(error).__name__}: {error}"
         store.write_json(
             root / store.RUNS / key / "failed.json",
             {"config": cfg.to_dict(), "error": failures[key]},
         )
-        log(f"[{i}/{len(tasks)}] {key}: FAILED ({failures[key]})")
+        log(f"[{ended}/{len(tasks)}] {key}: FAILED ({failures[key]})")
 
     executor.run(tasks, TrainTask(root, options.seed_batch), finished, failed)
     return {"runs": done, "failures": failures}
