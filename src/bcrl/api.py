@@ -3,12 +3,12 @@
 `render_agent`, `export_agent` for the saved-agent commands), and `train` is `bcrl.train`; the
 CLI only parses and prints. Bad input raises `bcrl.ConfigError` before anything is written.
 
-One job: the package's entry points. It is one module (~645 lines) because each function is
+One job: the package's entry points. It is one module (~515 lines) because each function is
 a command's whole contract (its checks before any folder is made, the store lock, then one
 call into the runner, the reports or the training loop) and users find them in one place;
-the work itself lives below it (`training`, `experiments`, `analysis`, `io`), and `plot` and
-`train_to` are most of the length. Heavy modules are imported inside the functions so that
-`bcrl.api` loads only what a call needs."""
+the work itself lives below it (`train_folder`, `training`, `experiments`, `analysis`, `io`),
+and `plot`, `report` and `sweep` are most of the length. Heavy modules are imported inside
+the functions so that `bcrl.api` loads only what a call needs."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.comparison import compare as compare  # bcrl.compare
 from bcrl.io import paths
+from bcrl.train_folder import train_to as train_to  # bcrl train --out
 
 if TYPE_CHECKING:  # for the signatures only: these modules load inside the functions
     import pandas as pd
@@ -49,207 +50,11 @@ def train(
     (`bcrl.io.loggers`: TensorBoardSink(DIR), WandbSink(PROJECT), CsvSink(FILE)), closed
     when training ends; `callbacks`: `bcrl.callbacks.Callback`s (StopAtReward(475), yours).
     Returns the TrainResult."""
-    import sys
+    from bcrl import train_folder
 
-    from bcrl import training
-
-    plan = cfg if isinstance(cfg, training.TrainPlan) else training.make_plan(cfg, env)
-    sinks = _sinks(plan.cfg, loggers, log)
-    if progress is None:
-        progress = sys.stderr.isatty() or "ipykernel" in sys.modules
-    close = None
-    if progress is True:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=plan.episodes, desc=plan.cfg.order, unit="ep", dynamic_ncols=True)
-
-        def show(done, total, ma):
-            bar.n = done
-            bar.set_postfix_str(f"mean return of the last 100 episodes {ma:.1f}", refresh=False)
-            bar.refresh()
-
-        progress, close = show, bar.close
-    elif progress is False:
-        progress = None
-    try:
-        return training.train(plan, progress, checkpoint, resume, sinks, snapshots, None, callbacks)
-    finally:
-        if close is not None:
-            close()
-        if loggers:
-            for sink in loggers:
-                sink.close()
-
-
-def _sinks(cfg, loggers, log):
-    """`log` and the `loggers` list as one metrics sink (None without either); a W&B sink made
-    without a config gets the run's."""
-    if not loggers:
-        return log
-    from bcrl.io.loggers import EpisodeSink, Loggers, WandbSink
-
-    loggers = list(loggers)
-    for sink in loggers:
-        if not isinstance(sink, EpisodeSink):
-            raise TypeError(
-                f"loggers take bcrl.io.loggers sinks (TensorBoardSink, WandbSink, CsvSink), "
-                f"got {sink!r}"
-            )
-        if isinstance(sink, WandbSink) and sink.cfg is None:
-            sink.cfg = cfg
-    return Loggers(loggers + ([log] if log is not None else []))
-
-
-def train_to(
-    out: str | Path,
-    cfg: TrainConfig,
-    *,
-    save: str | Path | None = None,
-    save_every: int | None = None,
-    tensorboard: str | Path | None = None,
-    wandb: str | None = None,
-    csv: str | Path | None = None,
-    checkpoint_every: int | None = None,
-    resume: bool = False,
-    restart: bool = False,
-    overwrite: bool = False,
-    progress=None,
-    env=None,
-    say: Callable[[str], None] = print,
-) -> TrainResult | None:
-    """What `bcrl train --out OUT` does: train `cfg` into the folder `out` (metrics.parquet,
-    config.json, eval.parquet), each seed's policy into `save` (and every `save_every`
-    episodes into save/episode_N/), with any of the loggers (TensorBoard folder, W&B project,
-    CSV file) and checkpoints every `checkpoint_every` episodes; `resume` goes on from them
-    (also with a larger budget), `restart` discards them; a folder holding another config's
-    run is refused unless `overwrite`. Every input is checked before any folder is made.
-    Returns the TrainResult, or None where `out` already holds this finished run (resume).
-    `say` gets the lines about resuming; `progress` is `train`'s."""
-    for name, v in (("--checkpoint-every", checkpoint_every), ("--save-every", save_every)):
-        if v is not None and v < 1:
-            raise ConfigError(f"{name} must be a positive integer, got {v}")
-    cfg.check_intervals(checkpoint_every=checkpoint_every, save_every=save_every)
-    if save_every and not save:
-        raise ConfigError("--save-every needs --save DIR (where the policies go)")
-    if resume and not checkpoint_every:
-        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
-    if resume and restart:
-        raise ConfigError("give --resume or --restart, not both")
-    from bcrl.training import make_plan
-
-    plan = make_plan(cfg, env)  # an algorithm that does not fit the env fails here
-    cfg, spec = plan.cfg, plan.spec
-    if cfg.init_from is not None:  # the saved agent fits this config, for every seed
-        from bcrl.io.agent import starting_policies
-
-        starting_policies(cfg, spec, cfg.seeds)
-    for folder in (out, save, tensorboard):
-        if folder is not None:
-            paths.check_out_dir(folder)
-    from bcrl.io.checkpoint import check_train_folder
-
-    replace = check_train_folder(
-        Path(out), cfg, overwrite=overwrite, resume=resume, own=(save, tensorboard, csv)
+    return train_folder.watched_train(
+        cfg, progress, checkpoint, resume, log, snapshots, env, loggers, callbacks
     )
-    if csv:
-        if Path(csv).suffix.lower() != ".csv":
-            raise ConfigError(f"--csv {str(csv)!r}: write a .csv file")
-        paths.check_out_file(csv, "--csv")
-    if wandb:
-        if len(wandb) > 128 or any(c in wandb for c in "/\\#?%:"):
-            raise ConfigError(
-                f"--wandb {wandb[:40]!r}{'...' if len(wandb) > 40 else ''}: a W&B project name "
-                "has at most 128 characters and none of / \\ # ? % :"
-            )
-        import importlib.util
-
-        if importlib.util.find_spec("wandb") is None:
-            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
-        from bcrl.io.loggers import wandb_usable
-
-        if (why := wandb_usable()) is not None:
-            raise ConfigError(why)
-    import contextlib
-
-    from bcrl.io.store import StoreLock
-
-    out = Path(out)
-    with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)
-        for folder in dict.fromkeys(Path(f) for f in (out, save) if f):
-            held.enter_context(StoreLock(folder))
-        if replace:
-            from bcrl.io.checkpoint import clear_train_folder
-
-            clear_train_folder(out)
-        return _train_locked(
-            out, plan, save, save_every, (tensorboard, wandb, csv), checkpoint_every,
-            resume, restart, progress, say,
-        )  # fmt: skip
-
-
-def _train_locked(out: Path, plan, save, save_every, logs, every, resume, restart, progress, say):
-    import shutil
-
-    from bcrl.io.checkpoint import Checkpointer, checkpointed_episode, finished_run
-    from bcrl.training import Snapshots
-
-    cfg, spec = plan.cfg, plan.spec
-    saved = checkpointed_episode(out / "checkpoints")
-    if saved is not None and not resume:
-        if not restart:
-            raise ConfigError(
-                f"{out} has checkpoints at episode {saved}: add --resume to go on from "
-                "them, or --restart to discard them"
-            )
-        shutil.rmtree(out / "checkpoints")
-    if resume and finished_run(out, cfg):
-        say(f"{out} holds a finished run of this config; nothing to resume")
-        return None
-    if resume and saved is not None:
-        say(f"resuming at episode {saved} of {cfg.episodes}")
-    # kept after the run: resume with a larger budget trains on from them
-    ckpt = Checkpointer(out / "checkpoints", every, strict=True, keep=True) if every else None
-    snapshots = None
-    if save_every:
-        from bcrl.algos import acting_network
-        from bcrl.io import agent
-
-        def snapshot(seeds, episodes_done, state):
-            agent.save(
-                Path(save) / f"episode_{episodes_done}",
-                cfg,
-                spec,
-                state.params[acting_network(cfg)],
-                seeds,
-                episodes=episodes_done,
-            )
-
-        snapshots = Snapshots(save_every, snapshot)
-    log = _loggers(cfg, logs, append=resume)
-    try:
-        result = train(plan, progress, checkpoint=ckpt, resume=resume, log=log, snapshots=snapshots)
-    finally:
-        if log:
-            log.close()
-    result.save(out)
-    if save:
-        result.save_agent(save)
-    return result
-
-
-def _loggers(cfg, logs: tuple, append: bool):
-    """TensorBoard, W&B and a CSV log, any of them together; None without any."""
-    from bcrl.io import loggers
-
-    tensorboard, wandb, csv = logs
-    sinks: list[loggers.EpisodeSink] = []
-    if tensorboard:
-        sinks.append(loggers.TensorBoardSink(tensorboard))
-    if wandb:
-        sinks.append(loggers.WandbSink(wandb, cfg))
-    if csv:  # a resumed run appends: exact resume repeats equal points, if any
-        sinks.append(loggers.CsvSink(csv, append=append))
-    return loggers.Loggers(sinks) if sinks else None
 
 
 PLOT_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")

@@ -31,6 +31,7 @@ RANK = {
     "bcrl.episodes": 6,  # the training loop's two backends
     "bcrl.training": 6,
     "bcrl.callbacks": 6,  # what the training loop tells a user's callbacks
+    "bcrl.train_folder": 6,  # bcrl.train's bar and loggers, a train folder's checks and resume
     "bcrl.tools": 7,
     "bcrl.experiments": 7,
     "bcrl.analysis": 8,
