@@ -143,3 +143,15 @@ def test_the_aa_table_in_the_tuning_guide_is_its_results_file():
     doc = (root / "docs" / "guide" / "tuning.md").read_text()
     assert "\n".join(aa_false_positives.markdown_table(results)) in doc
     assert results["halves_n5"]["comparisons"] >= 100
+
+
+def test_the_onnx_export_table_is_its_results_file():
+    from pathlib import Path
+
+    from benchmarks import onnx_export
+
+    root = Path(__file__).resolve().parents[2]
+    results = json.loads((root / "benchmarks" / "onnx_export.json").read_text())
+    doc = (root / "docs" / "benchmarks.md").read_text()
+    assert "\n".join(onnx_export.markdown_table(results)) in doc
+    assert set(results["networks"]) == set(onnx_export.NETWORKS)
