@@ -105,3 +105,19 @@ def test_the_headline_says_where_the_two_scores_disagree():
     assert "mean return: where both learned, clearly ahead at 0 of 2" in text
     assert "Final-100 return, where both learned: clearly ahead at 2 of 2" in text
     assert "(the two scores disagree)" in text
+
+
+def test_uniform_dqn_beside_dqn_ebu_is_a_line_of_the_grid_not_another_arm():
+    """A grid panel of DQN-EBU's orders and uniform DQN at every rate (study-dqn-grid) is one
+    arm's grid with a 'dqn' line: it was two arms, so no curve, and its 75 cross-rate pairs
+    went into the report's family."""
+    runs = {}
+    for lr in (1e-4, 1e-3):
+        for order in ("forward", "backward", "random"):
+            runs[f"{order} {lr:g}"] = _run(order, lr, 20, 150, algo="dqn-ebu")
+        runs[f"uniform {lr:g}"] = _run("forward", lr, 20, 80, algo="dqn")
+    grid = ebr.panel_grid(runs)
+    assert grid is not None and set(grid) == {"forward", "backward", "random", "dqn"}
+    curves = ebr.curves(grid, "panel", "evaluation seeds 0-9")
+    assert [c.other for c in curves] == ["forward", "random", "dqn"]
+    assert all(p.mean[1] > 0 for p in curves[-1].points)  # backward clearly above uniform

@@ -21,6 +21,7 @@ from bcrl import stats
 from bcrl.analysis.compare import LEARNED_RULE, MIN_SEEDS, fmt_ci
 from bcrl.analysis.data import PanelRun, StoreData
 from bcrl.experiments.spec import Run
+from bcrl.registry import ALGORITHMS
 
 SCORES = (("mean", "mean return"), ("final", "final-100 return"))
 
@@ -49,9 +50,8 @@ def curves(grid: dict[str, dict[float, PanelRun]], panel: str, seeds: str) -> li
         return []
     back = grid["backward"]
     out = []
-    for other in ("forward", "random"):
-        if other not in grid:
-            continue
+    first = [o for o in ("forward", "random") if o in grid]  # then controls (uniform DQN)
+    for other in first + sorted(set(grid) - {"backward", *first}):
         rates = sorted(set(back) & set(grid[other]))
         if len(rates) < 2:
             continue
@@ -71,19 +71,26 @@ def curves(grid: dict[str, dict[float, PanelRun]], panel: str, seeds: str) -> li
     return out
 
 
-def _without_order_and_rate(cfg):
-    return cfg.replace(order="forward", lr=1.0, value_lr=None, seeds=(0,))
+def _arm_and_line(cfg):
+    """(the arm a run belongs to, its line in the arm's grid): the config less its order and
+    rate, and its order; an order-free control (uniform DQN beside DQN-EBU) belongs to the
+    algorithm it controls, on a line named after itself."""
+    treated = next((a.name for a in ALGORITHMS.values() if a.control == cfg.algo), None)
+    line = cfg.order if treated is None else cfg.algo
+    arm = cfg.replace(algo=treated or cfg.algo, order="forward", lr=1.0, value_lr=None)
+    return arm.replace(seeds=(0,)), line
 
 
 def panel_grid(runs: dict[str, PanelRun]) -> dict[str, dict[float, PanelRun]] | None:
-    """A panel whose runs are one arm at several orders x rates (the study specs): order ->
+    """A panel whose runs are one arm at several orders x rates (the study specs; an
+    order-free control beside it, uniform DQN beside DQN-EBU, is a line of its own): line ->
     rate -> run; None for any other panel."""
-    arms = {_without_order_and_rate(r.config) for r in runs.values()}
+    arms = {_arm_and_line(r.config)[0] for r in runs.values()}
     if len(arms) != 1:
         return None
     grid: dict[str, dict[float, PanelRun]] = {}
     for r in runs.values():
-        grid.setdefault(r.config.order, {})[r.config.lr] = r
+        grid.setdefault(_arm_and_line(r.config)[1], {})[r.config.lr] = r
     # every order at two or more rates (a tuned panel has each order at its own one rate)
     return grid if len(grid) > 1 and all(len(g) > 1 for g in grid.values()) else None
 
@@ -105,8 +112,8 @@ def tuning_grids(root: Path, panel, tunings: dict) -> dict[str, dict[float, Pane
                 rates[lr] = data.run(Run(f"{r.label} {lr:g}", cfg))
             except KeyError:
                 continue  # not trained yet
-        arms[r.config.order] = _without_order_and_rate(t.arm)
-        by_order[r.config.order] = rates
+        arm, line = _arm_and_line(t.arm)
+        arms[line], by_order[line] = arm, rates
     if "backward" not in arms:
         return {}
     return {o: g for o, g in by_order.items() if arms[o] == arms["backward"]}
