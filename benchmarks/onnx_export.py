@@ -69,12 +69,17 @@ def main(argv=None) -> int:
                 for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items():
                     runs[name].setdefault(k, []).append(v)
     out = {
-        "machine": {"cpu_count": os.cpu_count(), "load_before": load_before,
-                    "load_after": os.getloadavg()[0]},  # fmt: skip
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "load_before": load_before,
+            "load_after": os.getloadavg()[0],
+        },  # fmt: skip
         "repeats": args.repeats,
         "networks": {
-            name: {k: {"median": statistics.median(v), "min": min(v), "max": max(v)}
-                   for k, v in r.items()}  # fmt: skip
+            name: {
+                k: {"median": statistics.median(v), "min": min(v), "max": max(v)}
+                for k, v in r.items()
+            }  # fmt: skip
             for name, r in runs.items()
         },
     }
@@ -91,9 +96,7 @@ def markdown_table(out: dict) -> list[str]:
     rows = ["| network | " + " | ".join(c for _, c in cols) + " |",
             "|---|" + "---:|" * len(cols)]  # fmt: skip
     for name, r in out["networks"].items():
-        cells = [
-            f"{r[k]['median']:.2f} s ({r[k]['min']:.2f}-{r[k]['max']:.2f})" for k, _ in cols
-        ]
+        cells = [f"{r[k]['median']:.2f} s ({r[k]['min']:.2f}-{r[k]['max']:.2f})" for k, _ in cols]
         rows.append(f"| {name} | " + " | ".join(cells) + " |")
     return rows
 
