@@ -58,6 +58,13 @@ def test_the_tables_come_back_as_data_and_as_printed_lines(tuned):
     text = "\n".join(first.lines)
     assert text.startswith("tuning: each arm at every rate on tuning seeds 100, 101")
     assert "backward - forward: mean return" in text and "one step per episode" in text
+    # the report's effect-by-rate headlines, on the tuning seeds (every grid rate is there)
+    effect = [line for line in first.lines if line.startswith("effect by rate")]
+    assert [line.split(":")[0] for line in effect] == [
+        "effect by rate (tuning seeds 100, 101), backward - forward",
+        "effect by rate (tuning seeds 100, 101), backward - random",
+    ]  # fmt: skip
+    assert all("mean return" in line for line in effect)
     assert first.figure == out / "compare.png" and first.figure.stat().st_size > 10_000
     assert (out / "compare-tuning.png").is_file() and first.report == out / "report.md"
     # the folder is a store `bcrl report` reads: the same comparison family in its report

@@ -28,7 +28,7 @@ import tomli_w
 
 from bcrl import stats
 from bcrl.analysis import compare as rule
-from bcrl.analysis import comparisons, summary, tuning_report
+from bcrl.analysis import comparisons, effect_by_rate, summary, tuning_report
 from bcrl.analysis.data import StoreData
 from bcrl.analysis.report import write_store_report
 from bcrl.config import ExecOptions, TrainConfig
@@ -326,7 +326,8 @@ def read(out: Path, exp, seeds, summary: dict | None = None) -> CompareResult:
     tuning_frame = None
     if tunings is not None:
         tuning_frame = tuning_report.tuning_frame(exp, tunings)
-        lines += tuning_report.tuning_text(exp, tuning_frame) + [""]
+        lines += tuning_report.tuning_text(exp, tuning_frame)
+        lines += _effect_by_rate_lines(out, exp, tunings) + [""]
     empty = pd.DataFrame()
     if resolved is None:
         lines.append("tuning unfinished (a config failed); no arm evaluated")
@@ -369,6 +370,20 @@ def read(out: Path, exp, seeds, summary: dict | None = None) -> CompareResult:
         summary["runs"],
         summary["failures"],
     )
+
+
+def _effect_by_rate_lines(out: Path, exp, tunings) -> list[str]:
+    """The report's effect-by-rate headlines, on the tuning seeds (every grid rate is trained
+    there): backward - each other order at every common rate."""
+    seeds = next(iter(tunings.values())).tune.seeds
+    where = f"tuning seeds {', '.join(map(str, seeds))}"
+    return [
+        f"effect by rate ({where}), backward - {c.other}: {effect_by_rate.headline(c)}"
+        for panel in exp.panels
+        for c in effect_by_rate.curves(
+            effect_by_rate.tuning_grids(out, panel, tunings), panel.title, where
+        )
+    ]
 
 
 def _header(exp, arms: dict, seeds) -> list[str]:
