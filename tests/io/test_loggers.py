@@ -201,3 +201,13 @@ def test_env_steps_go_on_where_a_resumed_run_left_them(tmp_path, monkeypatch):
         mine = log[log.seed == seed].sort_values("episode")
         assert mine.env_steps.tolist() == m[m.seed == seed].env_steps.tolist()
         assert mine.episode.tolist() == list(range(8))
+
+
+def test_every_tag_has_its_peer_names_in_the_agents_guide():
+    from pathlib import Path
+
+    from bcrl.io import loggers
+
+    assert set(loggers.TAGS.values()) | {loggers.EPISODE_TAG} <= set(loggers.PEER_NAMES)
+    guide = Path(__file__).resolve().parents[2] / "docs" / "guide" / "agents.md"
+    assert "\n".join(loggers.peer_names_table()) in guide.read_text()

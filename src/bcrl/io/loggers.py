@@ -29,6 +29,30 @@ TAGS = {
     "updates": "train/optimizer_steps",
 }
 EPISODE_TAG = "episode/index"
+# bcrl's tag -> (Stable-Baselines3's nearest name, CleanRL's), for users who search for theirs
+# ("": no counterpart). SB3's rollout/ names are means over its last 100 episodes; bcrl logs
+# every episode, as CleanRL's charts/ do. The x-axis of all three is env steps.
+PEER_NAMES = {
+    "episode/return": ("rollout/ep_rew_mean", "charts/episodic_return"),
+    "episode/length": ("rollout/ep_len_mean", "charts/episodic_length"),
+    "loss/policy": ("train/policy_gradient_loss (PPO), train/policy_loss (A2C)",
+                    "losses/policy_loss"),
+    "loss/value": ("train/value_loss (PPO, A2C), train/loss (DQN)",
+                   "losses/value_loss (PPO), losses/td_loss (DQN)"),
+    "grad_norm/policy": ("", ""),
+    "grad_norm/value": ("", ""),
+    "train/optimizer_steps": ("train/n_updates", ""),
+    EPISODE_TAG: ("time/episodes", ""),
+    "eval/deterministic/return_mean": ("eval/mean_reward", ""),
+}  # fmt: skip
+
+
+def peer_names_table() -> list[str]:
+    """PEER_NAMES as the agents guide shows it (a test keeps the two equal)."""
+    rows = ["| bcrl | Stable-Baselines3 | CleanRL |", "|---|---|---|"]
+    for tag, (sb3, cleanrl) in PEER_NAMES.items():
+        rows.append(f"| `{tag}` | {sb3 or '-'} | {cleanrl or '-'} |")
+    return rows
 
 
 def episode_points(seeds, first_episode: int, columns: dict, diverged: set[int]):
