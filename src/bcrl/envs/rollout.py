@@ -14,6 +14,7 @@ the env) or, given an `epsilon`, epsilon-greedy on the network's outputs read as
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -195,3 +196,54 @@ class GymnasiumRollout:
     def close(self):
         for env in self.envs:
             env.close()
+
+
+class GymnaxEnv:
+    """A gymnax env behind the Gymnasium calls `play` makes (reset, step, close), its steps
+    compiled. gymnax's own GymnaxToGymWrapper steps uncompiled (milliseconds a step) and
+    resets inside `step`."""
+
+    def __init__(self, env, env_params):  # `envs.make_gymnax(spec)`'s pair
+        self._env, self._params = env, env_params
+        self._reset, self._step = jax.jit(self._env.reset_env), jax.jit(self._env.step_env)
+        self._truncated = jax.jit(self._env.is_truncated)
+        self._split, self._prng_key = jax.random.split, jax.random.PRNGKey
+        self._key: Any = None  # set by the first reset
+        self._state: Any = None
+
+    def reset(self, seed=None):
+        if seed is not None or self._key is None:
+            self._key = self._prng_key(0 if seed is None else seed)
+        self._key, k = self._split(self._key)
+        obs, self._state = self._reset(k, self._params)
+        return np.asarray(obs, np.float32).ravel(), {}
+
+    def step(self, action):
+        self._key, k = self._split(self._key)
+        obs, self._state, r, term, _ = self._step(k, self._state, action, self._params)
+        trunc = bool(self._truncated(self._state, self._params))
+        return np.asarray(obs, np.float32).ravel(), float(r), bool(term), trunc, {}
+
+    def close(self) -> None:
+        pass
+
+
+def play(policy, env, episodes: int, deterministic: bool, seed: int, before_step=None):
+    """The one way a saved agent plays (evaluate, render; a gymnax env through `GymnaxEnv`;
+    `policy` anything with `act(obs, deterministic, rng)`, a `bcrl.load` policy):
+    `episodes` episodes, the first reset with `seed`, actions drawn from an RNG seeded with it.
+    before_step(ep, step, return so far) runs before each step (render draws a frame).
+    Returns (the episodes' returns, their lengths)."""
+    rng = np.random.default_rng(seed)
+    returns, steps = [], []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed if ep == 0 else None)
+        total, n, done = 0.0, 0, False
+        while not done:
+            if before_step:
+                before_step(ep, n, total)
+            obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
+            total, n, done = total + float(r), n + 1, term or trunc
+        returns.append(total)
+        steps.append(n)
+    return returns, steps

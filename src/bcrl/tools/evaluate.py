@@ -4,11 +4,11 @@ Gymnasium env of the same name where there is one, else its gymnax env (DeepSea,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from bcrl import envs
+from bcrl.envs.rollout import GymnaxEnv, play
 from bcrl.errors import ConfigError
 from bcrl.io.agent import Policy
 
@@ -67,66 +67,15 @@ def playing_spec(env_id: str) -> envs.EnvSpec:
         return envs.resolve(env_id)
 
 
-class _GymnaxEnv:
-    """A gymnax env behind the Gymnasium calls `play` makes (reset, step, close), its steps
-    compiled. gymnax's own GymnaxToGymWrapper steps uncompiled (milliseconds a step) and
-    resets inside `step`."""
-
-    def __init__(self, spec: envs.EnvSpec):
-        import jax
-
-        self._env, self._params = envs.make_gymnax(spec)
-        self._reset, self._step = jax.jit(self._env.reset_env), jax.jit(self._env.step_env)
-        self._truncated = jax.jit(self._env.is_truncated)
-        self._split, self._prng_key = jax.random.split, jax.random.PRNGKey
-        self._key: Any = None  # set by the first reset
-        self._state: Any = None
-
-    def reset(self, seed=None):
-        if seed is not None or self._key is None:
-            self._key = self._prng_key(0 if seed is None else seed)
-        self._key, k = self._split(self._key)
-        obs, self._state = self._reset(k, self._params)
-        return np.asarray(obs, np.float32).ravel(), {}
-
-    def step(self, action):
-        self._key, k = self._split(self._key)
-        obs, self._state, r, term, _ = self._step(k, self._state, action, self._params)
-        trunc = bool(self._truncated(self._state, self._params))
-        return np.asarray(obs, np.float32).ravel(), float(r), bool(term), trunc, {}
-
-    def close(self) -> None:
-        pass
-
-
 def evaluate(
     policy: Policy, env_id: str, episodes: int = 100, deterministic: bool = False, seed: int = 0
 ) -> Evaluation:
     spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
-    env = _GymnaxEnv(spec) if spec.backend == "gymnax" else envs.make_gymnasium(spec)
+    gymnax = spec.backend == "gymnax"
+    env = GymnaxEnv(*envs.make_gymnax(spec)) if gymnax else envs.make_gymnasium(spec)
     try:
         returns, _ = play(policy, env, episodes, deterministic, seed)
     finally:
         env.close()
     return Evaluation(np.array(returns), spec.solve_threshold, spec.id)
-
-
-def play(policy: Policy, env, episodes: int, deterministic: bool, seed: int, before_step=None):
-    """The one way a saved agent plays (evaluate, render; a gymnax env through `_GymnaxEnv`):
-    `episodes` episodes, the first reset with `seed`, actions drawn from an RNG seeded with it.
-    before_step(ep, step, return so far) runs before each step (render draws a frame).
-    Returns (the episodes' returns, their lengths)."""
-    rng = np.random.default_rng(seed)
-    returns, steps = [], []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed if ep == 0 else None)
-        total, n, done = 0.0, 0, False
-        while not done:
-            if before_step:
-                before_step(ep, n, total)
-            obs, r, term, trunc, _ = env.step(policy.act(obs, deterministic, rng))
-            total, n, done = total + float(r), n + 1, term or trunc
-        returns.append(total)
-        steps.append(n)
-    return returns, steps

@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from bcrl import envs
+from bcrl.envs.rollout import play
 from bcrl.errors import ConfigError
 from bcrl.io.agent import Policy
-from bcrl.tools.evaluate import check_compatible, play, playing_spec
+from bcrl.tools.evaluate import check_compatible, playing_spec
 
 FORMATS = (".gif", ".mp4")
 
