@@ -3,7 +3,7 @@
 `render_agent`, `export_agent` for the saved-agent commands), and `train` is `bcrl.train`; the
 CLI only parses and prints. Bad input raises `bcrl.ConfigError` before anything is written.
 
-One job: the package's entry points. It is one module (~515 lines) because each function is
+One job: the package's entry points. It is one module (~480 lines) because each function is
 a command's whole contract (its checks before any folder is made, the store lock, then one
 call into the runner, the reports or the training loop) and users find them in one place;
 the work itself lives below it (`train_folder`, `training`, `experiments`, `analysis`, `io`),

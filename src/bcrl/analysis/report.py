@@ -2,7 +2,7 @@
 from the run store alone, in the order a reader meets them. The comparison tables (which runs
 pair, the headline, near-ties) are `comparisons.py`'s, the verdict rule `compare.py`'s, the
 figures `figures.py`'s, the data access `data.py`'s, the tuning section `tuning_report.py`'s,
-sweep reports `store_runs.py`'s. One job: assembling the report's text (~450 lines). It stays
+sweep reports `store_runs.py`'s. One job: assembling the report's text (~470 lines). It stays
 one module because what is left is one sequence: the sections in reading order over the same
 loaded store; each part with logic of its own already lives in the modules above."""
 

@@ -9,7 +9,7 @@ trains nothing twice, runs its seed batches on `workers` processes, and its verd
 reports' verdicts. The spec is kept in the store (DIR/specs/compare.toml); a folder holds one
 comparison.
 
-One module (~440 lines) for one job, a comparison: `plan` (the options checked, the spec
+One module (~450 lines) for one job, a comparison: `plan` (the options checked, the spec
 generated), `compare` (the store claimed and trained) and `read` (the store read back as the
 tables and the printed lines) share the spec's names (NAME, REFERENCE) and its one panel;
 what it computes lives elsewhere (tuning, the verdict rule, the report, `summary`).
