@@ -9,3 +9,11 @@ def write_result(out: dict, path: str) -> None:
         json.dump(out, f, indent=2)
         f.write("\n")
     print(json.dumps(out, indent=2))
+
+
+def machine(load_before: float) -> dict:
+    """The machine's record beside a result: its cores and the load before and after."""
+    import os
+
+    return {"cpu_count": os.cpu_count(), "load_before": load_before,
+            "load_after": os.getloadavg()[0]}  # fmt: skip

@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import write_result
+from benchmarks import machine, write_result
 
 NETWORKS = {"2x128": "128,128", "3x256": "256,256,256"}
 
@@ -69,11 +69,7 @@ def main(argv=None) -> int:
                 for k, v in json.loads(done.stdout.strip().splitlines()[-1]).items():
                     runs[name].setdefault(k, []).append(v)
     out = {
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "load_before": load_before,
-            "load_after": os.getloadavg()[0],
-        },  # fmt: skip
+        "machine": machine(load_before),
         "repeats": args.repeats,
         "networks": {
             name: {

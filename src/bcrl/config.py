@@ -27,6 +27,7 @@ MAX_EPISODES = 10**8
 MAX_TOTAL_STEPS = 10**12
 MAX_EVAL_EPISODES = 10_000  # per evaluation; they run side by side in memory
 MAX_NUM_ENVS = 4096  # per seed; their episodes are held in memory together
+MAX_ENV_WORKERS = 64  # worker processes stepping Gymnasium envs (env_workers)
 ALGOS = registry.names()  # each algorithm's flags: bcrl.registry, declared once
 VALUE_BASED = registry.names(value_based=True)  # their network gives action values; greedy
 EVAL_MODES = ("sampled", "deterministic")  # how evaluation during training acts
@@ -179,6 +180,12 @@ class TrainConfig:
         "envs per seed, each playing a whole episode with the same policy (a round); a2c and "
         "ppo train on the round's N episodes at once (backward: aligned at their ends), the "
         "others on each in the order they finished; --episodes counts every env's episodes",
+    )
+    # Results do not change with it: each worker steps the envs (and seeds) the process would.
+    env_workers: int = _option(
+        0,
+        "Gymnasium envs: step a batch's envs in N worker processes at once (0: in this "
+        "process, the faster on fast envs; see docs/benchmarks.md)",
     )
     # fewer host round-trips; progress updates between calls
     episodes_per_call: int = _option(50, "gymnax: episodes per compiled call")
@@ -399,6 +406,20 @@ class TrainConfig:
         n = self.num_envs
         if not isinstance(n, int) or not 1 <= n <= MAX_NUM_ENVS:
             raise ConfigError(f"num-envs must be an integer in [1, {MAX_NUM_ENVS:,}], got {n!r}")
+        w = self.env_workers
+        if not isinstance(w, int) or isinstance(w, bool) or not 0 <= w <= MAX_ENV_WORKERS:
+            raise ConfigError(
+                f"env-workers must be an integer in [0, {MAX_ENV_WORKERS}], got {w!r}"
+            )
+        if w and self.env.startswith(("gymnax:", "navix:", "envpool:")):
+            raise ConfigError(
+                f"env-workers {w} applies to Gymnasium envs; {self.env} steps inside "
+                + (
+                    "envpool's own threads"
+                    if self.env.startswith("envpool:")
+                    else "the compiled rollout"
+                )
+            )
         self.check_intervals(episodes=self.episodes, eval_every=self.eval_every)
 
     def check_intervals(self, **every: int | None) -> None:
@@ -516,7 +537,9 @@ class TrainConfig:
         """The config with the fields that cannot change results set to their defaults (the
         kernel too, for the algorithms that have only the JAX path)."""
         kernel = self.kernel if self.algo in FUSED else "jax"
-        return self.replace(seeds=(0,), episodes_per_call=50, seed_batch=None, kernel=kernel)
+        return self.replace(
+            seeds=(0,), episodes_per_call=50, seed_batch=None, kernel=kernel, env_workers=0
+        )
 
     def replace(self, **changes) -> TrainConfig:
         return dataclasses.replace(self, **changes)
@@ -550,6 +573,7 @@ ADDED_FIELDS = (
     "init_from",
     "total_steps",
     "num_envs",
+    "env_workers",
 )
 
 

@@ -253,13 +253,14 @@ class GymnasiumEpisodes:
         self.max_block = PIPELINE_EPISODES if self.pipelined else cfg.num_envs  # or a round
         self.rollouts = [
             GymnasiumRollout(
-                partial(envs.make_gymnasium, spec),
+                envs.host_source(spec, cfg.env_workers),
                 list(seeds)[part],
                 spec.max_steps,
                 spec.obs_dim,
                 cfg.activation,
                 algo.dist,
                 cfg.num_envs,
+                cfg.env_workers,
             )
             for part in self.parts
         ]

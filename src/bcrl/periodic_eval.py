@@ -112,7 +112,7 @@ class Evaluator:
         returns, lengths = np.zeros((b, m)), np.zeros((b, m))
         for j in range(m):  # episode j: the same env seed and action stream for every seed
             play = GymnasiumRollout(
-                partial(envs.make_gymnasium, self.spec),
+                envs.host_source(self.spec),
                 [EVAL_ENV_SEED - j] * b,
                 self.spec.max_steps,
                 self.spec.obs_dim,

@@ -16,6 +16,7 @@ the default seed batch) and `kernel_text` are the only separable parts, and are 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from bcrl import cache, envs
 from bcrl.algos import Algorithm, TrainState, fused, make_algorithm
 from bcrl.callbacks import CallbackError, Callbacks
 from bcrl.config import TrainConfig, seeds_text
+from bcrl.envs import host
 from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.errors import ConfigError
 from bcrl.io import agent, store
@@ -241,10 +243,30 @@ def with_own_env(cfg: TrainConfig, env) -> TrainConfig:
     so it is then named after yours); `cfg` as it is without one."""
     if env is None:
         return cfg
+    if host.is_vector_env(env):
+        return _with_vector_env(cfg, env)
     if cfg.env == TrainConfig().env:
         cfg = cfg.replace(env=envs.own_id(env))
     envs.register(cfg.env, *(env if isinstance(env, tuple) else (env,)))
     return cfg
+
+
+def _with_vector_env(cfg: TrainConfig, vec) -> TrainConfig:
+    """A Gymnasium VectorEnv as a learner's envs (`host.vector_env_settings`): its id and
+    size, which must agree with `cfg`'s where `cfg` sets them."""
+    env_id, n, workers = host.vector_env_settings(vec)
+    default = TrainConfig()
+    for name, value in (("env", env_id), ("num_envs", n)):
+        mine = getattr(cfg, name)
+        if mine != getattr(default, name) and mine != value:
+            raise ConfigError(f"{name} {mine!r} differs from the VectorEnv's {value!r}")
+    where = "in worker processes" if workers else "in this process"
+    print(
+        f"bcrl: {n} envs of {env_id} per seed, {where} (your VectorEnv gives the id and the "
+        "number; bcrl makes its own envs for each seed)",
+        file=sys.stderr,
+    )
+    return cfg.replace(env=env_id, num_envs=n, env_workers=workers or cfg.env_workers)
 
 
 def kernel_text(algo) -> str:

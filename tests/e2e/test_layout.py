@@ -182,7 +182,7 @@ def test_no_import_circles_even_through_function_level_imports():
 HEAVY = {
     "jax", "jaxlib", "flax", "optax", "gymnax", "gymnasium", "navix", "numpy", "scipy",
     "pandas", "pyarrow", "matplotlib", "ray", "wandb", "tensorboardX", "tqdm", "optuna",
-    "imageio", "PIL", "jax2onnx", "onnx", "onnxruntime", "tomli_w",
+    "imageio", "PIL", "jax2onnx", "onnx", "onnxruntime", "tomli_w", "envpool",
 }  # fmt: skip
 LAZY_ANYTHING = ("bcrl", "bcrl.api", "bcrl.__main__", "bcrl.cli")  # the entry points
 

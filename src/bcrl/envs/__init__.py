@@ -10,7 +10,8 @@ a Gymnasium env stepped from the host. Actions are discrete (a categorical polic
 Box (a diagonal Gaussian policy, `bcrl.core.policies`); observations are flat vectors (gymnax grid
 observations, as DeepSea's, are flattened). gymnax constructor options follow a '?':
 `gymnax:DeepSea-bsuite?size=10`. `navix:<id>` is a navix gridworld (`bcrl.envs.navix`), run
-through the gymnax interface (backend "gymnax": the whole rollout compiles).
+through the gymnax interface (backend "gymnax": the whole rollout compiles). `envpool:<id>` is
+envpool's C++ env (the `envpool` extra), stepped from the host in one batch (`bcrl.envs.host`).
 Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a gymnax
 `Environment` instance or a Gymnasium env factory; `bcrl.register_env`).
 """
@@ -22,9 +23,9 @@ import difflib
 import sys
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 
-from bcrl.envs import navix, sparse
+from bcrl.envs import host, navix, sparse
 from bcrl.envs.gymnax_import import gymnax as _gymnax
 from bcrl.errors import ConfigError
 
@@ -43,7 +44,7 @@ _SUPPORTED = (
 @dataclass(frozen=True)
 class EnvSpec:
     id: str  # canonical id, e.g. "CartPole-v1" or "gymnax:CartPole-v1"
-    backend: str  # "gymnax" (JAX envs, navix's too: compiled rollouts) | "gymnasium"
+    backend: str  # "gymnax" (JAX envs, navix's too: compiled rollouts) | "gymnasium" | "envpool"
     name: str  # id without the backend prefix
     obs_dim: int
     n_actions: int  # discrete actions; 0 for a continuous action space
@@ -273,7 +274,28 @@ def resolve(env_id: str) -> EnvSpec:
     if env_id.startswith(navix.NAVIX_PREFIX):
         name = env_id[len(navix.NAVIX_PREFIX) :]
         return EnvSpec(env_id, "gymnax", name, solve_threshold=None, **navix.describe(env_id))
+    if env_id.startswith(host.ENVPOOL_PREFIX):
+        return _resolve_envpool(env_id)
     return _resolve_gymnasium(env_id)
+
+
+def _resolve_envpool(env_id: str) -> EnvSpec:
+    """`envpool:NAME`: envpool's C++ env NAME, stepped from the host in one batch."""
+    import gymnasium as gym
+
+    name = env_id[len(host.ENVPOOL_PREFIX) :]
+    obs_space, act_space, limit, threshold = host.envpool_spaces(env_id, name)
+    discrete = isinstance(act_space, gym.spaces.Discrete)
+    obs_dim = _check_spaces(env_id, act_space, tuple(obs_space.shape or ()), discrete)
+    return EnvSpec(
+        id=env_id,
+        backend="envpool",
+        name=name,
+        obs_dim=obs_dim,
+        max_steps=limit,
+        solve_threshold=None if threshold is None else float(threshold),
+        **_actions(env_id, act_space, discrete),
+    )
 
 
 def _registered_gymnasium_id(env_id: str) -> str:
@@ -449,6 +471,26 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
 
 
 def make_gymnasium(spec: EnvSpec, **kwargs):
+    """One host env of `spec` (Gymnasium's, or an envpool env behind the same calls)."""
     import gymnasium as gym
 
+    if spec.backend == "envpool":
+        if kwargs:
+            raise ConfigError(
+                f"env {spec.id!r}: envpool envs draw no frames; `bcrl evaluate` plays it"
+            )
+        return host.EnvpoolEnv(spec.name)
     return gym.make(_registered_gymnasium_id(spec.name), **kwargs)
+
+
+def host_source(spec: EnvSpec, env_workers: int = 0):
+    """What a host rollout makes its envs from (`host.make_group`): envpool's maker, a factory
+    that worker processes can unpickle (Gymnasium's registration of the id, which carries a
+    user's env), or `make_gymnasium`."""
+    import gymnasium as gym
+
+    if spec.backend == "envpool":
+        return host.EnvpoolMaker(spec.name)
+    if env_workers > 0:
+        return partial(gym.make, gym.spec(_registered_gymnasium_id(spec.name)))
+    return partial(make_gymnasium, spec)

@@ -23,6 +23,7 @@ import numpy as np
 from bcrl.core.networks import numpy_forward
 from bcrl.core.policies import Categorical, DiagGaussian
 from bcrl.core.trajectory import Trajectory
+from bcrl.envs import host
 
 
 def epsilon_greedy_logits(q: jax.Array, epsilon) -> jax.Array:
@@ -96,27 +97,28 @@ def env_seed(seed: int, j: int) -> int:
 
 
 class GymnasiumRollout:
-    """`num_envs` Gymnasium envs and NumPy generators per seed; `collect` plays one episode
-    each.
+    """`num_envs` host envs and NumPy generators per seed; `collect` plays one episode each.
 
     Seeding: each env is reset with `seed=env_seed(seed, j)` once, then continues its own RNG;
     its actions are drawn from `np.random.default_rng` of the same seed. A seed's episodes never
-    depend on other seeds.
+    depend on other seeds. The envs step in this process, in `env_workers` processes, or in
+    envpool (`bcrl.envs.host`): the same episodes either way, where the envs are the same.
     """
 
     def __init__(
         self,
-        make_env: Callable,
+        make_env,
         seeds,
         max_len: int,
         obs_dim: int,
         activation: str,
         dist: Categorical | DiagGaussian,
         num_envs: int = 1,
+        env_workers: int = 0,
     ):
         self.num_envs = num_envs
         self.seeds = [env_seed(s, j) for s in seeds for j in range(num_envs)]  # one per env
-        self.envs = [make_env() for _ in self.seeds]
+        self.envs = host.make_group(make_env, self.seeds, env_workers)
         self.dist = dist
         self.rngs = [np.random.default_rng(s) for s in self.seeds]
         self.max_len, self.obs_dim, self.activation = max_len, obs_dim, activation
@@ -128,7 +130,7 @@ class GymnasiumRollout:
         """policy_params: the batched (seeds-first) Flax params, on host as NumPy arrays.
         `deterministic`: the distribution's mode instead of a sample (no random numbers).
         With num_envs N > 1 every field has a leading (seeds, N)."""
-        n = len(self.envs)
+        n = len(self.seeds)
         if self.num_envs > 1:  # one row of parameters per env, once per episode
             policy_params = jax.tree.map(lambda x: np.repeat(x, self.num_envs, 0), policy_params)
         obs = np.zeros((n, self.max_len, self.obs_dim), np.float32)
@@ -137,12 +139,7 @@ class GymnasiumRollout:
         length = np.zeros(n, np.int32)
         terminated = np.zeros(n, bool)
         last_obs = np.zeros((n, self.obs_dim), np.float32)
-        current = np.stack(
-            [
-                env.reset(seed=s if self.first else None)[0]
-                for env, s in zip(self.envs, self.seeds, strict=True)
-            ]
-        ).astype(np.float32)
+        current = self.envs.reset(self.first).astype(np.float32)
         self.first = False
         active = np.arange(n)
         params_active, rngs_active = policy_params, self.rngs  # re-sliced when an env ends
@@ -154,17 +151,13 @@ class GymnasiumRollout:
                 else self.dist.np_sample(rngs_active, logits, epsilon)
             )
             obs[active, t], actions[active, t] = current[active], drawn
-            still = []
-            for j, i in enumerate(active):
-                o, r, term, trunc, _ = self.envs[i].step(self.dist.np_env_action(drawn[j]))
-                rewards[i, t] = r
-                current[i] = o
-                if term or trunc:
-                    length[i], terminated[i], last_obs[i] = t + 1, term, o
-                else:
-                    still.append(i)
-            if len(still) < len(active):
-                active = np.array(still, dtype=int)
+            o, r, term, trunc = self.envs.step(active, [self.dist.np_env_action(a) for a in drawn])
+            rewards[active, t], current[active] = r, o
+            ended = term | trunc
+            done = active[ended]
+            length[done], terminated[done], last_obs[done] = t + 1, term[ended], o[ended]
+            if ended.any():
+                active = active[~ended]
                 if len(active) == 0:
                     break
                 params_active = jax.tree.map(lambda x, a=active: x[a], policy_params)
@@ -181,21 +174,17 @@ class GymnasiumRollout:
         return {
             "first": self.first,
             "actions": [r.bit_generator.state for r in self.rngs],
-            "envs": [e.unwrapped.np_random.bit_generator.state for e in self.envs],
+            "envs": self.envs.rng_state(),
         }
 
     def set_rng_state(self, state: dict) -> None:
         self.first = state["first"]
         for r, s in zip(self.rngs, state["actions"], strict=True):
             r.bit_generator.state = s
-        for e, s in zip(self.envs, state["envs"], strict=True):
-            gen = np.random.Generator(getattr(np.random, s["bit_generator"])())
-            gen.bit_generator.state = s
-            e.unwrapped.np_random = gen
+        self.envs.set_rng_state(state["envs"])
 
     def close(self):
-        for env in self.envs:
-            env.close()
+        self.envs.close()
 
 
 class GymnaxEnv:
