@@ -3,12 +3,11 @@
 `render_agent`, `export_agent` for the saved-agent commands), and `train` is `bcrl.train`; the
 CLI only parses and prints. Bad input raises `bcrl.ConfigError` before anything is written.
 
-One job: the package's entry points. It is one module (~480 lines) because each function is
-a command's whole contract (its checks before any folder is made, the store lock, then one
-call into the runner, the reports or the training loop) and users find them in one place;
-the work itself lives below it (`train_folder`, `training`, `experiments`, `analysis`, `io`),
-and `plot`, `report` and `sweep` are most of the length. Heavy modules are imported inside
-the functions so that `bcrl.api` loads only what a call needs."""
+One job: the package's entry points, each a command's whole contract (its checks before any
+folder is made, then one call below); `compare`, `reproduce`, `sweep` and `search` are
+`bcrl.workflows`' (plan -> runner -> report), re-exported. The work lives below (`workflows`,
+`train_folder`, `training`, `analysis`, `io`, `tools`). Heavy modules are imported inside the
+functions so that `bcrl.api` loads only what a call needs."""
 
 from __future__ import annotations
 
@@ -16,11 +15,14 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions, TrainConfig
+from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.experiments.comparison import compare as compare  # bcrl.compare
 from bcrl.io import paths
 from bcrl.train_folder import train_to as train_to  # bcrl train --out
+from bcrl.workflows import compare as compare  # bcrl.compare
+from bcrl.workflows import reproduce as reproduce  # bcrl.reproduce
+from bcrl.workflows import search as search  # bcrl.search
+from bcrl.workflows import sweep as sweep  # bcrl.sweep
 
 if TYPE_CHECKING:  # for the signatures only: these modules load inside the functions
     import pandas as pd
@@ -197,198 +199,12 @@ def verify(
     return out
 
 
-def reproduce(
-    figure: str,
-    out: str | Path,
-    seeds: Sequence[int] | None = None,
-    *,
-    quick: bool = False,
-    workers: int = 1,
-    seed_batch: int | None = None,
-    make_progress: Callable | None = None,
-    log: Callable[[str], None] | None = None,
-) -> dict:
-    """Train a paper figure, a group (all, tuned, beyond) or a spec file into the resumable
-    store `out`, then write its report. Returns the runner's summary with `timings`
-    (training seconds per experiment) and `report` (the report's path)."""
-    from bcrl.experiments import runner, spec
-    from bcrl.io import store
-
-    out = Path(out)
-    exps = spec.select(figure, quick=quick)
-    if seeds is None:
-        seeds = range(spec.QUICK["seeds"] if quick else spec.DEFAULT_SEEDS)
-    seeds = list(seeds)
-    options = ExecOptions(workers=workers, seed_batch=seed_batch).check()
-    for exp in exps:
-        if exp.tune:
-            exp.tune.check_disjoint(seeds)
-    paths.check_out_dir(out)
-    paths.refuse_train_folder(out)
-    with store.StoreLock(out):
-        runner.write_manifest(out, [e.name for e in exps], seeds, quick)
-        if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
-            store.write_text(out / runner.SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
-        summary = runner.reproduce(
-            exps,
-            out,
-            seeds,
-            make_progress=make_progress,
-            options=options,
-            lock=False,
-            **({} if log is None else {"log": log}),  # type: ignore[arg-type]
-        )
-    summary["timings"] = runner.figure_timings(out, exps, seeds)
-    # the store's whole report, as `bcrl report` writes it (one writer): the manifest lists
-    # every experiment the store holds, not only this call's
-    summary["report"] = report(out)
-    return summary
-
-
 def report(directory: str | Path, out: str | Path | None = None) -> Path:
     """Write DIR/report.md (and its figures) from the store, a reproduction's or a sweep's;
     `out`: another folder for them (a store that cannot be written)."""
-    from bcrl.analysis.report import write_store_report
-    from bcrl.experiments import runner
-    from bcrl.io import store
+    from bcrl.analysis import reports
 
-    root = Path(directory)
-    dest = Path(out) if out is not None else None
-    if dest is not None:
-        paths.check_out_dir(dest)
-        dest.mkdir(parents=True, exist_ok=True)
-    manifest = root / runner.MANIFEST
-    from bcrl.experiments import search as searches
-
-    if (root / searches.MANIFEST).is_file():
-        return search_report(root, dest)
-    if not manifest.is_file():
-        if not (root / store.RUNS).is_dir():
-            raise ConfigError(
-                f"{root} is not a run store (no {runner.MANIFEST}, no runs/); make one with "
-                "`bcrl reproduce` or `bcrl sweep`"
-            )
-        from bcrl.analysis.store_runs import sweep_report
-
-        title = root.name
-        if (root / "sweep.json").is_file():
-            try:
-                title = str(store.read_json(root / "sweep.json").get("name", title))
-            except (OSError, ValueError, AttributeError):
-                pass
-        return sweep_report(root, title, dest)
-    return write_store_report(root, dest)
-
-
-def sweep(
-    spec_path: str | Path,
-    out: str | Path,
-    *,
-    workers: int = 1,
-    seed_batch: int | None = None,
-    backend: str = "local",
-    address: str | None = None,
-    max_configs: int = MAX_SWEEP_CONFIGS,
-    make_progress: Callable | None = None,
-) -> dict:
-    """Train every config x seed of a sweep spec into the resumable store `out` (locally or
-    on Ray). Returns the runner's summary with `planned` (configs x seeds of the sweep)."""
-    from bcrl.experiments import runner
-    from bcrl.experiments import sweep as sweeps
-    from bcrl.io import store
-
-    options = ExecOptions(workers, seed_batch, backend, address, max_configs).check()
-    if backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ConfigError("the ray backend needs Ray: pip install -e '.[ray]'") from None
-        from bcrl.experiments.executors import check_reachable
-
-        check_reachable(address)  # before any work: ray.init retries a dead address for minutes
-    exp, seeds = sweeps.load(str(spec_path), max_configs)
-    out = Path(out)
-    paths.check_out_dir(out)  # a file, a long or unwritable path: before reading the folder
-    sweeps.claim_folder(out, exp, write=False)  # refuse before touching the folder
-    from bcrl.training import preflight
-
-    preflight(exp.configs(), seeds)  # no store is left by a config that cannot train
-    with store.StoreLock(out):
-        sweeps.claim_folder(out, exp)
-        summary = runner.reproduce(
-            [exp],
-            Path(out),
-            seeds,
-            log=runner.log_as("bcrl sweep"),
-            make_progress=make_progress,
-            options=options,
-            lock=False,
-        )
-    summary["name"] = exp.name
-    summary["planned"] = len(exp.configs()) * len(seeds)
-    return summary
-
-
-def search(
-    spec_path: str | Path,
-    out: str | Path,
-    *,
-    eval_seeds: Sequence[int] | None = tuple(range(10)),
-    seed_batch: int | None = None,
-    log: Callable[[str], None] | None = None,
-) -> Path:
-    """Run a `[search]` spec into the store `out` (resumable: finished trials are never
-    retrained), train the best trial on `eval_seeds` (None: skip) and write out/report.md.
-    Returns the report's path."""
-    from bcrl.experiments import runner
-    from bcrl.experiments import search as searches
-    from bcrl.experiments.spec import read_spec_text
-    from bcrl.io import store
-
-    say = log or runner.log_as("bcrl search")
-    s = searches.load(spec_path)
-    if eval_seeds:
-        s.check_disjoint(eval_seeds)
-    searches.check_available()
-    ExecOptions(seed_batch=seed_batch).check()
-    out = Path(out)
-    paths.check_out_dir(out)
-    text = read_spec_text(Path(spec_path))
-    searches.claim_folder(out, s, text, write=False)  # refuse before touching the folder
-    with store.StoreLock(out):
-        searches.claim_folder(out, s, text)
-        searches.run(out, s, seed_batch=seed_batch, log=say)
-        if eval_seeds:
-            searches.evaluate_best(out, s, eval_seeds, seed_batch, log=say)
-            manifest = {"name": s.name, "spec": text, "eval_seeds": list(eval_seeds)}
-            store.write_json(out / searches.MANIFEST, manifest)
-        path = out / "report.md"
-        store.write_text(path, searches.report(out, s, eval_seeds))
-    return path
-
-
-def search_report(directory: Path, dest: Path | None = None) -> Path:
-    """report.md of a search store, from its recorded spec, study and runs."""
-    import tomllib
-
-    from bcrl.config import parse_seeds
-    from bcrl.experiments import search as searches
-    from bcrl.io import store
-
-    try:
-        manifest = store.read_json(directory / searches.MANIFEST)
-        s = searches.parse(tomllib.loads(manifest["spec"]), f"{directory.name}/search.json")
-        seeds = manifest.get("eval_seeds")
-        seeds = None if seeds is None else parse_seeds(seeds)
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise ConfigError(
-            f"{directory / searches.MANIFEST} is damaged ({type(e).__name__}); it holds the "
-            "search's spec: restore it"
-        ) from None
-    searches.check_available()
-    path = (dest or directory) / "report.md"
-    store.write_text(path, searches.report(directory, s, seeds))
-    return path
+    return reports.report(Path(directory), Path(out) if out is not None else None)
 
 
 # evaluate plays its episodes one after another on the host; render keeps every frame

@@ -41,6 +41,16 @@ def test_the_loggers_and_callbacks_example_stops_early_and_logs(capsys, tmp_path
     assert (tmp_path / "runs" / "api-log.csv").stat().st_size > 0
 
 
+def test_the_vector_env_example_trains_its_four_envs(capsys):
+    code = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)[3]
+    scope: dict = {}
+    exec(compile(code, str(DOC), "exec"), scope)
+    m = scope["result"].metrics
+    assert len(m) == 200 and scope["result"].config.num_envs == 4
+    first, last = (float(x) for x in capsys.readouterr().out.split(":")[1].split())
+    assert last > first  # it learns, as num_envs=4 does
+
+
 ROOT = Path(__file__).resolve().parents[2]
 STORES = sorted(p.parent.relative_to(ROOT) for p in ROOT.glob("docs/*/reproduce.json"))
 

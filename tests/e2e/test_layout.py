@@ -35,9 +35,8 @@ RANK = {
     "bcrl.tools": 7,
     "bcrl.experiments": 7,
     "bcrl.analysis": 8,
+    "bcrl.workflows": 9,  # plan -> runner -> report in one call (bcrl.compare)
     "bcrl.api": 9,  # the Python API of reproduce/report/sweep: above the reports
-    "bcrl.experiments.comparison": 9,  # bcrl.compare: a spec through the runner and the report
-    "bcrl.experiments.search": 9,  # bcrl search: trials through the runner, and its report
     "bcrl.cli": 10,
     "bcrl.__main__": 11,
 }

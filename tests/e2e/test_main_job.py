@@ -1,12 +1,13 @@
 """The README's main job prints what its committed store (docs/demo) holds: the printed block
 is re-derived from the stored runs through the code `bcrl compare` prints with
-(`comparison.plan` and `comparison.read`), without training. Its configs and seeds are those
+(`comparison.plan` and `comparison_report.read`), without training. Its configs and seeds are those
 of fig2-tuned's panel (b) at the chosen rates (the standard update at its chosen 1e-3); the
 JAX-path figure the README quotes beside it is re-derived from the reproduction store."""
 
 import re
 from pathlib import Path
 
+from bcrl.analysis import comparison_report
 from bcrl.cli import _rates
 from bcrl.config import TrainConfig, parse_seeds
 from bcrl.experiments import comparison
@@ -36,12 +37,14 @@ def _printed(command: str, store: str, **fields) -> tuple[list[str], str]:
         **fields,
     )
     exp, text = comparison.plan(
-        cfg,
-        opt["--orders"].split(","),
-        lr=_rates(opt["--lr"]),
-        reference_lr=float(opt["--reference-lr"]),
+        comparison.ComparisonRequest(
+            cfg,
+            opt["--orders"].split(","),
+            lr=_rates(opt["--lr"]),
+            reference_lr=float(opt["--reference-lr"]),
+        )
     )
-    got = comparison.read(ROOT / store, exp, list(cfg.seeds))
+    got = comparison_report.read(ROOT / store, exp, list(cfg.seeds))
     lines = [x for x in got.lines if not x.startswith("wall: ")]
     while lines and not lines[0]:  # the blank line after the progress lines
         lines.pop(0)

@@ -9,33 +9,24 @@ trains nothing twice, runs its seed batches on `workers` processes, and its verd
 reports' verdicts. The spec is kept in the store (DIR/specs/compare.toml); a folder holds one
 comparison.
 
-One module (~450 lines) for one job, a comparison: `plan` (the options checked, the spec
-generated), `compare` (the store claimed and trained) and `read` (the store read back as the
-tables and the printed lines) share the spec's names (NAME, REFERENCE) and its one panel;
-what it computes lives elsewhere (tuning, the verdict rule, the report, `summary`).
+This module plans one: `plan` (the options checked, the spec generated), `claim` (a folder
+holds one comparison), `plan_line`. `bcrl.workflows.compare` trains it and
+`analysis.comparison_report.read` reads the store back.
 """
 
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
-import pandas as pd
 import tomli_w
 
-from bcrl import stats
-from bcrl.analysis import compare as rule
-from bcrl.analysis import comparisons, effect_by_rate, summary, tuning_report
-from bcrl.analysis.data import StoreData
-from bcrl.analysis.report import write_store_report
-from bcrl.config import ExecOptions, TrainConfig
+from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
 from bcrl.io import paths, store
-from bcrl.training import preflight, with_own_env
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -51,21 +42,6 @@ _PER_ARM = ("env", "order", "lr", "value_lr", "seeds", "episodes", "seed_batch")
 def default_grid(lr: float) -> tuple[float, float, float]:
     """The 1-3-10 grid around a rate: 1e-4 -> (3e-5, 1e-4, 3e-4)."""
     return tuning.ladder_step(lr, up=False), lr, tuning.ladder_step(lr, up=True)
-
-
-@dataclass(frozen=True)
-class CompareResult:
-    """What a comparison found, as data (the printed tables are `lines`)."""
-
-    store: Path
-    report: Path  # STORE/report.md, with the figures beside it
-    figure: Path  # STORE/compare.png: the curves at the compared (tuned) rates
-    arms: pd.DataFrame  # per arm: rate, seeds, solved, IQM [95% CI] of the scores
-    verdicts: pd.DataFrame  # backward against each other arm, by the reports' rule
-    tuning: pd.DataFrame | None  # per arm and rate tried: score IQM [95% CI], chosen, flags
-    lines: list[str]
-    runs_trained: int
-    failures: dict  # config key -> error, for configs that raised (their arms are missing)
 
 
 def _per_order(name: str, value, orders: Sequence[str]):
@@ -138,7 +114,7 @@ def spec_doc(
     return doc
 
 
-def _claim(out: Path, text: str) -> None:
+def claim(out: Path, text: str) -> None:
     """A folder holds one comparison: refuse one whose kept spec differs, or another store."""
 
     kept = out / runner.SPECS / f"{NAME}.toml"
@@ -160,97 +136,30 @@ def _claim(out: Path, text: str) -> None:
     paths.refuse_train_folder(out)
 
 
-def compare(
-    cfg: TrainConfig,
-    out: str | Path,
-    orders: Sequence[str] | None = None,
-    *,
-    lr: float | Mapping[str, float] | None = None,
-    value_lr: float | Mapping[str, float] | None = None,
-    tune: bool = False,
-    tune_lrs: Sequence[float] | None = None,
-    tune_seeds: Sequence[int] = tuning.DEFAULT_SEEDS,
-    tune_extend: int = EXTEND,
-    reference: bool | None = None,
-    reference_lr: float | None = None,
-    workers: int = 1,
-    make_progress: Callable | None = None,
-    log: Callable[[str], None] | None = None,
-    env=None,
-) -> CompareResult:
-    """Train `orders` of `cfg` (its env, algorithm, budget and options; its order and rates
-    are replaced per arm) on `cfg.seeds` into the store `out`, and read the comparison back.
+@dataclass(frozen=True)
+class ComparisonRequest:
+    """What a comparison is asked for (`bcrl.compare`'s arguments, less where it trains):
+    `cfg` gives the env, algorithm, budget, options and evaluation seeds."""
 
-    Without `tune`: each order at `lr` (one rate, or a mapping order -> rate; default
-    cfg.lr). With `tune`: every arm, the one-step-per-episode reference included, is tuned on
-    its own over `tune_lrs` (default: the 1-3-10 grid around cfg.lr, extended at an edge up
-    to `tune_extend` times) on `tune_seeds` (disjoint from cfg.seeds), then evaluated at its
-    chosen rate. `reference`: add the one-step-per-episode arm (default: with `tune`, for
-    REINFORCE with or without baseline; without `tune` it needs `reference_lr`). `env`: your
-    own env, as `bcrl.train` takes it (a Gymnasium Env instance, a factory, a gymnax
-    Environment), registered under cfg.env (or a name derived from it). Bad input raises
-    ConfigError before any file is written."""
-
-    if env is not None:
-        if workers != 1:
-            raise ConfigError(
-                "your own env object lives in this process, and workers > 1 train in others: "
-                "use workers=1, or register it in a module the workers import"
-            )
-        cfg = with_own_env(cfg, env)
-
-    exp, text = plan(
-        cfg,
-        orders,
-        lr=lr,
-        value_lr=value_lr,
-        tune=tune,
-        tune_lrs=tune_lrs,
-        tune_seeds=tune_seeds,
-        tune_extend=tune_extend,
-        reference=reference,
-        reference_lr=reference_lr,
-    )
-    out = Path(out)
-    seeds = list(cfg.seeds)
-    options = ExecOptions(workers=workers, seed_batch=cfg.seed_batch).check()
-    paths.check_out_dir(out)
-    if out.is_dir():
-        _claim(out, text)
-    preflight(exp.arms(), seeds)  # no store is left by an arm that cannot train
-    say = log or runner.log_as("bcrl compare")
-    with store.StoreLock(out):
-        _claim(out, text)
-        runner.write_manifest(out, [NAME], seeds, quick=False)
-        store.write_text(out / runner.SPECS / f"{NAME}.toml", text)
-        say(_plan_line(out, exp, seeds))
-        summary = runner.reproduce(
-            [exp],
-            out,
-            seeds,
-            log=say,
-            make_progress=make_progress,
-            options=options,
-            lock=False,
-        )
-    write_store_report(out)
-    return read(out, exp, seeds, summary)
+    cfg: TrainConfig
+    orders: Sequence[str] | None = None
+    lr: float | Mapping[str, float] | None = None
+    value_lr: float | Mapping[str, float] | None = None
+    tune: bool = False
+    tune_lrs: Sequence[float] | None = None
+    tune_seeds: Sequence[int] = tuning.DEFAULT_SEEDS
+    tune_extend: int = EXTEND
+    reference: bool | None = None
+    reference_lr: float | None = None
 
 
-def plan(
-    cfg: TrainConfig,
-    orders: Sequence[str] | None = None,
-    *,
-    lr: float | Mapping[str, float] | None = None,
-    value_lr: float | Mapping[str, float] | None = None,
-    tune: bool = False,
-    tune_lrs: Sequence[float] | None = None,
-    tune_seeds: Sequence[int] = tuning.DEFAULT_SEEDS,
-    tune_extend: int = EXTEND,
-    reference: bool | None = None,
-    reference_lr: float | None = None,
-):
+def plan(request: ComparisonRequest):
     """The comparison `compare` trains, checked: (the Experiment, its spec's TOML text)."""
+    cfg, orders, lr, value_lr, tune = (
+        request.cfg, request.orders, request.lr, request.value_lr, request.tune
+    )  # fmt: skip
+    tune_lrs, tune_seeds, tune_extend = request.tune_lrs, request.tune_seeds, request.tune_extend
+    reference, reference_lr = request.reference, request.reference_lr
     orders = _check_orders(orders if orders is not None else TUNED_ORDERS if tune else PLAIN_ORDERS)
     tune_table = None
     if tune:
@@ -293,7 +202,7 @@ def plan(
     return exp, text
 
 
-def _plan_line(out: Path, exp, seeds) -> str:
+def plan_line(out: Path, exp, seeds) -> str:
     """How many runs the comparison will train (before any does)."""
     panel = exp.panels[0]
     arms = list(dict.fromkeys(r.config for r in panel.runs + panel.reference))
@@ -312,141 +221,3 @@ def _plan_line(out: Path, exp, seeds) -> str:
         f"runs ({len(seeds)} seeds per arm; more for a near-tie); each batch's time and an "
         "estimate of the time left follow"
     )
-
-
-def read(out: Path, exp, seeds, summary: dict | None = None) -> CompareResult:
-    """The comparison `exp` (from `plan`) as its store `out` holds it, on `seeds`; `summary`:
-    the runner's, for the runs trained and the failures."""
-    out = Path(out)
-    report = out / "report.md"
-    summary = summary or {"runs": 0, "failures": {}}
-    tunings = tuning.tune_experiment(out, exp) if exp.tune is not None else None
-    resolved = tuning.resolve(exp, tunings) if tunings is not None else exp
-    lines: list[str] = []
-    tuning_frame = None
-    if tunings is not None:
-        tuning_frame = tuning_report.tuning_frame(exp, tunings)
-        lines += tuning_report.tuning_text(exp, tuning_frame)
-        lines += _effect_by_rate_lines(out, exp, tunings) + [""]
-    empty = pd.DataFrame()
-    if resolved is None:
-        lines.append("tuning unfinished (a config failed); no arm evaluated")
-        return CompareResult(
-            out, report, out / f"{NAME}.png", empty, empty, tuning_frame, lines,
-            summary["runs"], summary["failures"],
-        )  # fmt: skip
-    data = StoreData(out, [resolved], seeds)
-    panel = resolved.panels[0]
-    try:
-        runs = data.panel_runs(NAME, panel.id)
-    except KeyError as e:
-        lines.append(f"an arm has no finished run ({e.args[0]}); see the failed.json beside it")
-        return CompareResult(
-            out, report, out / f"{NAME}.png", empty, empty, tuning_frame, lines,
-            summary["runs"], summary["failures"],
-        )  # fmt: skip
-    ref = data.reference(NAME, panel.id)
-    arms = dict(runs) | ({REFERENCE: ref} if ref is not None else {})
-    runner_up = tuning.runner_ups(tunings) if tunings is not None else None
-    rows = comparisons.comparisons(data, resolved, panel, ref is not None, runner_up)
-    words = rule.holm([r.diff for r in rows])
-    lines += _header(resolved, arms, seeds)
-    lines += _solve_table(arms, seeds)
-    lines += _summary_lines(arms)
-    lines += [
-        f"{r.label} vs {r.other}: {r.fragile().removeprefix('; ').replace('**', '')}"
-        for r in rows
-        if r.fragile()
-    ]
-    lines.append("wall: " + ", ".join(f"{k} {_wall(out, a):.0f} s" for k, a in arms.items()))
-    return CompareResult(
-        out,
-        report,
-        out / f"{NAME}.png",
-        _arms_frame(arms),
-        comparisons.verdict_frame(rows, words),
-        tuning_frame,
-        lines,
-        summary["runs"],
-        summary["failures"],
-    )
-
-
-def _effect_by_rate_lines(out: Path, exp, tunings) -> list[str]:
-    """The report's effect-by-rate headlines, on the tuning seeds (every grid rate is trained
-    there): backward - each other order at every common rate."""
-    seeds = next(iter(tunings.values())).tune.seeds
-    where = f"tuning seeds {', '.join(map(str, seeds))}"
-    return [
-        f"effect by rate ({where}), backward - {c.other}: {effect_by_rate.headline(c)}"
-        for panel in exp.panels
-        for c in effect_by_rate.curves(
-            effect_by_rate.tuning_grids(out, panel, tunings), panel.title, where
-        )
-    ]
-
-
-def _header(exp, arms: dict, seeds) -> list[str]:
-    first = next(iter(arms.values())).config
-    rates = ", ".join(f"{k} {a.config.lr:g}" for k, a in arms.items())
-    return [
-        "",
-        f"{first.env} {first.algo}, granularity={first.granularity}, lr: {rates}, "
-        f"{first.episodes:,} episodes x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}",
-    ]
-
-
-def _solve_table(arms: dict, seeds) -> list[str]:
-    first = next(iter(arms.values()))
-    if first.threshold is None:
-        return []
-    w = max(22, *(len(k) + 2 for k in arms))
-    out = [
-        f"episodes until the 100-episode average reached {first.threshold:g}, per seed:",
-        "seed  " + "".join(f"{k:>{w}}" for k in arms),
-    ]
-    solved = {k: a._solved() for k, a in arms.items()}
-    n = min(len(v) for v in solved.values())
-    names = seeds if n == len(seeds) else range(n)  # an arm short of seeds: by position
-    for i, seed in zip(range(n), names, strict=True):
-        cells = ["not solved" if solved[k][i] is None else f"{solved[k][i]}" for k in arms]
-        out.append(f"{seed:<6}" + "".join(f"{c:>{w}}" for c in cells))
-    return [*out, ""]
-
-
-def _summary_lines(arms: dict) -> list[str]:
-    """`analysis.summary`'s table and differences (what `bcrl train` prints), from the store."""
-    results = {
-        k: SimpleNamespace(
-            metrics=pd.concat([m.assign(seed=i) for i, m in enumerate(a.metrics)]),
-            spec=SimpleNamespace(solve_threshold=a.threshold),
-            config=a.config,
-        )
-        for k, a in arms.items()
-    }
-    return summary.lines(results)
-
-
-def _arms_frame(arms: dict) -> pd.DataFrame:
-    rows = []
-    for k, a in arms.items():
-        row = {"arm": k, "lr": a.config.lr, "seeds": len(a.metrics)}
-        if a.threshold is not None:
-            row["solved"] = int(a.solved_mask.sum())
-        scores = {"mean_return": a.mean_return, "final_return": a.final}
-        if a.threshold is not None:
-            scores["episodes_to_solve"] = a.solve
-        for name, x in scores.items():
-            p, lo, hi = stats.iqm_ci(x) if len(x) > 1 else (float(x[0]),) * 3
-            row |= {name: p, f"{name}_lo": lo, f"{name}_hi": hi}
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def _wall(out: Path, run) -> float:
-    """Training seconds of an arm's seed batches, from their records."""
-    batches = {}
-    for path in sorted((out / store.RUNS / store.config_key(run.config)).glob("seed_*/run.json")):
-        rec = store.read_json(path)
-        batches[tuple(rec.get("batch_seeds", [rec["seed"]]))] = rec.get("batch_wall_time_s", 0.0)
-    return sum(batches.values())

@@ -27,9 +27,9 @@ parameters are asked again first, its stored seeds read back, not retrained. The
 seeded afresh before each ask with `seed` plus the number of finished trials, so a resumed
 search asks what an uninterrupted one would have.
 
-One module (~490 lines) for one job, a search: its spec's parsing, the trial loop over the
-study and the store, and its report read from both. They share the `Search` record and the
-study's encoding of choices (indices), which a split would spread over three files.
+One module (~420 lines) for one job, a search: its spec's parsing and the trial loop over the
+study and the store, which share the `Search` record and the study's encoding of choices
+(indices). Its report is `analysis.search_report`.
 """
 
 from __future__ import annotations
@@ -338,7 +338,7 @@ def run(
             if k + 1 < len(search.seeds) and trial.should_prune():
                 pruned = True
                 break
-        label = ", ".join(f"{k}={_fmt(v)}" for k, v in params.items())
+        label = ", ".join(f"{k}={param_text(v)}" for k, v in params.items())
         if pruned:
             study.tell(trial, state=optuna.trial.TrialState.PRUNED)
             log(f"trial {trial.number} ({label}): pruned after {len(scores)} seed(s), {value:.1f}")
@@ -354,7 +354,7 @@ def _trial_value(scores: list[float], stats) -> float:
     return float(stats.iqm(finite))
 
 
-def _fmt(v) -> str:
+def param_text(v) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
 
@@ -407,87 +407,11 @@ def evaluate_best(root: Path, search: Search, eval_seeds, seed_batch=None, log=p
     cfg = top["config"]
     todo = missing_seeds(root, cfg, list(eval_seeds))
     if todo:
-        log(f"best trial {top['number']}: training it on evaluation seeds {_seeds(todo)}")
+        log(f"best trial {top['number']}: training it on evaluation seeds {seed_span(todo)}")
         run_config(root, cfg, todo, None, seed_batch)
     return top
 
 
-def _seeds(seeds) -> str:
+def seed_span(seeds) -> str:
     s = list(seeds)
     return f"{s[0]}-{s[-1]}" if s == list(range(s[0], s[0] + len(s))) else ",".join(map(str, s))
-
-
-def report(root: Path, search: Search, eval_seeds=None) -> str:
-    """DIR/report.md of a search: every finished trial (parameters, state, score over the
-    tuning seeds it ran), the best one, the pruned ones, and the best trial's evaluation on the
-    evaluation seeds where it was trained there."""
-    from bcrl import stats
-    from bcrl.analysis.compare import fmt_ci
-
-    rows = trials(root, search)
-    lines = [
-        f"# Search: {search.name}",
-        "",
-        f"Sampler **{search.sampler}** (seed {search.seed}), {search.trials} trials, pruner "
-        f"**{search.pruner}**, score `{search.score}` (IQM over the tuning seeds "
-        f"{_seeds(search.seeds)}, trained one at a time; a pruned trial stops early). Fields: "
-        + "; ".join(
-            f"`{k}` in {list(v)}"
-            if isinstance(v, tuple)
-            else f"`{k}` in [{v.low:g}, {v.high:g}]{' (log)' if v.log else ''}"
-            for k, v in search.fields.items()
-        )
-        + ". Shared: "
-        + ", ".join(f"{k} = {v}" for k, v in search.base.items())
-        + ".",
-        "",
-    ]
-    if not rows:
-        return "\n".join(lines + ["No trial has finished yet.", ""])
-    names = list(search.fields)
-    lines += [
-        "| trial | " + " | ".join(names) + " | state | seeds | score IQM [95% CI] |",
-        "|---|" + "---|" * (len(names) + 3),
-    ]
-    for r in sorted(rows, key=lambda r: r["number"]):
-        sc = np.array(r["scores"])
-        cell = (
-            fmt_ci(*stats.iqm_ci(sc))
-            if len(sc) > 1 and np.isfinite(sc).all()
-            else (f"{sc[0]:.0f}" if len(sc) == 1 and np.isfinite(sc[0]) else "diverged")
-        )
-        lines.append(
-            f"| {r['number']} | "
-            + " | ".join(_fmt(r["params"][k]) for k in names)
-            + f" | {r['state']} | {len(sc)} | {cell} |"
-        )
-    pruned = [r["number"] for r in rows if r["state"] == "pruned"]
-    lines += [""]
-    try:
-        top = best(rows)
-    except ConfigError as e:
-        return "\n".join(lines + [str(e), ""])
-    label = ", ".join(f"{k} = {_fmt(v)}" for k, v in top["params"].items())
-    lines += [
-        f"**Best trial: {top['number']}** ({label}), {top['value']:.1f} on the tuning seeds. "
-        + (
-            f"Pruned: {', '.join(map(str, pruned))} ({len(pruned)} of {len(rows)})."
-            if pruned
-            else "No trial was pruned."
-        ),
-        "",
-    ]
-    if eval_seeds:
-        got = [seed_score(root, top["config"], s, search.score) for s in eval_seeds]
-        if all(g is not None for g in got):
-            sc = np.array(got, dtype=float)
-            records = [store.run_status(root, top["config"], s) or {} for s in eval_seeds]
-            solved = [r.get("solved_episode") is not None for r in records]
-            lines += [
-                f"On the evaluation seeds {_seeds(eval_seeds)} (never used to choose): "
-                f"`{search.score}` {fmt_ci(*stats.iqm_ci(sc))} (IQM [95% CI]), solved "
-                f"{sum(solved)}/{len(solved)}. The best of several trials on the tuning seeds "
-                "is optimistic there; this number is not.",
-                "",
-            ]
-    return "\n".join(lines)
