@@ -1,5 +1,6 @@
-"""#44's last tracebacks and messages: each input gives one line and exit 2 (or the documented
-code) and leaves no store; SIGTERM stops a run as Ctrl-C does, with exit 143."""
+"""Refusals of paths, spec files and damaged records (#44's list): each input gives one line
+and exit 2 (or the documented code) and leaves no store; SIGTERM stops a run as Ctrl-C does,
+with exit 143, and a file size limit names the file."""
 
 import os
 import signal
@@ -97,7 +98,7 @@ def _start(argv, tmp_path):
         stdout=subprocess.PIPE,
         text=True,
         # a suite started in the background (`cmd &`) ignores SIGINT and children inherit it,
-        # as in test_first_hour: the Ctrl-C under test is the default one
+        # as in test_commands_at_first_use: the Ctrl-C under test is the default one
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
 

@@ -1,5 +1,6 @@
-"""#14 (first hour): help that answers, one meaning of the seed options, summaries without
-None, Ctrl-C with one line, agents saved from the API."""
+"""The commands as a newcomer first uses them (#14): help that answers, one meaning of the
+seed options, summaries without None, Ctrl-C with one line, agents saved from the API, and
+report, plot and export on a sweep store."""
 
 import signal
 import subprocess
@@ -79,7 +80,7 @@ def test_evaluate_takes_agent_seed_and_the_old_names_with_a_notice(capsys):
     assert "--eval-seed is now --seed" in capsys.readouterr().err
     assert parse("--seed", "1") == (None, 1)
     # no multi-seed agent in 'd' saved seed 1: nothing to mix up, so no notice (#25); the
-    # notice where it applies: test_first_hour_again
+    # notice where it applies: test_messages_resume_and_envs
     assert "use --agent-seed" not in capsys.readouterr().err
 
 

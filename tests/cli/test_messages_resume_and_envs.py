@@ -1,5 +1,6 @@
-"""The first hour, second pass (#25): what a newcomer met after the first pass, each with a
-test that failed before its fix."""
+"""Messages that say what they mean, resuming and extending finished runs, env instances and
+unknown envs, the README's commands (#25's list, each with a test that failed before its
+fix)."""
 
 import pytest
 
