@@ -155,3 +155,22 @@ def test_the_onnx_export_table_is_its_results_file():
     doc = (root / "docs" / "benchmarks.md").read_text()
     assert "\n".join(onnx_export.markdown_table(results)) in doc
     assert set(results["networks"]) == set(onnx_export.NETWORKS)
+
+
+def test_the_host_envs_table_is_its_results_file_and_the_default_is_the_winner():
+    """The docs table is the results file; where the workers lose on every measured env, the
+    default (`env_workers` 0) is in-process, as the issue asks: chosen only where it wins."""
+    from pathlib import Path
+
+    from benchmarks import host_envs
+
+    from bcrl.config import TrainConfig
+
+    root = Path(__file__).resolve().parents[2]
+    results = json.loads((root / "benchmarks" / "host_envs.json").read_text())
+    doc = (root / "docs" / "benchmarks.md").read_text()
+    assert "\n".join(host_envs.markdown_table(results)) in doc
+    assert set(results["env_steps_per_s"]) == set(host_envs.ENVS)
+    real = {e: w for e, w in host_envs.winners(results).items() if not e.startswith("bench/")}
+    if set(real.values()) == {"this process"}:
+        assert TrainConfig().env_workers == 0
