@@ -6,7 +6,7 @@ on the host) and does what a block leaves: checkpoints, metric sinks, snapshots,
 the step budget and the all-diverged stop.
 
 One job: the training loop of `bcrl.train`, from its plan (`TrainPlan`: env, algorithm and
-seed batches, worked out once) to its result. It is one module (~560 lines) because the loop,
+seed batches, worked out once) to its result. It is one module (~580 lines) because the loop,
 the hooks it calls and the batch bookkeeping that makes results independent of batching and
 resumable bit for bit all read the same private state (`BatchProgress`, `_Hooks`); split
 apart, each piece would export that state. The pre-flight checks (memory, compilation cache,

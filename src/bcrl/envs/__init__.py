@@ -1,9 +1,9 @@
 """Environment registry: an id names a backend and an environment.
 
-(One module of ~455 lines, one job, id -> env: the three backends' resolution, their one error
+(One module of ~500 lines, one job, id -> env: the four backends' resolution, their one error
 contract (with its hints: other versions, did-you-mean, envs that download) and the user
 registrations (ids, env instances copied per seed) share the `EnvSpec` cache; the backends' own
-code lives in `sparse.py`, `navix.py`, `rollout.py` and `gymnax_import.py`.)
+code lives in `sparse.py`, `navix.py`, `rollout.py`, `host.py` and `gymnax_import.py`.)
 
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
 a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
