@@ -173,7 +173,7 @@ def test_ctrl_c_stops_a_sweep_with_workers_and_keeps_its_checkpoints(tmp_path):
         [sys.executable, "-m", "bcrl", "sweep", str(spec), "--out", str(out), "--no-progress",
          "--workers", "2", "--seed-batch", "1"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # see test_commands_at_first_use
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as Ctrl-C would
     )  # fmt: skip
     deadline = time.time() + 240
     while time.time() < deadline and not list(out.glob("checkpoints/*/*/meta.json")):

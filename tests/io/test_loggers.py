@@ -109,8 +109,9 @@ def test_the_csv_sink_appends_on_resume_and_starts_afresh_otherwise(tmp_path):
 
 @pytest.mark.slow
 def test_tensorboard_wandb_and_csv_together(tmp_path, monkeypatch):
-    # W&B's own offline files are checked in test_commands_at_first_use; here a stand-in for wandb.init
-    # records what the W&B sink logs, since wandb keeps its directory across tests in a process
+    # W&B's own offline files are checked in test_commands_at_first_use; here a stand-in for
+    # wandb.init records what the W&B sink logs, since wandb keeps its directory across tests
+    # in a process
     wandb = pytest.importorskip("wandb")
     logged: dict = {}
 

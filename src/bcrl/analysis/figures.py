@@ -26,11 +26,13 @@ def episode_curves(run: PanelRun, n_points: int = 300):
 
 def step_curves(run: PanelRun, n_points: int = 300):
     """The same moving averages against environment steps (sample efficiency); each seed is
-    interpolated onto a common grid up to the smallest total of steps among the seeds."""
+    interpolated onto a common grid up to the median seed's total of steps, a seed past its
+    own end holding its last value (as a seed that stopped early does by episode), so one
+    seed of short episodes does not cut its arm's curve short."""
     w = window_for(run.config.episodes)
     totals = [m["env_steps"].to_numpy()[-1] for m in run.metrics]
     first = max(m["env_steps"].to_numpy()[min(w, len(m)) - 1] for m in run.metrics)
-    x = np.linspace(first, max(min(totals), first), n_points)
+    x = np.linspace(first, max(float(np.median(totals)), first), n_points)
     rows = []
     for m in run.metrics:
         ma = moving_average(m["return"].to_numpy(), w)

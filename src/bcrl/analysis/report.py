@@ -117,7 +117,9 @@ def write_report(
         title,
         "",
         f"Store: `{root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
-        "seeds of the 100-episode moving average with a 95% bootstrap band; dotted: the "
+        "seeds of the 100-episode moving average with a 95% bootstrap band (by environment "
+        "steps up to the median seed's total, a seed past its end holding its last value); "
+        "dotted: the "
         f"same algorithm with one optimizer step per episode {where}. "
         "Episodes-to-solve counts an unsolved seed at the budget.",
         "",
