@@ -260,3 +260,21 @@ def test_specs_and_sweeps_take_a_step_budget():
     assert run.config.total_steps == 5000
     with pytest.raises(bcrl.ConfigError, match="total-steps must be an integer"):
         spec.parse({**doc, "defaults": {"total_steps": 0}}, "s.toml")
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(tune=True, tune_lrs=[1e-4, 1e-3], tune_seeds=[100, 101]),
+        dict(orders=["forward", "backward"], lr={"forward": 3e-5, "backward": 1e-4},
+             reference_lr=1e-3),
+        dict(orders=["backward", "random"], lr=1e-4, value_lr=3e-4),
+    ],
+)  # fmt: skip
+def test_the_spec_is_built_once_and_its_kept_text_reads_back_as_the_same_experiment(kw):
+    """`plan` builds the Experiment from the document and writes the document's TOML once
+    (#45 item 1); the text the store keeps, read back, is that same Experiment."""
+    from bcrl.experiments import spec
+
+    exp, text = comparison.plan(comparison.ComparisonRequest(TINY, **kw))
+    assert spec.parse(tomllib.loads(text), "compare.toml") == exp

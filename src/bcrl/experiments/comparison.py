@@ -16,7 +16,6 @@ holds one comparison), `plan_line`. `bcrl.workflows.compare` trains it and
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -195,8 +194,8 @@ def plan(request: ComparisonRequest):
         lr = cfg.lr if lr is None else lr
         value_lr = cfg.value_lr if value_lr is None else value_lr
     doc = spec_doc(cfg, orders, lr, value_lr, tune_table, bool(reference), reference_lr)
-    text = tomli_w.dumps(doc)
-    exp = spec.parse(tomllib.loads(text), f"{NAME}.toml")  # every arm's config checked here
+    exp = spec.parse(doc, f"{NAME}.toml")  # every arm's config checked here
+    text = tomli_w.dumps(doc)  # written once, kept in the store (a test reads it back equal)
     if exp.tune is not None:
         exp.tune.check_disjoint(cfg.seeds)
     return exp, text
