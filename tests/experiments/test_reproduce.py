@@ -455,7 +455,8 @@ def test_an_env_without_a_threshold_reports_no_solve_times():
     import pandas as pd
 
     from bcrl.analysis.comparisons import comparison_lines, comparisons
-    from bcrl.analysis.report import PanelRun, panel_table
+    from bcrl.analysis.report import PanelRun
+    from bcrl.analysis.sections import panel_table
     from bcrl.config import TrainConfig
 
     def run(mean, order):

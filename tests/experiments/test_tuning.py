@@ -420,7 +420,7 @@ def test_figure_4s_claims_are_not_waiting_for_a_tuned_run():
     import types
 
     from bcrl.analysis import claims
-    from bcrl.analysis.report import claims_lines
+    from bcrl.analysis.sections import claims_lines
 
     data = types.SimpleNamespace(experiments={})
     data.with_rule = lambda rule: data

@@ -1,20 +1,18 @@
-"""`bcrl report DIR`: a table per panel, the claims table and the provenance of the numbers,
-from the run store alone, in the order a reader meets them. The comparison tables (which runs
-pair, the headline, near-ties) are `comparisons.py`'s, the verdict rule `compare.py`'s, the
-figures `figures.py`'s, the data access `data.py`'s, the tuning section `tuning_report.py`'s,
-sweep reports `store_runs.py`'s. One job: assembling the report's text (~470 lines). It stays
-one module because what is left is one sequence: the sections in reading order over the same
-loaded store; each part with logic of its own already lives in the modules above."""
+"""`bcrl report DIR` for a reproduce or compare store: the report is `SECTIONS`, functions of
+one `ReportContext` (the store, its experiments as tuned so far, the loaded runs, the family
+of comparisons and its verdicts, computed once), each returning its lines, in the order a
+reader meets them. Adding a section is one function and one entry in `SECTIONS`. What has
+logic of its own lives beside it: the panel tables, provenance and claims in `sections.py`,
+the comparison tables and headline in `comparisons.py`, the verdict rule in `compare.py`, the
+figures in `figures.py`, the tuning section in `tuning_report.py`."""
 
 from __future__ import annotations
 
 import dataclasses
-from collections import Counter
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from bcrl import stats
-from bcrl.analysis import claims, compare, effect_by_rate
+from bcrl.analysis import compare, effect_by_rate, sections
 from bcrl.analysis.compare import order_pair
 from bcrl.analysis.comparisons import (
     Comparison,
@@ -26,80 +24,77 @@ from bcrl.analysis.data import PanelRun, StoreData, seeds_in_store
 from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profiles
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
-from bcrl.experiments.spec import TUNED, Experiment
+from bcrl.experiments.spec import Experiment
 from bcrl.io import store
-from bcrl.io.provenance import kernel_of
 
 __all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
 
 
-_fmt = compare.fmt_ci
+@dataclass
+class ReportContext:
+    """Everything a section reads: the store, its experiments as tuned so far, the loaded runs,
+    and what follows from them once (the finished panels shown, the comparisons of the family
+    and their verdicts), computed before any section is written."""
+
+    root: Path
+    out_dir: Path
+    seeds: list
+    timings: dict | None
+    tunings: dict  # name -> the tuning of a tuned experiment
+    originals: dict[str, Experiment]  # a tuned spec's arms, before resolution
+    resolved: dict  # name -> the tuned experiment at its chosen rates (None: not yet)
+    pending: list[Experiment]  # tuned, no panel evaluated yet
+    experiments: list[Experiment]  # resolved, in the manifest's order
+    data: StoreData
+    shown: dict[str, Experiment] = field(default_factory=dict)  # their finished panels
+    missing: dict[str, list] = field(default_factory=dict)  # name -> (panel id, why)
+    compared: list[Comparison] = field(default_factory=list)  # the family, in table order
+    words: list[str] = field(default_factory=list)  # the family's verdicts
+
+    @property
+    def paper(self) -> bool:
+        return any(e.section == "paper" for e in self.experiments + self.pending)
 
 
-def panel_table(data: StoreData, exp: Experiment, panel) -> list[str]:
-    runs = dict(data.panel_runs(exp.name, panel.id))
-    ref = data.reference(exp.name, panel.id)
-    rows = list(runs.items()) + ([(f"reference: {ref.label}", ref)] if ref else [])
-    # runs evaluated during training are also scored on their evaluation returns (training
-    # returns mix how well an order explores with how well it learns)
-    evaluated = all(r.evaluations is not None for _, r in rows)
-    lines = [
-        f"**{panel.title}** ({_budgets(panel)})",
-        "",
-        f"| config | seeds | {_solve_unit(rows)}-to-solve, IQM [95% CI] | solved | "
-        "mean return, IQM [95% CI] "
-        "| final 100-ep avg, IQM [95% CI] | diverged |"
-        + (" final evaluation, deterministic, IQM [95% CI] |" if evaluated else ""),
-        "|---|---|---|---|---|---|---|" + ("---|" if evaluated else ""),
-    ]
-    for label, r in rows:
-        final = stats.iqm_ci(r.final)
-        digits = 3 if max(map(abs, final)) < 1 else 1
-        ev = f" {_fmt(*stats.iqm_ci(r.final_eval), digits)} |" if evaluated else ""
-        solve = (
-            f"{_fmt(*stats.iqm_ci(r.solve))} | {r.solved_fraction:.0%}"
-            if r.threshold is not None
-            else "n/a | n/a"  # the env has no threshold (Pendulum)
-        )
-        mean = stats.iqm_ci(r.mean_return)
-        lines.append(
-            f"| {label} | {len(r.metrics)} | {solve} | {_fmt(*mean, digits)} | "
-            f"{_fmt(*final, digits)} | "
-            f"{int(r.diverged.sum())} |{ev}"
-        )
-    if "backward" in runs and "forward" in runs and runs["backward"].threshold is not None:
-        p = stats.probability_of_improvement(-runs["backward"].solve, -runs["forward"].solve)
-        lines += ["", f"P(backward solves sooner than forward) = {_fmt(*p, 2)}"]
-    return lines + [""]
-
-
-def write_report(
-    root: Path,
-    experiments: list[Experiment],
-    seeds,
-    timings: dict | None = None,
-    dest: Path | None = None,
-) -> Path:
-    """DEST/report.md and its figures (DEST: the store, or another folder for a store that
-    cannot be written) from the store ROOT."""
-    from bcrl.analysis import mechanism_report, tuning_report
+def report_context(root: Path, experiments: list[Experiment], seeds, timings, out_dir: Path):
     from bcrl.experiments import tuning
 
-    root = Path(root)
-    out_dir = Path(dest) if dest is not None else root
     tunings = {e.name: tuning.tune_experiment(root, e) for e in experiments if not e.resolved}
     resolved = {
         n: _evaluated(root, tuning.resolve(e, tunings[n]), seeds)
         for n, e in _by_name(experiments, tunings)
     }
     pending = [e for e in experiments if e.name in resolved and resolved[e.name] is None]
-    originals = {e.name: e for e in experiments}  # a tuned spec's arms, before resolution
     order = [resolved.get(e.name) or e for e in experiments]
-    experiments = [e for e in order if e.resolved]
-    data = StoreData(root, experiments, seeds)
-    everything = experiments + pending
-    paper = any(e.section == "paper" for e in everything)
-    if paper:
+    shown = [e for e in order if e.resolved]
+    ctx = ReportContext(
+        root, out_dir, list(seeds), timings, tunings, {e.name: e for e in experiments},
+        resolved, pending, shown, StoreData(root, shown, seeds),
+    )  # fmt: skip
+    for exp in ctx.experiments:
+        done, ctx.missing[exp.name] = _finished_panels(ctx.data, exp)
+        if not done:
+            continue
+        exp = ctx.shown[exp.name] = dataclasses.replace(exp, panels=tuple(done))
+        for panel in exp.panels:
+            if effect_by_rate.panel_grid(ctx.data.panel_runs(exp.name, panel.id)) is not None:
+                continue  # one arm at orders x rates: compared rate by rate (Effect by rate),
+                # not pair by pair across rates, and outside the family (its same-rate pairs
+                # repeat other panels' configs)
+            ctx.compared += comparisons(
+                ctx.data,
+                exp,
+                panel,
+                with_reference=exp.name in tunings or panel.compared_reference,
+                runner_up=tuning.runner_ups(tunings[exp.name]) if exp.name in tunings else None,
+            )
+    ctx.words = compare.holm([r.diff for r in ctx.compared])
+    return ctx
+
+
+def title_section(ctx: ReportContext) -> list[str]:
+    everything = ctx.experiments + ctx.pending
+    if ctx.paper:
         title = "# Reproduction of Ko (2023), Backward Curriculum Reinforcement Learning"
     elif all(e.section == "beyond" for e in everything):
         title = (
@@ -111,117 +106,179 @@ def write_report(
     else:  # a store of other specs (the mechanism's, a user's) is titled by them
         title = "# " + "; ".join(e.title for e in everything)
     # the reference's rate: the best of several, tuned, or the one rate a panel gives it
-    chosen = tunings or any(len(p.reference) > 1 for e in everything for p in e.panels)
+    chosen = ctx.tunings or any(len(p.reference) > 1 for e in everything for p in e.panels)
     where = "at its best learning rate" if chosen else "at the learning rate given"
-    out = [
+    seeds = ctx.seeds
+    return [
         title,
         "",
-        f"Store: `{root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
+        f"Store: `{ctx.root}`; seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}). Curves: IQM across "
         "seeds of the 100-episode moving average with a 95% bootstrap band (by environment "
         "steps up to the median seed's total, a seed past its end holding its last value); "
         "dotted: the "
         f"same algorithm with one optimizer step per episode {where}. "
         "Episodes-to-solve counts an unsolved seed at the budget.",
-        "",
     ]
+
+
+def headline_section(ctx: ReportContext) -> list[str]:
+    """In short: backward at its tuned rate against the others (the family's tuned rows)."""
+    lines = headline_lines(ctx.compared, ctx.words, set(ctx.tunings)) if ctx.compared else []
+    return [*lines, ""]
+
+
+def incomplete_section(ctx: ReportContext) -> list[str]:
+    root, seeds = ctx.root, ctx.seeds
     short = sorted(
         {
             store.config_key(c)
-            for e in experiments
+            for e in ctx.experiments
             for c in e.configs()
             if sum(store.run_status(root, c, s) is not None for s in seeds) < len(seeds)
         }
     )
-    if short:
-        out += [
-            f"**Incomplete store**: {len(short)} "
-            + ("config has" if len(short) == 1 else "configs have")
-            + f" fewer than {len(seeds)} finished "
-            "seeds (each table row gives its count; claims on them rest on fewer seeds). "
-            "Run `bcrl reproduce` again on this folder to finish them.",
-            "",
-        ]
-    read = [c for e in originals.values() for c in tuning.stored_configs(root, e)]
-    out += provenance_lines(root, read, seeds, timings)
-    compared: list[Comparison] = []
-    for exp in pending:  # no panel evaluated yet: its tuning so far
+    if not short:
+        return []
+    return [
+        f"**Incomplete store**: {len(short)} "
+        + ("config has" if len(short) == 1 else "configs have")
+        + f" fewer than {len(seeds)} finished "
+        "seeds (each table row gives its count; claims on them rest on fewer seeds). "
+        "Run `bcrl reproduce` again on this folder to finish them.",
+        "",
+    ]
+
+
+def provenance_section(ctx: ReportContext) -> list[str]:
+    from bcrl.experiments import tuning
+
+    read = [c for e in ctx.originals.values() for c in tuning.stored_configs(ctx.root, e)]
+    return sections.provenance_lines(ctx.root, read, ctx.seeds, ctx.timings)
+
+
+def tuning_progress_section(ctx: ReportContext) -> list[str]:
+    """Tuned experiments not evaluated yet (their tuning so far), and those evaluated in part."""
+    from bcrl.analysis import tuning_report
+    from bcrl.experiments import tuning
+
+    out: list[str] = []
+    root, seeds, tunings = ctx.root, ctx.seeds, ctx.tunings
+    for exp in ctx.pending:
         chosen = tuning.resolve(exp, tunings[exp.name])
         configs = chosen.configs() if chosen is not None else []
         stored = sum(store.run_status(root, c, s) is not None for c in configs for s in seeds)
         evaluation = (stored, len(configs) * len(seeds))
         line = tuning_report.progress_line(exp, tunings[exp.name], evaluation)
         out += [f"## {exp.title}", "", line, ""]
-        png = out_dir / f"{exp.name}-tuning.png"
+        png = ctx.out_dir / f"{exp.name}-tuning.png"
         tuning_report.plot_tuning(exp, tunings[exp.name], png)
         out += tuning_report.tuning_lines(exp, tunings[exp.name], png, root)
-    for name, r in resolved.items():
-        if r is not None and len(r.panels) < len(originals[name].panels):
+    for name, r in ctx.resolved.items():
+        if r is not None and len(r.panels) < len(ctx.originals[name].panels):
             out += [
                 f"**{name}**: "
                 + ("panels " if len(r.panels) > 1 else "panel ")
                 + ", ".join(p.id for p in r.panels)
                 + (" are" if len(r.panels) > 1 else " is")
                 + " tuned and "
-                "evaluated; " + tuning_report.progress_line(originals[name], tunings[name]),
+                "evaluated; " + tuning_report.progress_line(ctx.originals[name], tunings[name]),
                 "",
             ]
-    shown: dict[str, Experiment] = {}
-    for exp in experiments:
-        done, missing = _finished_panels(data, exp)
-        if not done:
+    return out
+
+
+def experiments_section(ctx: ReportContext) -> list[str]:
+    """Per experiment: its figure, training time, panel tables, profiles, diagnostics, effect
+    by rate and tuning."""
+    from bcrl.analysis import mechanism_report, tuning_report
+
+    out: list[str] = []
+    data, out_dir, tunings = ctx.data, ctx.out_dir, ctx.tunings
+    for name in (e.name for e in ctx.experiments):
+        missing = ctx.missing[name]
+        if name not in ctx.shown:
+            exp = next(e for e in ctx.experiments if e.name == name)
             out += [f"## {exp.title}", "", f"Not run yet: {missing[0][1]}", ""]
             continue
-        exp = shown[exp.name] = dataclasses.replace(exp, panels=tuple(done))
+        exp = ctx.shown[name]
         png = out_dir / f"{exp.name}.png"
         plot_experiment(data, exp, png)
         out += [f"## {exp.title}", "", f"![{exp.name}]({png.name})", ""]
         out += [f"Panel {pid} not run yet: {e}" for pid, e in missing] + ([""] if missing else [])
-        if timings and exp.name in timings:
+        if ctx.timings and exp.name in ctx.timings:
+            t = ctx.timings[exp.name]
             out += [
-                f"Training time of its seed batches, summed: {timings[exp.name]:.0f} s "
-                f"({timings[exp.name] / 3600:.1f} h; batches ran side by side, so the elapsed "
+                f"Training time of its seed batches, summed: {t:.0f} s "
+                f"({t / 3600:.1f} h; batches ran side by side, so the elapsed "
                 "time is about this over the number of workers).",
                 "",
             ]
         for panel in exp.panels:
-            out += panel_table(data, exp, panel)
-            if effect_by_rate.panel_grid(data.panel_runs(exp.name, panel.id)) is not None:
-                continue  # one arm at orders x rates: compared rate by rate (Effect by rate),
-                # not pair by pair across rates, and outside the family (its same-rate pairs
-                # repeat other panels' configs)
-            compared += comparisons(
-                data,
-                exp,
-                panel,
-                with_reference=exp.name in tunings or panel.compared_reference,
-                runner_up=tuning.runner_ups(tunings[exp.name]) if exp.name in tunings else None,
-            )
+            out += sections.panel_table(data, exp, panel)
         profiles = out_dir / f"{exp.name}-profiles.png"
         plot_profiles(data, exp, profiles)
         out += [f"![{exp.name} profiles]({profiles.name})", "", PROFILE_CAPTION, ""]
-        out += mechanism_report.diagnostics_lines(data, exp, root)
-        out += _effect_by_rate(data, originals[exp.name], exp, tunings.get(exp.name), out_dir)
+        out += mechanism_report.diagnostics_lines(data, exp, ctx.root)
+        original = ctx.originals[exp.name]
+        out += _effect_by_rate(data, original, exp, tunings.get(exp.name), out_dir)
         if exp.name in tunings:
             png = out_dir / f"{exp.name}-tuning.png"
-            tuning_report.plot_tuning(originals[exp.name], tunings[exp.name], png)
-            out += tuning_report.tuning_lines(originals[exp.name], tunings[exp.name], png, root)
-    words = compare.holm([r.diff for r in compared])
-    if compared:
-        out += comparison_lines(compared, words)
-        top = 3  # after the title and the store line
-        out[top:top] = headline_lines(compared, words, set(tunings))
+            tuning_report.plot_tuning(original, tunings[exp.name], png)
+            out += tuning_report.tuning_lines(original, tunings[exp.name], png, ctx.root)
+    return out
+
+
+def comparisons_section(ctx: ReportContext) -> list[str]:
+    return comparison_lines(ctx.compared, ctx.words) if ctx.compared else []
+
+
+def what_helps_section(ctx: ReportContext) -> list[str]:
+    from bcrl.analysis import mechanism_report
+
     verdicts = {
         (r.exp, r.panel, r.label, r.other): (r.diff, w)
-        for r, w in zip(compared, words, strict=True)
+        for r, w in zip(ctx.compared, ctx.words, strict=True)
     }
-    for exp in shown.values():
+    out: list[str] = []
+    for exp in ctx.shown.values():
         if exp.switches_from in {p.id for p in exp.panels}:
-            out += mechanism_report.what_helps_lines(data, exp, verdicts)
-    if not paper:
-        path = out_dir / "report.md"
-        store.write_text(path, "\n".join(out) + "\n")
-        return path
-    out += claims_lines(data, experiments, list(shown), seeds)
+            out += mechanism_report.what_helps_lines(ctx.data, exp, verdicts)
+    return out
+
+
+def claims_section(ctx: ReportContext) -> list[str]:
+    if not ctx.paper:
+        return []
+    return sections.claims_lines(ctx.data, ctx.experiments, list(ctx.shown), ctx.seeds)
+
+
+# A report, in reading order: a new section is one function of the context and one entry here.
+SECTIONS = (
+    title_section,
+    headline_section,
+    incomplete_section,
+    provenance_section,
+    tuning_progress_section,
+    experiments_section,
+    comparisons_section,
+    what_helps_section,
+    claims_section,
+)
+
+
+def write_report(
+    root: Path,
+    experiments: list[Experiment],
+    seeds,
+    timings: dict | None = None,
+    dest: Path | None = None,
+) -> Path:
+    """DEST/report.md and its figures (DEST: the store, or another folder for a store that
+    cannot be written) from the store ROOT: the SECTIONS of its context, in order."""
+    root = Path(root)
+    out_dir = Path(dest) if dest is not None else root
+    ctx = report_context(root, experiments, seeds, timings, out_dir)
+    out = [line for section in SECTIONS for line in section(ctx)]
     path = out_dir / "report.md"
     store.write_text(path, "\n".join(out) + "\n")
     return path
@@ -268,68 +325,6 @@ def _finished_panels(data: StoreData, exp: Experiment):
     return done, missing
 
 
-_TUNABLE = {name.removesuffix("-tuned") for name in TUNED}
-
-
-def claims_lines(data: StoreData, experiments, present: list[str], seeds) -> list[str]:
-    """The claims C1-C11: one table per definition of "solved", each with the verdict at the
-    paper's rate (the figure specs) and at tuned rates (the tuned spec of that figure)."""
-    tuned = {e.tunes: e.name for e in experiments if e.tunes and e.name in present}
-    out = [
-        "## Claims",
-        "",
-        f"Verdict rule: {claims.RULES}",
-        "",
-        "At the paper's rate: the figure specs as the paper ran them (per-step arms at lr "
-        "1e-4, or the rates a panel compares). At tuned rates: the tuned spec of the same "
-        "figure, every arm at its own best rate (see its Tuning section); "
-        + (f"tuned so far: {', '.join(sorted(tuned))}." if tuned else "none tuned yet."),
-        "",
-    ]
-    for rule, solved_rule in (("ma100", None), ("paper", claims.paper_solved)):
-        view = data.with_rule(solved_rule) if solved_rule else data
-        out += [
-            f"### Solved = {claims.SOLVED_RULES[rule]}",
-            "",
-            "| claim | figure | the paper says | at the paper's rate: measured | verdict | "
-            "at tuned rates: measured | verdict |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for c in claims.CLAIMS:
-            fig = c.checks[0].figure
-            if fig not in data.experiments or fig not in present:
-                left = ("not run", "-")
-            else:
-                left = _claim_cells(c, view, view, seeds)
-            if fig in tuned:
-                right = _claim_cells(c, claims.Retargeted(view, tuned), view, seeds)
-            elif fig in _TUNABLE:
-                right = ("not tuned yet", "-")
-            else:  # Figure 4's claims are about the rates it sweeps
-                right = ("none: the claim names its rates", "-")
-            out.append(
-                f"| {c.id} | {c.figure} | {c.statement} | {left[0]} | **{left[1]}** | "
-                f"{right[0]} | **{right[1]}** |"
-            )
-        out.append("")
-    return out
-
-
-def _claim_cells(claim, view, data, seeds) -> tuple[str, str]:
-    verdict, measured = claims.evaluate(claim, view)
-    try:
-        fewest = min(
-            len(r.metrics)
-            for ch in claim.checks
-            for r in view.panel_runs(ch.figure, ch.panel).values()
-        )
-    except KeyError:
-        fewest = 0
-    if fewest < len(seeds):  # no verdict from an unfinished config
-        verdict = f"pending ({fewest} of {len(seeds)} seeds)"
-    return "; ".join(measured), verdict
-
-
 def _evaluated(root: Path, exp: Experiment | None, seeds) -> Experiment | None:
     """A resolved tuned experiment cut to the panels whose every run has an evaluation seed
     stored (a panel tuned but not yet evaluated waits), or None when no panel has."""
@@ -349,100 +344,6 @@ def _evaluated(root: Path, exp: Experiment | None, seeds) -> Experiment | None:
 
 def _by_name(experiments, tunings):
     return [(e.name, e) for e in experiments if e.name in tunings]
-
-
-def _budgets(panel) -> str:
-    """'episode budget 3000', each run's own where they differ (Figure 5(b)), or a step
-    budget with its episode cap."""
-    steps = {r.config.total_steps for r in panel.runs}
-    if steps != {None} and len(steps) == 1:
-        caps = {r.config.episodes for r in panel.runs}
-        cap = f", at most {caps.pop()} episodes" if len(caps) == 1 else ""
-        return f"budget {next(iter(steps)):,} env steps{cap}"
-    budgets = {r.label: r.config.episodes for r in panel.runs}
-    if len(set(budgets.values())) == 1:
-        return f"episode budget {next(iter(budgets.values()))}"
-    return "episode budget " + ", ".join(f"{label} {b}" for label, b in budgets.items())
-
-
-def _solve_unit(rows) -> str:
-    """'episodes' or 'env-steps' (under a step budget): what the table's to-solve counts."""
-    units = {r.solve_unit for _, r in rows}
-    return units.pop().replace(" ", "-") if len(units) == 1 else "episodes or env-steps"
-
-
-def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[str]:
-    """Where the numbers come from, read from the run records of every run of `configs` (the
-    report's: tuning runs, chosen rates, runner-ups) in the store: code commits, library
-    versions, machines, and the summed training time."""
-
-    commits: Counter[str] = Counter()
-    libs: Counter[str] = Counter()
-    machines: Counter[str] = Counter()
-    kernels: Counter[str] = Counter()
-    n = unsealed = on_eval_seeds = 0
-    by_key = {store.config_key(c): c for c in configs}  # figures share runs: each once
-    for key, cfg in by_key.items():
-        stored = sorted(
-            int(p.parent.name.removeprefix("seed_"))
-            for p in (Path(root) / store.RUNS / key).glob("seed_*/run.json")
-            if p.parent.name.removeprefix("seed_").isdigit()
-        )
-        for seed in stored:
-            rec = store.run_status(root, cfg, seed)
-            if rec is None:
-                continue
-            n += 1
-            on_eval_seeds += seed in seeds
-            unsealed += store.SEAL not in rec
-            v = rec.get("versions", {})
-            commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
-            libs[", ".join(f"{k} {v.get(k)}" for k in ("jax", "gymnax", "gymnasium"))] += 1
-            kernels[kernel_of(rec)] += 1
-            m = rec.get("machine")
-            machines[
-                f"{m['cpu']}, {m['cores']} cores, {m['memory_gib']} GiB" if m else "not recorded"
-            ] += 1
-
-    def counted(c: Counter) -> str:
-        return "; ".join(f"{k} ({v} runs)" for k, v in c.most_common())
-
-    out = [
-        "## Provenance",
-        "",
-        f"- {n} finished runs (config x seed), from their records in `runs/*/seed_*/run.json`"
-        + (
-            f": {on_eval_seeds} on the evaluation seeds, {n - on_eval_seeds} on others (tuning)."
-            if n > on_eval_seeds
-            else "."
-        ),
-        f"- Code: commit {counted(commits)}."
-        + (
-            " (-dirty: the code differed from the commit; see CHANGELOG.md for records older "
-            "than that rule.)"
-            if any(c.endswith("-dirty") for c in commits)
-            else ""
-        ),
-        f"- Libraries: {counted(libs)}.",
-        f"- Machine: {counted(machines)}.",
-        f"- Updates computed by: {counted(kernels)}.",
-    ]
-    if unsealed:
-        out.append(
-            f"- {unsealed} records predate sealed run records: their files are verified by "
-            "hash, their own content is not (`bcrl.io.store.reseal(DIR)` seals them)."
-        )
-    if timings:
-        total = sum(timings.values())
-        out.append(
-            f"- Training time of all seed batches, summed: {total:.0f} s ({total / 3600:.1f} h); "
-            "with W workers side by side the elapsed time is about this over W."
-        )
-    return [*out, ""]
-
-
-def _dirty(v: dict) -> str:
-    return "-dirty" if str(v.get("git_commit", "")).endswith("-dirty") else ""
 
 
 def write_store_report(root: Path, dest: Path | None = None) -> Path:
