@@ -194,13 +194,13 @@ def search(
     retrained), train the best trial on `eval_seeds` (None: skip) and write out/report.md.
     Returns the report's path."""
     from bcrl.analysis import search_report
-    from bcrl.experiments import runner
+    from bcrl.experiments import runner, search_spec
     from bcrl.experiments import search as searches
     from bcrl.experiments.spec import read_spec_text
     from bcrl.io import store
 
     say = log or runner.log_as("bcrl search")
-    s = searches.load(spec_path)
+    s = search_spec.load(spec_path)
     if eval_seeds:
         s.check_disjoint(eval_seeds)
     searches.check_available()

@@ -12,6 +12,7 @@ from bcrl.errors import ConfigError
 pytest.importorskip("optuna")
 
 from bcrl.experiments import search as searches  # noqa: E402
+from bcrl.experiments import search_spec  # noqa: E402
 
 SPEC = """
 name = "tiny"
@@ -63,7 +64,7 @@ def _asked(root, s):
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("search")
-    s = searches.load(_spec(tmp))
+    s = search_spec.load(_spec(tmp))
     calls: list = []
     searches.run(tmp / "out", s, train_seed=_counting(tmp / "out", calls), log=lambda _: None)
     return tmp / "out", s, calls
@@ -114,7 +115,7 @@ def test_the_cli_reports_the_best_trial_the_pruned_ones_and_its_evaluation(tmp_p
     out = tmp_path / "out"
     assert main(["search", str(spec), "--out", str(out), "--seeds", "0-1"]) == 0
     text = (out / "report.md").read_text()
-    rows = searches.trials(out, searches.load(spec))
+    rows = searches.trials(out, search_spec.load(spec))
     top = searches.best(rows)
     assert f"**Best trial: {top['number']}**" in text
     pruned = [r["number"] for r in rows if r["state"] == "pruned"]
@@ -156,7 +157,7 @@ def test_evaluation_seeds_must_not_be_tuning_seeds(tmp_path, capsys):
     assert "also the search's tuning seeds" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     with pytest.raises(ConfigError):
-        searches.load(spec).check_disjoint([101])
+        search_spec.load(spec).check_disjoint([101])
 
 
 def test_the_grid_sampler_visits_every_point_once(tmp_path):
@@ -167,7 +168,7 @@ def test_the_grid_sampler_visits_every_point_once(tmp_path):
     spec.write_text(
         text.replace("trials = 7\n", "").replace('pruner = "median"', 'pruner = "none"')
     )
-    s = searches.load(spec)
+    s = search_spec.load(spec)
     assert s.trials == 4  # the grid's size by default
     searches.run(tmp_path / "out", s, log=lambda _: None)
     points = sorted(

@@ -13,7 +13,8 @@ from bcrl.analysis.compare import fmt_ci
 from bcrl.config import parse_seeds
 from bcrl.errors import ConfigError
 from bcrl.experiments import search as searches
-from bcrl.experiments.search import Search
+from bcrl.experiments import search_spec
+from bcrl.experiments.search_spec import Search
 from bcrl.io import store
 
 
@@ -95,7 +96,7 @@ def write(directory: Path, dest: Path | None = None) -> Path:
     """report.md of a search store, from its recorded spec, study and runs."""
     try:
         manifest = store.read_json(directory / searches.MANIFEST)
-        s = searches.parse(tomllib.loads(manifest["spec"]), f"{directory.name}/search.json")
+        s = search_spec.parse(tomllib.loads(manifest["spec"]), f"{directory.name}/search.json")
         seeds = manifest.get("eval_seeds")
         seeds = None if seeds is None else parse_seeds(seeds)
     except (OSError, ValueError, KeyError, TypeError) as e:
