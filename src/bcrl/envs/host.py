@@ -43,7 +43,21 @@ def _obs(o) -> np.ndarray:
     return np.asarray(o, np.float32).reshape(-1)
 
 
-class LocalEnvs:
+class _Group:
+    """`step_into` by way of `step`: what a rollout calls at every env step."""
+
+    def step(self, which: Sequence[int], actions: Sequence) -> tuple[np.ndarray, ...]:
+        raise NotImplementedError
+
+    def step_into(self, which, actions: Sequence, rewards: np.ndarray, obs: np.ndarray):
+        """Step envs `which`, writing their rewards into `rewards[which]` and their next
+        observations into `obs[which]`; returns (terminated, truncated) of each."""
+        o, r, term, trunc = self.step(which, actions)
+        rewards[which], obs[which] = r, o
+        return term, trunc
+
+
+class LocalEnvs(_Group):
     """Gymnasium envs in this process, one per entry of `seeds` (reset with it first)."""
 
     def __init__(self, make_env: Callable, seeds: Sequence[int]):
@@ -55,15 +69,24 @@ class LocalEnvs:
         return np.stack([_obs(e.reset(seed=s)[0]) for e, s in zip(self.envs, seeds, strict=True)])
 
     def step(self, which: Sequence[int], actions: Sequence) -> tuple[np.ndarray, ...]:
-        """Step envs `which` (indices) with `actions`: (obs, rewards, terminated, truncated)."""
+        """(obs, rewards, terminated, truncated) of envs `which` stepped with `actions` (what
+        a worker process answers)."""
         out = [self.envs[i].step(a)[:4] for i, a in zip(which, actions, strict=True)]
-        obs, rew, term, trunc = zip(*out, strict=True) if out else ((), (), (), ())
         return (
-            np.stack([_obs(o) for o in obs]) if obs else np.zeros((0, 0), np.float32),
-            np.asarray(rew, np.float64),
-            np.asarray(term, bool),
-            np.asarray(trunc, bool),
+            np.stack([_obs(o[0]) for o in out]),
+            np.array([o[1] for o in out], np.float64),
+            np.array([o[2] for o in out], bool),
+            np.array([o[3] for o in out], bool),
         )
+
+    def step_into(self, which, actions, rewards, obs):
+        """In place, env by env: this runs at every env step of a host rollout."""
+        n = len(which)
+        term, trunc = np.empty(n, bool), np.empty(n, bool)
+        for k, (i, a) in enumerate(zip(which, actions, strict=True)):
+            o, rewards[i], term[k], trunc[k], _ = self.envs[i].step(a)
+            obs[i] = o
+        return term, trunc
 
     def rng_state(self) -> list:
         return [e.unwrapped.np_random.bit_generator.state for e in self.envs]
@@ -101,7 +124,7 @@ def serve(fd: int) -> None:
             conn.send((False, f"{type(e).__name__}: {e}"))
 
 
-class ProcessEnvs:
+class ProcessEnvs(_Group):
     """`LocalEnvs` split over `workers` processes (contiguous shares), stepped at once.
 
     Each worker is a fresh interpreter started with `python -c` (not a fork: a fork of a process
@@ -186,7 +209,7 @@ class ProcessEnvs:
                 p.kill()
 
 
-class EnvpoolEnvs:
+class EnvpoolEnvs(_Group):
     """envpool's envs for `seeds`, stepped in one batch. envpool takes seeds only when a pool
     is made, so each round (one reset of every env) makes a pool seeded `round_seed(seed,
     round)`: a run's episodes depend on its seeds and round, never on when it was resumed;

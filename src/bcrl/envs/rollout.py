@@ -151,12 +151,13 @@ class GymnasiumRollout:
                 else self.dist.np_sample(rngs_active, logits, epsilon)
             )
             obs[active, t], actions[active, t] = current[active], drawn
-            o, r, term, trunc = self.envs.step(active, [self.dist.np_env_action(a) for a in drawn])
-            rewards[active, t], current[active] = r, o
+            env_actions = [self.dist.np_env_action(a) for a in drawn]
+            term, trunc = self.envs.step_into(active, env_actions, rewards[:, t], current)
             ended = term | trunc
-            done = active[ended]
-            length[done], terminated[done], last_obs[done] = t + 1, term[ended], o[ended]
             if ended.any():
+                done = active[ended]
+                length[done], terminated[done] = t + 1, term[ended]
+                last_obs[done] = current[done]
                 active = active[~ended]
                 if len(active) == 0:
                     break
