@@ -1,7 +1,7 @@
 """Typed training configuration: the single source of the CLI's options and their checks.
 
 One job: what a run is and how it is executed (`TrainConfig`, and `ExecOptions`, the
-execution options that never change results). It is one module (~670 lines) because each
+execution options that never change results). It is one module (~700 lines) because each
 field's default, help, the algorithms it applies to and its validation belong together (the
 CLI, specs, sweeps, stored runs and agents all read them from here), and the store key's
 frozen field list (and KEY_DEFAULTS, the defaults stored runs were trained with) must sit

@@ -106,7 +106,7 @@ def table(found: list[tuple[Main, list[effect_by_rate.Curve]]]) -> list[str]:
             )
             rows.append(
                 f"| {m.label} | {_name(m, c.other)} | "
-                f"{c.seeds.split(' seeds ')[0]} {c.seeds.split(' seeds ')[1]} | "
+                f"{c.seeds.replace(' seeds ', ' ')} | "
                 f"{len(both)} of {len(c.points)} | {mean} | {final} | {alone or '-'} |"
             )
     return rows
