@@ -37,7 +37,8 @@ def main(argv=None) -> int:
 
     from bcrl import TrainConfig, envs
     from bcrl.algos.reinforce import Reinforce
-    from bcrl.training import _EnvBundle, _gymnax_block, _seed_keys, train
+    from bcrl.episodes import GymnaxEpisodes
+    from bcrl.training import _seed_keys, train
 
     base = TrainConfig(
         env="gymnax:CartPole-v1",
@@ -73,12 +74,12 @@ def main(argv=None) -> int:
         rates = jnp.array([lr for lr, _ in lanes], jnp.float32)
         opt[k] = st._replace(hyperparams={**st.hyperparams, "learning_rate": rates})
     state = state._replace(opt_state=opt)
-    bundle = _EnvBundle(spec)
+    episodes = GymnaxEpisodes(base, spec, algo, run_keys)  # the training loop's blocks
     returns, done = [], 0
     while done < args.episodes:
-        n = min(base.episodes_per_call, args.episodes - done)
-        state, out = _gymnax_block(algo, bundle, n, state, run_keys, jnp.int32(done))
-        returns.append(np.asarray(out[0]))
+        n = min(episodes.max_block, args.episodes - done)
+        state, out = episodes.run(state, done, n)
+        returns.append(out["return"])
         done += n
     grid_returns = np.concatenate(returns, axis=1)
     one_program = time.perf_counter() - t

@@ -147,7 +147,7 @@ def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -
     `table` "episodes" (every metric per episode) or "eval" (the evaluation rows), as CSV or
     Parquet by `out`'s suffix. Returns the table (a DataFrame)."""
     from bcrl.analysis.store_runs import long_table, train_folder_table
-    from bcrl.io import store
+    from bcrl.io import files, store
 
     out = Path(out)
     if out.suffix not in (".csv", ".parquet"):
@@ -163,9 +163,9 @@ def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -
         raise ConfigError(f"--table {table!r}: allowed: episodes, eval")
     frame = (long_table if is_store else train_folder_table)(folder, table)
     if out.suffix == ".csv":
-        store.write_text(out, frame.to_csv(index=False))
+        files.write_text(out, frame.to_csv(index=False))
     else:
-        store.write_parquet(out, frame)
+        files.write_parquet(out, frame)
     return frame
 
 

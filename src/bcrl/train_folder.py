@@ -87,7 +87,7 @@ def train_to(
         if (why := wandb_usable()) is not None:
             raise ConfigError(why)
 
-    from bcrl.io.store import StoreLock
+    from bcrl.io.files import StoreLock
 
     out = Path(out)
     with contextlib.ExitStack() as held:  # one writer per train folder (and agent folder)

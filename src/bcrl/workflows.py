@@ -12,7 +12,7 @@ from bcrl.analysis.report import write_store_report
 from bcrl.config import MAX_SWEEP_CONFIGS, ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import comparison, runner, tuning
-from bcrl.io import paths, store
+from bcrl.io import files, paths
 from bcrl.training import preflight, with_own_env
 
 
@@ -67,10 +67,10 @@ def compare(
         comparison.claim(out, text)
     preflight(exp.arms(), seeds)  # no store is left by an arm that cannot train
     say = log or runner.log_as("bcrl compare")
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         comparison.claim(out, text)
         runner.write_manifest(out, [comparison.NAME], seeds, quick=False)
-        store.write_text(out / runner.SPECS / f"{comparison.NAME}.toml", text)
+        files.write_text(out / runner.SPECS / f"{comparison.NAME}.toml", text)
         say(comparison.plan_line(out, exp, seeds))
         summary = runner.reproduce(
             [exp],
@@ -100,7 +100,7 @@ def reproduce(
     store `out`, then write its report. Returns the runner's summary with `timings`
     (training seconds per experiment) and `report` (the report's path)."""
     from bcrl.experiments import runner, spec
-    from bcrl.io import store
+    from bcrl.io import files
 
     out = Path(out)
     exps = spec.select(figure, quick=quick)
@@ -113,10 +113,10 @@ def reproduce(
             exp.tune.check_disjoint(seeds)
     paths.check_out_dir(out)
     paths.refuse_train_folder(out)
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         runner.write_manifest(out, [e.name for e in exps], seeds, quick)
         if not spec.packaged(figure):  # a spec file: kept, so `bcrl report DIR` can read it
-            store.write_text(out / runner.SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
+            files.write_text(out / runner.SPECS / f"{exps[0].name}.toml", Path(figure).read_text())
         summary = runner.reproduce(
             exps,
             out,
@@ -148,7 +148,7 @@ def sweep(
     on Ray). Returns the runner's summary with `planned` (configs x seeds of the sweep)."""
     from bcrl.experiments import runner
     from bcrl.experiments import sweep as sweeps
-    from bcrl.io import store
+    from bcrl.io import files
 
     options = ExecOptions(workers, seed_batch, backend, address, max_configs).check()
     if backend == "ray":
@@ -166,7 +166,7 @@ def sweep(
     from bcrl.training import preflight
 
     preflight(exp.configs(), seeds)  # no store is left by a config that cannot train
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         sweeps.claim_folder(out, exp)
         summary = runner.reproduce(
             [exp],
@@ -197,7 +197,7 @@ def search(
     from bcrl.experiments import runner, search_spec
     from bcrl.experiments import search as searches
     from bcrl.experiments.spec import read_spec_text
-    from bcrl.io import store
+    from bcrl.io import files
 
     say = log or runner.log_as("bcrl search")
     s = search_spec.load(spec_path)
@@ -209,13 +209,13 @@ def search(
     paths.check_out_dir(out)
     text = read_spec_text(Path(spec_path))
     searches.claim_folder(out, s, text, write=False)  # refuse before touching the folder
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         searches.claim_folder(out, s, text)
         searches.run(out, s, seed_batch=seed_batch, log=say)
         if eval_seeds:
             searches.evaluate_best(out, s, eval_seeds, seed_batch, log=say)
             manifest = {"name": s.name, "spec": text, "eval_seeds": list(eval_seeds)}
-            store.write_json(out / searches.MANIFEST, manifest)
+            files.write_json(out / searches.MANIFEST, manifest)
         path = out / "report.md"
-        store.write_text(path, search_report.text(out, s, eval_seeds))
+        files.write_text(path, search_report.text(out, s, eval_seeds))
     return path

@@ -136,10 +136,10 @@ def test_ctrl_c_during_train_is_one_line_and_exit_130(tmp_path):
     assert p.returncode == 130
     lines = [line for line in err.splitlines() if line.strip()]
     assert len(lines) == 1 and "interrupted at episode" in lines[0] and "--resume" in lines[0], err
-    from bcrl.io import store
+    from bcrl.io import files
 
     (meta,) = out.glob("checkpoints/*/meta.json")
-    assert store.read_json(meta)["episodes_done"] % 10 == 0  # a usable checkpoint is left
+    assert files.read_json(meta)["episodes_done"] % 10 == 0  # a usable checkpoint is left
 
 
 def test_save_agent_from_the_api(tmp_path):

@@ -125,11 +125,11 @@ def test_an_agent_of_an_env_this_session_does_not_know_says_so(tmp_path, capsys)
     args = ["train", "--env", "CartPole-v1", "--episodes", "1", "--hidden", "8"]
     a = tmp_path / "a"
     assert main([*args, "--out", str(tmp_path / "r"), "--save", str(a), "--no-progress"]) == 0
-    from bcrl.io import store
+    from bcrl.io import files
 
     meta = json.loads((a / "agent.json").read_text())
     meta["env"]["id"] = meta["env"]["name"] = "MyCorridor-v0"
-    (a / "agent.json").write_text(json.dumps(store.sealed(meta)))
+    (a / "agent.json").write_text(json.dumps(files.sealed(meta)))
     assert main(["evaluate", str(a), "--episodes", "1"]) == 2
     assert "which this session has not registered (your own env?" in capsys.readouterr().err
 

@@ -150,15 +150,15 @@ def test_a_full_disk_stops_with_one_line_and_leaves_no_partial_file(tmp_path, ca
     import errno
     import os
 
-    from bcrl.io import store
+    from bcrl.io import files
 
     def full(tmp):
         with open(tmp, "wb") as f:
             f.write(b"half")  # a partial write, as a full disk leaves it
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp))
 
-    real = store._atomic
-    monkeypatch.setattr(store, "_atomic", lambda path, write: real(path, full))
+    real = files._atomic
+    monkeypatch.setattr(files, "_atomic", lambda path, write: real(path, full))
     out = tmp_path / "run"
     args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--out", str(out)]
     assert main([*args, "--no-progress"]) == 1

@@ -260,3 +260,13 @@ def test_function_level_imports_are_of_heavy_modules_only():
                     continue
                 light += [f"{name}:{node.lineno} imports {t}" for t in targets if not heavy(t)]
     assert not light, "import these at the top:\n" + "\n".join(sorted(set(light)))
+
+
+def test_no_module_is_over_400_lines():
+    """One job per module, each short enough to read whole (the third redesign's bound)."""
+    long = [
+        f"{p.relative_to(SRC)}: {n}"
+        for p in sorted(SRC.rglob("*.py"))
+        if (n := len(p.read_text().splitlines())) > 400
+    ]
+    assert not long, long

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from bcrl.experiments import spec, tuning
-from bcrl.io import store
+from bcrl.io import files, store
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDIES = sorted((ROOT / "src" / "bcrl" / "experiments" / "specs").glob("study-*.toml"))
@@ -50,7 +50,7 @@ def test_no_new_run_of_a_study_predates_its_spec(path):
             continue
         if _git("cat-file", "-e", f"{first}:{run.relative_to(ROOT)}").returncode == 0:
             continue  # held before the spec: reused from an earlier one
-        commit = store.read_json(run)["versions"]["git_commit"].removesuffix("-dirty")
+        commit = files.read_json(run)["versions"]["git_commit"].removesuffix("-dirty")
         registered = [first] + [c for c, k in others if key in k]
         assert any(_descends(c, commit) for c in registered), (
             f"{run} was trained at {commit}, before {path.name} ({first}) and before any "

@@ -11,7 +11,7 @@ from bcrl.cli import main
 from bcrl.config import ExecOptions
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
-from bcrl.io import store
+from bcrl.io import files, store
 from conftest import SMALL
 
 
@@ -495,7 +495,7 @@ def test_a_config_two_specs_share_on_other_seeds_credits_each_its_own_batches(tm
     runner.reproduce(exps, root, [0, 1], log=lambda s: None, options=ExecOptions(seed_batch=2))
     batches = {}
     for path in root.glob("runs/*/seed_*/run.json"):
-        rec = store.read_json(path)
+        rec = files.read_json(path)
         batches[path.parent.parent.name, tuple(rec["batch_seeds"])] = rec["batch_wall_time_s"]
     times = runner.figure_timings(root, exps, [0, 1])
     assert times["grid"] > 0  # a rate neither chosen nor a runner-up, on seeds 0-1: the grid's

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import bcrl
-from bcrl.io import store
+from bcrl.io import files
 
 
 def kill_after_checkpoint(args, out, episodes_done):
@@ -23,13 +23,13 @@ def kill_after_checkpoint(args, out, episodes_done):
     deadline = time.time() + 300
     while time.time() < deadline and p.poll() is None:
         meta = list((out / "checkpoints").glob("*/meta.json"))
-        if meta and store.read_json(meta[0])["episodes_done"] >= episodes_done:
+        if meta and files.read_json(meta[0])["episodes_done"] >= episodes_done:
             break
         time.sleep(0.02)
     assert p.poll() is None, "the run ended before it could be killed"
     os.kill(p.pid, signal.SIGKILL)
     p.wait()
-    return store.read_json(meta[0])["episodes_done"]
+    return files.read_json(meta[0])["episodes_done"]
 
 
 @pytest.mark.slow
@@ -93,7 +93,7 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path, env, episod
     pd.testing.assert_frame_equal(pd.read_parquet(out / "eval.parquet"), whole.evaluations)
     # after success only the final checkpoint stays, to train on from (--resume --episodes N)
     (meta,) = (out / "checkpoints").glob("*/meta.json")
-    final = store.read_json(meta)
+    final = files.read_json(meta)
     assert final["finished"] and final["episodes_done"] == len(whole.metrics) // 2
     assert len(list(meta.parent.iterdir())) == 3  # meta.json, state_N, rows_N
 

@@ -14,7 +14,7 @@ import pytest
 import bcrl
 from bcrl.cli import main
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import files, store
 from bcrl.io.checkpoint import Checkpointer
 from bcrl.training import Snapshots, train
 from conftest import sweep_process
@@ -60,8 +60,8 @@ def test_a_checkpoint_claiming_more_than_the_budget_is_discarded(tmp_path, capsy
     cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=8)
     _interrupted(cfg, tmp_path, 4)
     d = next(tmp_path.glob("seeds_*"))
-    meta = store.read_json(d / "meta.json")
-    store.write_json(d / "meta.json", store.sealed(meta | {"episodes_done": 40}))
+    meta = files.read_json(d / "meta.json")
+    files.write_json(d / "meta.json", files.sealed(meta | {"episodes_done": 40}))
     result = train(cfg, checkpoint=Checkpointer(tmp_path, every=4), resume=True)
     assert "claims 40 episodes" in capsys.readouterr().err
     assert len(result.metrics) == 8  # trained again from scratch, to the budget
@@ -178,9 +178,9 @@ def test_an_agent_env_id_never_imports_a_module(agent_dir, tmp_path, monkeypatch
 
     bad = tmp_path / "bad"
     shutil.copytree(agent_dir, bad)
-    meta = store.read_json(bad / "agent.json")
+    meta = files.read_json(bad / "agent.json")
     meta["env"] |= {"id": "evilmod:Foo-v0", "name": "evilmod:Foo-v0", "backend": "gymnasium"}
-    store.write_json(bad / "agent.json", store.sealed(meta))  # re-sealed: the next check
+    files.write_json(bad / "agent.json", files.sealed(meta))  # re-sealed: the next check
     (tmp_path / "evilmod.py").write_text("open('RAN', 'w').write('x')\n")
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -194,9 +194,9 @@ def test_an_agent_whose_weights_do_not_fit_its_network_is_refused(agent_dir, tmp
 
     bad = tmp_path / "bad"
     shutil.copytree(agent_dir, bad)
-    meta = store.read_json(bad / "agent.json")
+    meta = files.read_json(bad / "agent.json")
     meta["config"]["hidden"] = [32]
-    store.write_json(bad / "agent.json", store.sealed(meta))  # re-sealed: the next check
+    files.write_json(bad / "agent.json", files.sealed(meta))  # re-sealed: the next check
     assert main(["evaluate", str(bad), "--episodes", "1"]) == 2
     assert "does not fit the network" in capsys.readouterr().err
 
@@ -268,7 +268,7 @@ def test_report_treats_a_damaged_run_as_missing(tmp_path):
     rec = {"config": cfg.to_dict(), "seed": 0, "status": "done", "episodes": 3}
     store.write_run(tmp_path, cfg, 0, m, rec)
     assert store.run_status(tmp_path, cfg, 0)["files"]["metrics.parquet"]["rows"] == 3
-    store.write_parquet(store.seed_dir(tmp_path, cfg, 0) / "metrics.parquet", m.iloc[:2])
+    files.write_parquet(store.seed_dir(tmp_path, cfg, 0) / "metrics.parquet", m.iloc[:2])
     assert store.read_run(tmp_path, cfg, 0) is None
     assert (tmp_path / "quarantine").is_dir()
 
@@ -295,7 +295,7 @@ def test_an_out_that_is_a_file_is_refused_before_training(tmp_path, capsys, monk
 def test_a_second_writer_is_refused(tmp_path, capsys):
     spec = _sweep(tmp_path, SWEEP)
     out = tmp_path / "out"
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         assert main(["sweep", str(spec), "--out", str(out)]) == 2
     assert f"is in use by pid {os.getpid()}" in capsys.readouterr().err
 
@@ -306,15 +306,15 @@ def test_cleanup_keeps_the_temp_files_of_live_writers(tmp_path):
     old = tmp_path / ".x.json.abc.tmp"
     for p in (live, dead, old):
         p.write_text("")
-    assert store.remove_stale_temp_files(tmp_path) == 2
+    assert files.remove_stale_temp_files(tmp_path) == 2
     assert live.exists() and not dead.exists() and not old.exists()
 
 
 def test_files_honour_the_umask(tmp_path):
     old = os.umask(0o022)
     try:
-        store.write_json(tmp_path / "a.json", {})
-        store.write_parquet(tmp_path / "m.parquet", pd.DataFrame({"x": [1]}))
+        files.write_json(tmp_path / "a.json", {})
+        files.write_parquet(tmp_path / "m.parquet", pd.DataFrame({"x": [1]}))
     finally:
         os.umask(old)
     for name in ("a.json", "m.parquet"):
@@ -461,11 +461,11 @@ def test_memory_estimate_counts_both_networks_and_adam():
 
 def test_a_writer_that_leaves_takes_its_lock_file_and_empty_folder_with_it(tmp_path):
     made, kept = tmp_path / "made", tmp_path / "kept"
-    with store.StoreLock(made):
+    with files.StoreLock(made):
         assert (made / ".lock").read_text().strip() == str(os.getpid())
     assert not made.exists()  # the lock made it and nothing else was written
     kept.mkdir()
-    with pytest.raises(KeyboardInterrupt), store.StoreLock(kept):
+    with pytest.raises(KeyboardInterrupt), files.StoreLock(kept):
         (kept / "x.json").write_text("{}")
         raise KeyboardInterrupt  # Ctrl-C
     assert sorted(p.name for p in kept.iterdir()) == ["x.json"]
@@ -475,7 +475,7 @@ def test_a_lock_file_left_by_kill_9_is_taken_over(tmp_path):
     out = tmp_path / "st"
     out.mkdir()
     (out / ".lock").write_text("999999999\n")  # a dead writer's: no flock on it
-    with store.StoreLock(out):
+    with files.StoreLock(out):
         assert (out / ".lock").read_text().strip() == str(os.getpid())
     assert not (out / ".lock").exists()
 

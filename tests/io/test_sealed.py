@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from bcrl.config import TrainConfig
-from bcrl.io import skipped, store
+from bcrl.io import files, skipped, store
 
 CFG = TrainConfig(episodes=3, seeds=(0,))
 
@@ -35,7 +35,7 @@ def fresh_skips(monkeypatch):
 
 def test_a_written_record_is_sealed_and_reads_back(tmp_path):
     path = _write(tmp_path)
-    assert store.seal_problem(json.loads(path.read_text())) is None
+    assert files.seal_problem(json.loads(path.read_text())) is None
     rec, m = store.read_run(tmp_path, CFG, 0)
     assert rec["status"] == "done" and len(m) == 3
 
@@ -74,7 +74,7 @@ def test_an_edited_record_is_quarantined_with_the_reason(tmp_path, change, why, 
 )
 def test_an_unsealed_record_is_refused_and_reseal_checks_what_it_claims(tmp_path, change):
     def unseal_and_change(r):
-        r.pop(store.SEAL)
+        r.pop(files.SEAL)
         change(r)
 
     _edit(_write(tmp_path), unseal_and_change)
@@ -84,7 +84,7 @@ def test_an_unsealed_record_is_refused_and_reseal_checks_what_it_claims(tmp_path
 
 def test_a_record_without_its_seal_is_refused_with_how_to_reseal(tmp_path, capsys):
     path = _write(tmp_path)
-    _edit(path, lambda r: r.pop(store.SEAL))
+    _edit(path, lambda r: r.pop(files.SEAL))
     original = path.read_bytes()
     assert store.read_run(tmp_path, CFG, 0) is None
     assert "run.json is unsealed (bcrl.io.store.reseal(DIR) seals" in capsys.readouterr().err
@@ -112,7 +112,7 @@ def test_a_run_copied_into_another_configs_folder_is_not_read_twice(tmp_path, ca
 
 def test_a_record_whose_seal_was_renamed_is_not_read_as_an_unsealed_old_one(tmp_path, capsys):
     # a bit flip in the key ("seal" -> "sead") once made a record look older than sealing
-    _edit(_write(tmp_path), lambda r: r.__setitem__("sead", r.pop(store.SEAL)))
+    _edit(_write(tmp_path), lambda r: r.__setitem__("sead", r.pop(files.SEAL)))
     assert store.read_run(tmp_path, CFG, 0) is None
     assert "unknown field 'sead'" in capsys.readouterr().err
 
@@ -164,10 +164,10 @@ def test_a_read_only_store_skips_a_damaged_run_without_a_traceback(tmp_path, mon
 
 def test_reseal_seals_old_records_and_keeps_their_content(tmp_path):
     path = _write(tmp_path)
-    _edit(path, lambda r: (r.pop(store.SEAL), r.pop("files")))
+    _edit(path, lambda r: (r.pop(files.SEAL), r.pop("files")))
     assert store.reseal(tmp_path) == (1, 0)
     rec = json.loads(path.read_text())
-    assert store.seal_problem(rec) is None and rec["files"]["metrics.parquet"]["rows"] == 3
+    assert files.seal_problem(rec) is None and rec["files"]["metrics.parquet"]["rows"] == 3
     assert store.reseal(tmp_path) == (0, 1)
 
 
@@ -221,7 +221,7 @@ def test_an_unsealed_agent_is_refused_unless_trusted(agent_dir, tmp_path, capsys
     from bcrl.io import agent
 
     a = _copy(agent_dir, tmp_path)
-    _edit(a / "agent.json", lambda m: m.pop(store.SEAL))
+    _edit(a / "agent.json", lambda m: m.pop(files.SEAL))
     assert "is unsealed" in _refused(a) and "--trust-unsealed loads it anyway" in _refused(a)
     assert agent.load(a, trust_unsealed=True).seed == 0
     capsys.readouterr()
@@ -235,7 +235,7 @@ def test_a_saved_agent_is_sealed_and_names_its_weights(agent_dir):
     from bcrl.io import agent
 
     meta = json.loads((agent_dir / "agent.json").read_text())
-    assert store.seal_problem(meta) is None and set(meta["weights"]) == {"0", "1"}
+    assert files.seal_problem(meta) is None and set(meta["weights"]) == {"0", "1"}
     assert agent.load(agent_dir, 1).seed == 1
 
 
@@ -277,7 +277,7 @@ def test_an_unsealed_agent_with_bad_fields_is_refused_in_one_line(agent_dir, tmp
     a = _copy(agent_dir, tmp_path)
 
     def unseal(m):
-        m.pop(store.SEAL)
+        m.pop(files.SEAL)
         change(m)
 
     _edit(a / "agent.json", unseal)
@@ -340,7 +340,7 @@ def test_a_checkpoint_claiming_to_be_finished_early_is_discarded(checkpoint, tmp
     cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
     rec = json.loads(meta.read_text())
     rec["finished"] = True
-    meta.write_text(json.dumps(store.sealed(rec)))  # even re-sealed: 4 of 8 is not finished
+    meta.write_text(json.dumps(files.sealed(rec)))  # even re-sealed: 4 of 8 is not finished
     result = _resume(cfg, folder)
     assert "finished at episode 4 of 8" in capsys.readouterr().err
     assert len(result.metrics) == 8
@@ -349,15 +349,15 @@ def test_a_checkpoint_claiming_to_be_finished_early_is_discarded(checkpoint, tmp
 def test_a_checkpoint_without_the_hashes_of_its_files_is_discarded(checkpoint, tmp_path, capsys):
     cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
     rec = json.loads(meta.read_text())
-    rec.pop(store.SEAL), rec.pop("sha256")
-    meta.write_text(json.dumps(store.sealed(rec)))  # even re-sealed
+    rec.pop(files.SEAL), rec.pop("sha256")
+    meta.write_text(json.dumps(files.sealed(rec)))  # even re-sealed
     assert len(_resume(cfg, folder).metrics) == 8
     assert "does not give the SHA-256" in capsys.readouterr().err
 
 
 def test_a_checkpoint_without_its_seal_is_discarded(checkpoint, tmp_path, capsys):
     cfg, folder, meta = _copy_ckpt(checkpoint, tmp_path)
-    _edit(meta, lambda r: r.pop(store.SEAL))
+    _edit(meta, lambda r: r.pop(files.SEAL))
     assert len(_resume(cfg, folder).metrics) == 8
     assert "meta.json is unsealed" in capsys.readouterr().err
 

@@ -76,10 +76,10 @@ def folder(tmp_path):
 def test_a_train_folder_is_sealed_with_its_files(folder):
     import json
 
-    from bcrl.io import store
+    from bcrl.io import files, store
 
     rec = json.loads((folder / "config.json").read_text())
-    assert store.seal_problem(rec, store.TRAIN_RECORD_FIELDS) is None
+    assert files.seal_problem(rec, store.TRAIN_RECORD_FIELDS) is None
     assert rec["files"]["metrics.parquet"]["rows"] == 2
     assert store.read_train_folder(folder)["config"]["episodes"] == 2
 
@@ -155,9 +155,9 @@ def test_a_checkpoint_without_its_seal_or_config_is_not_resumed_from(folder, cap
         rec = json.loads(meta.read_text())
         rec.pop(change)
         if change == "config":
-            from bcrl.io import store
+            from bcrl.io import files
 
-            rec = store.sealed({k: v for k, v in rec.items() if k != "seal"})
+            rec = files.sealed({k: v for k, v in rec.items() if k != "seal"})
         meta.write_text(json.dumps(rec))
         (folder / "config.json").unlink()  # not finished: --resume reads the checkpoint
         capsys.readouterr()

@@ -17,7 +17,7 @@ from bcrl.analysis import comparisons, effect_by_rate, summary, tuning_report
 from bcrl.analysis.data import StoreData
 from bcrl.experiments import comparison as cmp
 from bcrl.experiments import tuning
-from bcrl.io import store
+from bcrl.io import files, store
 
 
 @dataclass(frozen=True)
@@ -168,6 +168,6 @@ def _wall(out: Path, run) -> float:
     """Training seconds of an arm's seed batches, from their records."""
     batches = {}
     for path in sorted((out / store.RUNS / store.config_key(run.config)).glob("seed_*/run.json")):
-        rec = store.read_json(path)
+        rec = files.read_json(path)
         batches[tuple(rec.get("batch_seeds", [rec["seed"]]))] = rec.get("batch_wall_time_s", 0.0)
     return sum(batches.values())

@@ -25,7 +25,7 @@ from bcrl.analysis.figures import PROFILE_CAPTION, plot_experiment, plot_profile
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec
 from bcrl.experiments.spec import Experiment
-from bcrl.io import store
+from bcrl.io import files, store
 
 __all__ = ["PanelRun", "StoreData", "order_pair", "seeds_in_store", "write_report"]
 
@@ -280,7 +280,7 @@ def write_report(
     ctx = report_context(root, experiments, seeds, timings, out_dir)
     out = [line for section in SECTIONS for line in section(ctx)]
     path = out_dir / "report.md"
-    store.write_text(path, "\n".join(out) + "\n")
+    files.write_text(path, "\n".join(out) + "\n")
     return path
 
 
@@ -351,7 +351,7 @@ def write_store_report(root: Path, dest: Path | None = None) -> Path:
     experiments it holds) and, for spec files, the copies it keeps of them."""
     manifest = root / runner.MANIFEST
     try:
-        m = store.read_json(manifest)
+        m = files.read_json(manifest)
         names, quick = list(m["experiments"]), m.get("quick", False)
         if not isinstance(quick, bool) or not all(isinstance(n, str) for n in names):
             raise TypeError("wrong types")

@@ -12,7 +12,7 @@ from bcrl.analysis.store_runs import sweep_report
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner
 from bcrl.experiments import search as searches
-from bcrl.io import paths, store
+from bcrl.io import files, paths, store
 
 
 def report(root: Path, dest: Path | None = None) -> Path:
@@ -32,7 +32,7 @@ def report(root: Path, dest: Path | None = None) -> Path:
     title = root.name
     if (root / "sweep.json").is_file():
         try:
-            title = str(store.read_json(root / "sweep.json").get("name", title))
+            title = str(files.read_json(root / "sweep.json").get("name", title))
         except (OSError, ValueError, AttributeError):
             pass
     return sweep_report(root, title, dest)

@@ -15,7 +15,7 @@ from bcrl.errors import ConfigError
 from bcrl.experiments import search as searches
 from bcrl.experiments import search_spec
 from bcrl.experiments.search_spec import Search
-from bcrl.io import store
+from bcrl.io import files, store
 
 
 def text(root: Path, search: Search, eval_seeds=None) -> str:
@@ -95,7 +95,7 @@ def text(root: Path, search: Search, eval_seeds=None) -> str:
 def write(directory: Path, dest: Path | None = None) -> Path:
     """report.md of a search store, from its recorded spec, study and runs."""
     try:
-        manifest = store.read_json(directory / searches.MANIFEST)
+        manifest = files.read_json(directory / searches.MANIFEST)
         s = search_spec.parse(tomllib.loads(manifest["spec"]), f"{directory.name}/search.json")
         seeds = manifest.get("eval_seeds")
         seeds = None if seeds is None else parse_seeds(seeds)
@@ -106,5 +106,5 @@ def write(directory: Path, dest: Path | None = None) -> Path:
         ) from None
     searches.check_available()
     path = (dest or directory) / "report.md"
-    store.write_text(path, text(directory, s, seeds))
+    files.write_text(path, text(directory, s, seeds))
     return path

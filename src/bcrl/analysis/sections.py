@@ -12,7 +12,7 @@ from bcrl.analysis import claims
 from bcrl.analysis.compare import fmt_ci as _fmt
 from bcrl.analysis.data import StoreData
 from bcrl.experiments.spec import TUNED, Experiment
-from bcrl.io import store
+from bcrl.io import files, store
 from bcrl.io.provenance import kernel_of
 
 _TUNABLE = {name.removesuffix("-tuned") for name in TUNED}
@@ -100,7 +100,7 @@ def provenance_lines(root: Path, configs, seeds, timings: dict | None) -> list[s
                 continue
             n += 1
             on_eval_seeds += seed in seeds
-            unsealed += store.SEAL not in rec
+            unsealed += files.SEAL not in rec
             v = rec.get("versions", {})
             commits[(v.get("git_commit") or "unknown")[:7] + _dirty(v)] += 1
             libs[", ".join(f"{k} {v.get(k)}" for k in ("jax", "gymnax", "gymnasium"))] += 1

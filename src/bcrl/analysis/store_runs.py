@@ -13,7 +13,7 @@ import pandas as pd
 from bcrl.analysis import compare
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import files, store
 
 
 def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFrame]]]:
@@ -176,7 +176,7 @@ def sweep_report(root: Path, title: str, dest: Path | None = None) -> Path:
         title=title,
     )
     path = Path(dest or root) / "report.md"
-    store.write_text(path, "\n".join(out) + "\n")
+    files.write_text(path, "\n".join(out) + "\n")
     return path
 
 

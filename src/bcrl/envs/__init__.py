@@ -1,10 +1,5 @@
 """Environment registry: an id names a backend and an environment.
 
-(One module of ~500 lines, one job, id -> env: the four backends' resolution, their one error
-contract (with its hints: other versions, did-you-mean, envs that download) and the user
-registrations (ids, env instances copied per seed) share the `EnvSpec` cache; the backends' own
-code lives in `sparse.py`, `navix.py`, `rollout.py`, `host.py` and `gymnax_import.py`.)
-
 `gymnax:CartPole-v1` is a JAX-native gymnax env (the whole rollout compiles); any other id is
 a Gymnasium env stepped from the host. Actions are discrete (a categorical policy) or a 1-D
 Box (a diagonal Gaussian policy, `bcrl.core.policies`); observations are flat vectors (gymnax grid
@@ -13,19 +8,20 @@ observations, as DeepSea's, are flattened). gymnax constructor options follow a 
 through the gymnax interface (backend "gymnax": the whole rollout compiles). `envpool:<id>` is
 envpool's C++ env (the `envpool` extra), stepped from the host in one batch (`bcrl.envs.host`).
 Sparse-reward variants are in `bcrl.envs.sparse`. Your own envs: `register` (a gymnax
-`Environment` instance or a Gymnasium env factory; `bcrl.register_env`).
+`Environment` instance or a Gymnasium env factory; `bcrl.register_env`; kept by
+`bcrl.envs.custom`). The backends' own code is in `sparse.py`, `navix.py`, `rollout.py`,
+`host.py` and `gymnax_import.py`; this module is the one error contract of an id (with its
+hints: other versions, did-you-mean, envs that download) and the `EnvSpec` cache.
 """
 
 from __future__ import annotations
 
-import copy
 import difflib
 import sys
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache, partial
 
-from bcrl.envs import host, navix, sparse
+from bcrl.envs import custom, host, navix, sparse
 from bcrl.envs.gymnax_import import gymnax as _gymnax
 from bcrl.errors import ConfigError
 
@@ -70,8 +66,6 @@ def canonical_id(env_id: str) -> str:
 
 def _gymnasium_threshold(name: str) -> float | None:
     import gymnasium as gym
-
-    from bcrl.envs import sparse
 
     sparse.register_gymnasium()
     name = sparse.SPARSE_GYMNAX.get(name, name)
@@ -119,41 +113,6 @@ def _actions(env_id: str, action_space, discrete: bool) -> dict:
     }
 
 
-# Your own gymnax envs, by name (without the prefix): (env, params, solve threshold). Kept in
-# this process only: runs with workers > 1 or on Ray need envs registered by id in Gymnasium
-# or gymnax there too.
-_CUSTOM_GYMNAX: dict[str, tuple] = {}
-_CUSTOM_GYMNASIUM: dict[str, object] = {}  # id -> the factory registered under it
-
-
-_COPIED: dict[int, object] = {}  # id(instance) -> its factory: registering it again is the same env
-
-
-def _factory_of(env_id: str, env):
-    """A Gymnasium env instance (wrapped or not), as users hold one, becomes a factory of deep
-    copies (one per seed, so seeds share no state); one that cannot be copied is an error."""
-
-    import gymnasium as gym
-
-    if not isinstance(env, gym.Env):
-        return env
-    if id(env) in _COPIED:
-        return _COPIED[id(env)]
-    try:
-        copy.deepcopy(env)
-    except Exception as e:  # noqa: BLE001 - whatever stops a copy: one line, not a traceback
-        raise ConfigError(
-            f"env {env_id!r}: this {type(env).__name__} instance cannot be copied per seed "
-            f"({type(e).__name__}: {e}); pass a function that makes one instead"
-        ) from None
-
-    def make():
-        return copy.deepcopy(env)
-
-    _COPIED[id(env)] = make
-    return make
-
-
 def own_id(env) -> str:
     """An id for your own env, named after it: 'Corridor-v0' for a Gymnasium env (class,
     factory or instance), 'gymnax:NAME' for a gymnax Environment (or (env, params))."""
@@ -193,75 +152,24 @@ def register(
         if not name or "?" in name or ":" in name:
             raise ConfigError(f"env {env_id!r}: write gymnax:NAME (no '?' options, no ':')")
         params = env.default_params if params is None else params
-        old = _CUSTOM_GYMNAX.get(name)
+        old = custom.GYMNAX.get(name)
         if old is not None and (old[0] is not env or old[1] is not params):
             raise ConfigError(f"env {env_id!r} is already registered with another env")
-        _taken_by_gymnax(name, old)
-        _CUSTOM_GYMNAX[name] = (env, params, threshold)
+        custom.taken_by_gymnax(name, old)
+        custom.GYMNAX[name] = (env, params, threshold)
     else:
-        env = _factory_of(env_id, env)
+        env = custom.factory_of(env_id, env)
         if not callable(env):
             raise ConfigError(
                 f"env {env_id!r}: give a gymnax Environment (under a gymnax: id), a Gymnasium "
                 f"env, or a callable returning one, got {type(env).__name__}"
             )
-        _register_gymnasium(env_id, env, max_episode_steps, threshold)
+        custom.register_gymnasium(env_id, env, max_episode_steps, threshold)
     resolve.cache_clear()
     return env_id
 
 
 register_env = register  # as `bcrl.register_env`
-
-
-def _taken_by_gymnax(name: str, old) -> None:
-    gymnax = _gymnax()
-
-    from bcrl.envs import sparse
-
-    if old is None and (name in gymnax.registered_envs or name in sparse.SPARSE_GYMNAX):
-        raise ConfigError(f"env 'gymnax:{name}' is one of gymnax's own; pick another name")
-
-
-def _register_gymnasium(env_id, factory, max_episode_steps, threshold) -> None:
-    import gymnasium as gym
-
-    if ":" in env_id or not env_id.strip():
-        raise ConfigError(f"env {env_id!r}: a Gymnasium id has no ':' (write e.g. MyEnv-v0)")
-    if env_id in gym.registry:
-        if _CUSTOM_GYMNASIUM.get(env_id) is factory:
-            return
-        raise ConfigError(f"env {env_id!r} is already registered in Gymnasium; pick another id")
-    check_gymnasium_env(env_id, factory)
-    gym.register(
-        id=env_id,
-        entry_point=factory,
-        max_episode_steps=max_episode_steps,
-        reward_threshold=threshold,
-    )
-    _CUSTOM_GYMNASIUM[env_id] = factory
-
-
-def check_gymnasium_env(env_id: str, factory) -> None:
-    """Gymnasium's env checker on a fresh env of `factory`; its message as a ConfigError."""
-
-    from gymnasium.utils.env_checker import check_env
-
-    try:
-        env = factory()
-    except Exception as e:  # noqa: BLE001 - the user's constructor: any failure is their env's
-        raise ConfigError(f"env {env_id!r}: creating it failed ({type(e).__name__}: {e})") from None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the checker's advice; its errors still raise
-            check_env(getattr(env, "unwrapped", env), skip_render_check=True)
-    except Exception as e:  # noqa: BLE001 - the checker raises AssertionError, TypeError, ...
-        msg = " ".join(str(e).split()) or type(e).__name__
-        raise ConfigError(f"env {env_id!r} fails Gymnasium's env checker: {msg}") from None
-    finally:
-        try:
-            env.close()
-        except Exception:  # noqa: BLE001, S110 - closing a broken env must not hide the error
-            pass
 
 
 @lru_cache(maxsize=64)
@@ -303,8 +211,6 @@ def _registered_gymnasium_id(env_id: str) -> str:
     working directory, say), so a stored agent or spec could run code."""
     import gymnasium as gym
 
-    from bcrl.envs import sparse
-
     sparse.register_gymnasium()
     if ":" in env_id:
         raise ConfigError(
@@ -342,10 +248,8 @@ def _user_env(env_id: str) -> bool:
     """Registered by the user (their own code), not by Gymnasium or bcrl."""
     import gymnasium as gym
 
-    from bcrl.envs import sparse
-
     entry = gym.spec(env_id).entry_point
-    ours = env_id in sparse.SPARSE_GYMNASIUM or env_id in _CUSTOM_GYMNASIUM
+    ours = env_id in sparse.SPARSE_GYMNASIUM or env_id in custom.GYMNASIUM
     return not ours and not (isinstance(entry, str) and entry.startswith("gymnasium."))
 
 
@@ -354,7 +258,7 @@ def _resolve_gymnasium(env_id: str) -> EnvSpec:
 
     _registered_gymnasium_id(env_id)
     if _user_env(env_id):  # bcrl.register_env checked it already
-        check_gymnasium_env(env_id, lambda: gym.make(env_id))
+        custom.check_gymnasium_env(env_id, lambda: gym.make(env_id))
     try:
         env = gym.make(env_id)
     except gym.error.Error as e:
@@ -416,8 +320,8 @@ def make_gymnax(spec: EnvSpec):
     if spec.id.startswith(navix.NAVIX_PREFIX):
         return navix.make(spec.name)
     base, _, opts = spec.name.partition("?")
-    if base in _CUSTOM_GYMNAX:
-        return _CUSTOM_GYMNAX[base][:2]
+    if base in custom.GYMNAX:
+        return custom.GYMNAX[base][:2]
     options = _gymnax_options(spec.id, opts)
     if base in sparse.SPARSE_GYMNAX:
         env, params = gymnax.make(sparse.SPARSE_GYMNAX[base], **options)
@@ -429,12 +333,10 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
     gymnax = _gymnax()
     from gymnax.environments import spaces
 
-    from bcrl.envs import sparse
-
     name = env_id[len(GYMNAX_PREFIX) :]
     base = name.partition("?")[0]
-    custom = base in _CUSTOM_GYMNAX
-    if not custom and base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
+    own = base in custom.GYMNAX
+    if not own and base not in gymnax.registered_envs and base not in sparse.SPARSE_GYMNAX:
         raise ConfigError(f"unknown env {env_id!r}; {_SUPPORTED}")
     if base in NEEDS_DOWNLOAD:
         raise ConfigError(
@@ -455,8 +357,8 @@ def _resolve_gymnax(env_id: str) -> EnvSpec:
     if len(obs_shape) == 2:
         obs_shape = (obs_shape[0] * obs_shape[1],)  # a grid, flattened by the rollout
     obs_dim = _check_spaces(env_id, act_space, obs_shape, discrete)
-    if custom:
-        threshold = _CUSTOM_GYMNAX[base][2]
+    if own:
+        threshold = custom.GYMNAX[base][2]
     else:
         threshold = THRESHOLDS.get(base, _gymnasium_threshold(base))
     return EnvSpec(

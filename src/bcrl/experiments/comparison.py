@@ -25,7 +25,7 @@ import tomli_w
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner, spec, tuning
-from bcrl.io import paths, store
+from bcrl.io import files, paths
 
 NAME = "compare"  # the spec's name: the report draws NAME.png and NAME-tuning.png
 REFERENCE = "one step per episode"  # the standard update: one summed optimizer step
@@ -125,7 +125,7 @@ def claim(out: Path, text: str) -> None:
     manifest = out / runner.MANIFEST
     if manifest.is_file():
         try:
-            names = store.read_json(manifest)["experiments"]
+            names = files.read_json(manifest)["experiments"]
         except (OSError, ValueError, KeyError, TypeError):
             names = ["?"]
         if names != [NAME]:

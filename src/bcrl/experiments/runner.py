@@ -17,7 +17,7 @@ from bcrl.config import ExecOptions, TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments import executors
 from bcrl.experiments.spec import Experiment
-from bcrl.io import store
+from bcrl.io import files, store
 from bcrl.io.checkpoint import Checkpointer
 from bcrl.io.provenance import machine, versions
 from bcrl.training import train
@@ -109,7 +109,7 @@ def figure_timings(root: Path, experiments: list[Experiment], seeds=None) -> dic
         for cfg, own in owned_runs(root, exp, seeds).items():
             key = store.config_key(cfg)
             for path in sorted((Path(root) / store.RUNS / key).glob("seed_*/run.json")):
-                rec = store.read_json(path)
+                rec = files.read_json(path)
                 batch = tuple(rec.get("batch_seeds", [rec["seed"]]))
                 if (own is not None and rec["seed"] not in own) or (key, batch) in seen:
                     continue
@@ -129,7 +129,7 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
             "experiment)"
         )
     path = root / MANIFEST
-    old = store.read_json(path) if path.is_file() else None
+    old = files.read_json(path) if path.is_file() else None
     if old is not None and old["quick"] != quick:
         raise ConfigError(
             f"{root} holds a {'quick' if old['quick'] else 'full'} reproduction; "
@@ -137,7 +137,7 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
         )
     names = sorted(set(names) | set(old["experiments"] if old else []))
     seeds = sorted(set(seeds) | set(old["seeds"] if old else []))
-    store.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
+    files.write_json(path, {"experiments": names, "seeds": seeds, "quick": quick})
 
 
 class TrainTask:
@@ -174,7 +174,7 @@ def reproduce(
 ) -> dict:
     """Run every missing (config, seed); returns a summary with wall times.
 
-    Holds the store's lock (`store.StoreLock`) throughout unless the caller holds it
+    Holds the store's lock (`files.StoreLock`) throughout unless the caller holds it
     (lock=False): a second writer on the same folder is refused.
 
     Tuned experiments (a `[tune]` table) first train their tuning runs on the tuning seeds,
@@ -186,7 +186,7 @@ def reproduce(
     so a script calling this with workers > 1 needs an `if __name__ == "__main__":` guard.
     """
     if lock:
-        with store.StoreLock(root):
+        with files.StoreLock(root):
             return reproduce(experiments, root, seeds, log, make_progress, options, lock=False)
     from bcrl.experiments import tuning
 
@@ -196,7 +196,7 @@ def reproduce(
     for exp in tuned:
         assert exp.tune is not None  # unresolved: it has a [tune] table
         exp.tune.check_disjoint(seeds)
-    store.remove_stale_temp_files(root)
+    files.remove_stale_temp_files(root)
     opts = dict(log=log, make_progress=make_progress, options=options)
     t0 = time.perf_counter()
     total: dict[str, Any] = {"runs": 0, "failures": {}}
@@ -281,7 +281,7 @@ def _execute(todo, root, log, make_progress, options: ExecOptions) -> dict:
         ended += 1
         key = store.config_key(cfg)
         failures[key] = f"{type(error).__name__}: {error}"
-        store.write_json(
+        files.write_json(
             root / store.RUNS / key / "failed.json",
             {"config": cfg.to_dict(), "error": failures[key]},
         )

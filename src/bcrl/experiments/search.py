@@ -44,7 +44,7 @@ from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
 from bcrl.experiments.search_spec import Search
 from bcrl.experiments.tuning import SCORES
-from bcrl.io import store
+from bcrl.io import files, store
 
 MANIFEST = "search.json"
 DATABASE = "search.db"
@@ -59,7 +59,7 @@ def claim_folder(root: Path, search: Search, text: str, write: bool = True) -> N
     """DIR holds one search: its spec text is recorded; another spec is refused (the
     evaluation seeds may differ between runs)."""
     record = {"name": search.name, "spec": text}
-    store.claim_folder(root, MANIFEST, "search", record, lambda old: old.get("spec") == text, write)
+    files.claim_folder(root, MANIFEST, "search", record, lambda old: old.get("spec") == text, write)
 
 
 def _sampler(search: Search, finished: int):

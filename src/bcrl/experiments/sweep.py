@@ -24,7 +24,7 @@ from bcrl import envs
 from bcrl.config import MAX_SWEEP_CONFIGS, TrainConfig, check_fields
 from bcrl.errors import ConfigError
 from bcrl.experiments.spec import Experiment, Panel, Run, read_toml
-from bcrl.io import store
+from bcrl.io import files, store
 
 _FIELDS = {f for f in TrainConfig.__dataclass_fields__ if f != "seeds"}
 _TOP = {"name", "seeds", "base", "grid"}
@@ -109,7 +109,7 @@ def claim_folder(root: Path, exp: Experiment, write: bool = True) -> None:
     """Mark DIR as this sweep's store; refuse a folder that holds a different experiment
     (write=False: only check)."""
     keys = sorted(store.config_key(c) for c in exp.configs())
-    store.claim_folder(
+    files.claim_folder(
         root,
         MANIFEST,
         "experiment",

@@ -6,7 +6,7 @@ Layout of a folder given to `bcrl train --save DIR`:
                                   "weights": {seed: SHA-256 of its policy.msgpack}, "seal"}
     DIR/seed_<k>/policy.msgpack  flax.serialization.to_bytes of the policy's Flax params
 
-agent.json is sealed (the SHA-256 of its own content, `store.sealed`) and names each seed's
+agent.json is sealed (the SHA-256 of its own content, `files.sealed`) and names each seed's
 weights by hash: an edited config or a changed, damaged or swapped weights file is refused
 on load, not obeyed. Agents saved before sealing load with a one-line warning.
     DIR/episode_<N>/...          with --save-every: the same layout after N episodes
@@ -32,7 +32,7 @@ from bcrl.config import MAX_SEED, VALUE_BASED, TrainConfig
 from bcrl.core import policies
 from bcrl.core.networks import init_mlp, numpy_forward, policy_network
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import files
 from bcrl.io.model_card import model_card
 
 FORMAT = "bcrl-agent/1"
@@ -60,14 +60,14 @@ def save(
     for i, seed in enumerate(seeds):
         one = jax.tree.map(lambda x, i=i: np.asarray(x[i]), policy_params)
         data = serialization.to_bytes(one)
-        store._atomic(
+        files._atomic(
             out / f"seed_{seed}" / "policy.msgpack", lambda t, d=data: Path(t).write_bytes(d)
         )
         weights[str(seed)] = hashlib.sha256(data).hexdigest()
     meta_path = out / "agent.json"
     if meta_path.is_file():
         try:
-            old = store.read_json(meta_path)
+            old = files.read_json(meta_path)
         except (OSError, ValueError):
             old = None  # damaged: rewritten for the seeds saved now
         if isinstance(old, dict) and old.get("config") == cfg.to_dict():
@@ -80,9 +80,9 @@ def save(
         "seeds": seeds,
         "weights": weights,
     }
-    store.write_json(meta_path, store.sealed(meta))
+    files.write_json(meta_path, files.sealed(meta))
     card = model_card(out, cfg, spec, seeds, metrics, evaluations, episodes)
-    store.write_text(out / "README.md", card)
+    files.write_text(out / "README.md", card)
 
 
 @dataclass
@@ -215,7 +215,7 @@ def load(path: str | Path, seed: int | None = None, *, trust_unsealed: bool = Fa
     return Policy(cfg, spec, seed, params)
 
 
-AGENT_FIELDS = {"format", "config", "env", "seeds", "weights", store.SEAL}  # agent.json's
+AGENT_FIELDS = {"format", "config", "env", "seeds", "weights", files.SEAL}  # agent.json's
 
 
 def _read_meta(meta_path: Path, trust_unsealed: bool = False) -> dict:
@@ -223,14 +223,14 @@ def _read_meta(meta_path: Path, trust_unsealed: bool = False) -> dict:
     `trust_unsealed`, with a warning), this format, and a non-empty list of seeds."""
 
     try:
-        meta = store.read_json(meta_path)
+        meta = files.read_json(meta_path)
     except (OSError, ValueError) as e:  # truncated, not JSON, not UTF-8
         raise ConfigError(
             f"{meta_path} is unreadable ({type(e).__name__}): save the agent again"
         ) from None
     if not isinstance(meta, dict):
         raise ConfigError(f"{meta_path} is not an agent description (not a JSON object)")
-    problem = store.seal_problem(meta, AGENT_FIELDS)
+    problem = files.seal_problem(meta, AGENT_FIELDS)
     if problem == "unsealed" and not trust_unsealed:
         raise ConfigError(
             f"{meta_path} is unsealed (saved before agents were sealed, or its seal removed): "

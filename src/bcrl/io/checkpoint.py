@@ -21,7 +21,7 @@ from flax import serialization
 
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import files, store
 from bcrl.metrics import Block
 
 
@@ -81,17 +81,17 @@ class Checkpointer:
             d / f"state_{episodes_done}.msgpack",
             d / f"rows_{episodes_done}.npz",
         )
-        store._atomic(state_path, lambda t: Path(t).write_bytes(data))
+        files._atomic(state_path, lambda t: Path(t).write_bytes(data))
 
         def write_rows(tmp):
             with open(tmp, "wb") as f:
                 arrays: dict[str, Any] = {f"col_{c}": cols[c] for c in columns}
                 np.savez(f, wall=wall, **arrays)
 
-        store._atomic(rows_path, write_rows)
-        store.write_json(
+        files._atomic(rows_path, write_rows)
+        files.write_json(
             d / "meta.json",
-            store.sealed(
+            files.sealed(
                 {
                     "episodes_done": episodes_done,
                     "wall_s": progress.wall_s,
@@ -100,14 +100,14 @@ class Checkpointer:
                     "finished": progress.finished,
                     "evals": progress.evals or [],
                     "config": self.identity,
-                    "sha256": {p.name: store.sha256(p) for p in (state_path, rows_path)},
+                    "sha256": {p.name: files.sha256(p) for p in (state_path, rows_path)},
                 }
             ),
         )
         for old in d.glob("*_*.*"):
             if old.stem.rsplit("_", 1)[-1] != str(episodes_done):
                 old.unlink(missing_ok=True)
-        store.remove_stale_temp_files(d)  # a writer killed mid-save left its temp file
+        files.remove_stale_temp_files(d)  # a writer killed mid-save left its temp file
 
     def load(self, seeds, template_state, columns) -> BatchProgress | None:
         """The saved progress, or None when there is no usable checkpoint. Metrics the
@@ -118,7 +118,7 @@ class Checkpointer:
         if not (d / "meta.json").is_file():
             return None
         try:
-            meta = store.read_json(d / "meta.json")
+            meta = files.read_json(d / "meta.json")
             n = int(meta["episodes_done"])
         except (OSError, ValueError, KeyError, TypeError) as e:
             return self._discard(seeds, f"meta.json unreadable ({type(e).__name__})")
@@ -151,7 +151,7 @@ class Checkpointer:
             state_path, rows_path = d / f"state_{n}.msgpack", d / f"rows_{n}.npz"
             for p in (state_path, rows_path):
                 want = meta.get("sha256", {}).get(p.name)
-                if want is not None and store.sha256(p) != want:
+                if want is not None and files.sha256(p) != want:
                     return self._discard(seeds, f"{p.name} does not match its SHA-256")
             raw = state_path.read_bytes()
             state = serialization.from_bytes(jax.tree.map(np.asarray, template_state), raw)
@@ -205,14 +205,14 @@ META_FIELDS = {  # a checkpoint's meta.json
     "evals",
     "config",
     "sha256",
-    store.SEAL,
+    files.SEAL,
 }
 
 
 def _meta_problem(meta: dict, n: int, budget: int | None) -> str | None:
     """Why meta.json cannot be trusted, or None: no seal or a broken one, no config, files it
     does not vouch for by hash, columns without the return, or 'finished' before the budget."""
-    seal = store.seal_problem(meta, META_FIELDS)
+    seal = files.seal_problem(meta, META_FIELDS)
     if seal == "unsealed":
         return "meta.json is unsealed (its seal removed, or saved before checkpoints were sealed)"
     if seal is not None:
@@ -278,7 +278,7 @@ def check_train_folder(
     if resume or not path.is_file():
         return False
     try:
-        old = TrainConfig.from_dict(store.read_json(path)["config"])
+        old = TrainConfig.from_dict(files.read_json(path)["config"])
         fields = differing_fields(old.result_fields().to_dict(), cfg.result_fields().to_dict())
         if old.seeds != cfg.seeds:
             fields.append("seeds")

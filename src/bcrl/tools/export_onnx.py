@@ -11,7 +11,7 @@ import importlib.util
 from pathlib import Path
 
 from bcrl.errors import ConfigError
-from bcrl.io import store
+from bcrl.io import files
 from bcrl.io.agent import Policy
 
 FORMATS = ("onnx",)
@@ -54,5 +54,5 @@ def export(policy: Policy, out: str | Path) -> Path:
     """Write `policy` as an ONNX file, whole or not at all."""
     out = Path(out)
     data = to_onnx(policy).SerializeToString()
-    store._atomic(out, lambda t: Path(t).write_bytes(data))
+    files._atomic(out, lambda t: Path(t).write_bytes(data))
     return out
