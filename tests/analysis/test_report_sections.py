@@ -33,3 +33,37 @@ def test_the_sections_are_the_committed_reports_order():
     assert names[:4] == ["title_section", "headline_section", "incomplete_section",
                          "provenance_section"]  # fmt: skip
     assert names[-1] == "claims_section"
+
+
+def test_a_sweep_report_is_its_sections_too(tmp_path, monkeypatch):
+    from bcrl import api
+    from bcrl.analysis import sweep_report
+    from bcrl.cli import main
+
+    spec = tmp_path / "sw.toml"
+    spec.write_text(
+        'name = "s"\nseeds = [0, 1]\n[base]\nenv = "gymnax:CartPole-v1"\nepisodes = 3\n'
+        'hidden = [8]\n[grid]\norder = ["forward", "backward"]\n'
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "st"), "--no-progress"]) == 0
+    seen = []
+
+    def seeds_section(ctx: sweep_report.SweepContext) -> list[str]:
+        seen.append(ctx)
+        return ["## Seeds", "", ", ".join(str(len(s)) for s in ctx.runs.values()), ""]
+
+    i = sweep_report.SECTIONS.index(sweep_report.by_field_section)
+    monkeypatch.setattr(sweep_report, "SECTIONS", (*sweep_report.SECTIONS[:i], seeds_section,
+                                                   *sweep_report.SECTIONS[i:]))  # fmt: skip
+    text = Path(api.report(tmp_path / "st")).read_text()
+    before, after = text.split("## Seeds\n\n2, 2\n\n", 1)
+    assert before.startswith("# Sweep report") and "| config |" in before
+    assert after.startswith("**By order**") and "## Backward against the other orders" in after
+    assert seen[0].fields == ["order"] and len(seen) == 1
+
+
+def test_the_search_report_is_its_sections():
+    from bcrl.analysis import search_report
+
+    names = [s.__name__ for s in search_report.SECTIONS]
+    assert names == ["setup_section", "trials_section", "best_section", "evaluation_section"]

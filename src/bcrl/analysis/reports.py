@@ -6,9 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bcrl.analysis import search_report
+from bcrl.analysis import search_report, sweep_report
 from bcrl.analysis.report import write_store_report
-from bcrl.analysis.store_runs import sweep_report
 from bcrl.errors import ConfigError
 from bcrl.experiments import runner
 from bcrl.experiments import search as searches
@@ -35,4 +34,4 @@ def report(root: Path, dest: Path | None = None) -> Path:
             title = str(files.read_json(root / "sweep.json").get("name", title))
         except (OSError, ValueError, AttributeError):
             pass
-    return sweep_report(root, title, dest)
+    return sweep_report.write(root, title, dest)

@@ -1,9 +1,11 @@
 """DIR/report.md of a `bcrl search` store: its trials, the best one, the pruned ones, and the
-best trial's score on the evaluation seeds (`experiments.search` plans and runs them)."""
+best trial's score on the evaluation seeds (`experiments.search` plans and runs them). The
+report is `SECTIONS`, functions of one `SearchContext`, as the reproduce report's."""
 
 from __future__ import annotations
 
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +20,33 @@ from bcrl.experiments.search_spec import Search
 from bcrl.io import files, store
 
 
-def text(root: Path, search: Search, eval_seeds=None) -> str:
-    """DIR/report.md's text of a search: every finished trial (parameters, state, score over the
-    tuning seeds it ran), the best one, the pruned ones, and the best trial's evaluation on the
-    evaluation seeds where it was trained there."""
-    rows = searches.trials(root, search)
-    lines = [
+@dataclass(frozen=True)
+class SearchContext:
+    """What every section reads, worked out once: the search, its finished trials, the best
+    one (or why there is none) and the evaluation seeds."""
+
+    root: Path
+    search: Search
+    eval_seeds: tuple[int, ...] | None
+    rows: list
+    top: dict | None
+    no_best: str | None  # why no trial is the best, where none is
+
+    @classmethod
+    def read(cls, root: Path, search: Search, eval_seeds=None) -> SearchContext:
+        rows = searches.trials(root, search)
+        top, why = None, None
+        if rows:
+            try:
+                top = searches.best(rows)
+            except ConfigError as e:
+                why = str(e)
+        return cls(root, search, eval_seeds, rows, top, why)
+
+
+def setup_section(ctx: SearchContext) -> list[str]:
+    search = ctx.search
+    return [
         f"# Search: {search.name}",
         "",
         f"Sampler **{search.sampler}** (seed {search.seed}), {search.trials} trials, pruner "
@@ -41,14 +64,18 @@ def text(root: Path, search: Search, eval_seeds=None) -> str:
         + ".",
         "",
     ]
-    if not rows:
-        return "\n".join(lines + ["No trial has finished yet.", ""])
-    names = list(search.fields)
-    lines += [
+
+
+def trials_section(ctx: SearchContext) -> list[str]:
+    """Every finished trial: its parameters, state and score over the tuning seeds it ran."""
+    if not ctx.rows:
+        return ["No trial has finished yet.", ""]
+    names = list(ctx.search.fields)
+    lines = [
         "| trial | " + " | ".join(names) + " | state | seeds | score IQM [95% CI] |",
         "|---|" + "---|" * (len(names) + 3),
     ]
-    for r in sorted(rows, key=lambda r: r["number"]):
+    for r in sorted(ctx.rows, key=lambda r: r["number"]):
         sc = np.array(r["scores"])
         cell = (
             fmt_ci(*stats.iqm_ci(sc))
@@ -60,14 +87,19 @@ def text(root: Path, search: Search, eval_seeds=None) -> str:
             + " | ".join(searches.param_text(r["params"][k]) for k in names)
             + f" | {r['state']} | {len(sc)} | {cell} |"
         )
+    return [*lines, ""]
+
+
+def best_section(ctx: SearchContext) -> list[str]:
+    """The best trial and the pruned ones (or why no trial is the best)."""
+    if ctx.no_best is not None:
+        return [ctx.no_best, ""]
+    if ctx.top is None:
+        return []
+    top, rows = ctx.top, ctx.rows
     pruned = [r["number"] for r in rows if r["state"] == "pruned"]
-    lines += [""]
-    try:
-        top = searches.best(rows)
-    except ConfigError as e:
-        return "\n".join(lines + [str(e), ""])
     label = ", ".join(f"{k} = {searches.param_text(v)}" for k, v in top["params"].items())
-    lines += [
+    return [
         f"**Best trial: {top['number']}** ({label}), {top['value']:.1f} on the tuning seeds. "
         + (
             f"Pruned: {', '.join(map(str, pruned))} ({len(pruned)} of {len(rows)})."
@@ -76,20 +108,35 @@ def text(root: Path, search: Search, eval_seeds=None) -> str:
         ),
         "",
     ]
-    if eval_seeds:
-        got = [searches.seed_score(root, top["config"], s, search.score) for s in eval_seeds]
-        if all(g is not None for g in got):
-            sc = np.array(got, dtype=float)
-            records = [store.run_status(root, top["config"], s) or {} for s in eval_seeds]
-            solved = [r.get("solved_episode") is not None for r in records]
-            lines += [
-                f"On the evaluation seeds {searches.seed_span(eval_seeds)} (never used to choose): "
-                f"`{search.score}` {fmt_ci(*stats.iqm_ci(sc))} (IQM [95% CI]), solved "
-                f"{sum(solved)}/{len(solved)}. The best of several trials on the tuning seeds "
-                "is optimistic there; this number is not.",
-                "",
-            ]
-    return "\n".join(lines)
+
+
+def evaluation_section(ctx: SearchContext) -> list[str]:
+    """The best trial's score on the evaluation seeds, where it was trained there."""
+    if ctx.top is None or not ctx.eval_seeds:
+        return []
+    search, top, seeds = ctx.search, ctx.top, ctx.eval_seeds
+    got = [searches.seed_score(ctx.root, top["config"], s, search.score) for s in seeds]
+    if not all(g is not None for g in got):
+        return []
+    sc = np.array(got, dtype=float)
+    records = [store.run_status(ctx.root, top["config"], s) or {} for s in seeds]
+    solved = [r.get("solved_episode") is not None for r in records]
+    return [
+        f"On the evaluation seeds {searches.seed_span(seeds)} (never used to choose): "
+        f"`{search.score}` {fmt_ci(*stats.iqm_ci(sc))} (IQM [95% CI]), solved "
+        f"{sum(solved)}/{len(solved)}. The best of several trials on the tuning seeds "
+        "is optimistic there; this number is not.",
+        "",
+    ]
+
+
+SECTIONS = (setup_section, trials_section, best_section, evaluation_section)
+
+
+def text(root: Path, search: Search, eval_seeds=None) -> str:
+    """DIR/report.md's text of a search: `SECTIONS` of one `SearchContext`."""
+    ctx = SearchContext.read(root, search, eval_seeds)
+    return "\n".join(line for section in SECTIONS for line in section(ctx))
 
 
 def write(directory: Path, dest: Path | None = None) -> Path:

@@ -7,13 +7,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from bcrl.analysis import compare
 from bcrl.config import TrainConfig
 from bcrl.errors import ConfigError
-from bcrl.io import files, store
+from bcrl.io import store
 
 
 def configs_in(root: Path) -> dict[TrainConfig, list[tuple[int, dict, pd.DataFrame]]]:
@@ -36,10 +34,10 @@ def varying_fields(configs) -> list[str]:
 
 
 def label(cfg: TrainConfig, fields) -> str:
-    return ", ".join(f"{f}={_value(getattr(cfg, f))}" for f in fields) or "all runs"
+    return ", ".join(f"{f}={value_text(getattr(cfg, f))}" for f in fields) or "all runs"
 
 
-def _value(v):
+def value_text(v):
     return (
         ",".join(map(str, v)) if isinstance(v, tuple) else (f"{v:g}" if isinstance(v, float) else v)
     )
@@ -51,7 +49,7 @@ def parse_where(items) -> dict[str, str]:
         name, sep, value = item.partition("=")
         if not sep or name not in TrainConfig.__dataclass_fields__:
             raise ConfigError(
-                f"--where {item!r}: write FIELD=VALUE with a config field, e.g. order=backward"
+                f"`where` {item!r}: write FIELD=VALUE with a config field, e.g. order=backward"
             )
         out[name] = value
     return out
@@ -65,9 +63,9 @@ def _matches(value, text: str) -> bool:
         except ValueError:
             return False
     return (
-        str(_value(value)).lower() == text.lower()
+        str(value_text(value)).lower() == text.lower()
         if isinstance(value, bool)
-        else (str(_value(value)) == text)
+        else (str(value_text(value)) == text)
     )
 
 
@@ -77,7 +75,7 @@ def select(runs: dict, where: dict[str, str]) -> dict:
     }
     if not kept:
         raise ConfigError(
-            f"no run matches --where {', '.join(f'{k}={v}' for k, v in where.items())}"
+            f"no run matches `where` {', '.join(f'{k}={v}' for k, v in where.items())}"
         )
     return kept
 
@@ -98,13 +96,13 @@ def grouped_evaluations(root: Path, runs: dict, group_by: str | None, mode: str)
 
     out = _grouped(runs, group_by, rows)
     if not out:
-        raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
+        raise ConfigError(f"{root} holds no evaluation rows; train with `eval_every` N")
     return out
 
 
 def _grouped(runs: dict, group_by: str | None, frame_of) -> dict[str, pd.DataFrame]:
     if group_by is not None and group_by not in TrainConfig.__dataclass_fields__:
-        raise ConfigError(f"--group-by {group_by!r} is not a config field")
+        raise ConfigError(f"`group_by` {group_by!r} is not a config field")
     fields = [group_by] if group_by else varying_fields(runs)
     groups: dict[str, list[pd.DataFrame]] = {}
     for cfg, seeds in runs.items():
@@ -116,113 +114,6 @@ def _grouped(runs: dict, group_by: str | None, frame_of) -> dict[str, pd.DataFra
     for name, frames in groups.items():
         out[name] = pd.concat([f.assign(seed=i) for i, f in enumerate(frames)], ignore_index=True)
     return out
-
-
-def sweep_report(root: Path, title: str, dest: Path | None = None) -> Path:
-    """report.md and report.png for a store without a figure spec (a sweep): a row per
-    config, a table per varying field, and backward against the other orders where order
-    varies, by the rule of the other reports."""
-    from bcrl import stats
-    from bcrl.analysis.data import PanelRun
-
-    _fmt = compare.fmt_ci
-    from bcrl.tools.plots import plot_learning_curves
-
-    runs = configs_in(root)
-    fields = varying_fields(runs)
-    prs = {}
-    for cfg, seeds in runs.items():
-        thr = seeds[0][1].get("env", {}).get("solve_threshold")
-        prs[cfg] = PanelRun(label(cfg, fields), cfg, [m for _, _, m in seeds], thr)
-    out = [
-        f"# Sweep report: {title}",
-        "",
-        f"Store: `{root}`; {sum(len(s) for s in runs.values())} finished runs of {len(runs)} "
-        f"configs; varying: {', '.join(fields) or 'nothing'}. Scores are IQMs over seeds with "
-        "95% bootstrap CIs; episodes-to-solve counts an unsolved seed at its budget.",
-        "",
-        "![curves](report.png)",
-        "",
-        "| config | seeds | episodes-to-solve | solved | mean return | final avg (last <=100 ep) |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in prs.values():
-        out.append(
-            f"| {r.label} | {len(r.metrics)} | {_fmt(*stats.iqm_ci(r.solve))} | "
-            f"{r.solved_fraction:.0%} | {_fmt(*stats.iqm_ci(r.mean_return), 1)} | "
-            f"{_fmt(*stats.iqm_ci(r.final), 1)} |"
-        )
-    out.append("")
-    for f in fields:  # a main-effect table: every run with that value, pooled
-        out += [
-            f"**By {f}** (runs pooled over the other fields)",
-            "",
-            "| value | runs | mean return |",
-            "|---|---|---|",
-        ]
-        for v in sorted({_value(getattr(c, f)) for c in prs}, key=str):
-            scores = np.concatenate(
-                [r.mean_return for c, r in prs.items() if _value(getattr(c, f)) == v]
-            )
-            out.append(f"| {v} | {len(scores)} | {_fmt(*stats.iqm_ci(scores), 1)} |")
-        out.append("")
-    out += _order_comparisons(prs, fields, _fmt)
-    plot_learning_curves(
-        {
-            r.label: pd.concat([m.assign(seed=i) for i, m in enumerate(r.metrics)])
-            for r in prs.values()
-        },
-        Path(dest or root) / "report.png",
-        title=title,
-    )
-    path = Path(dest or root) / "report.md"
-    files.write_text(path, "\n".join(out) + "\n")
-    return path
-
-
-ORDER_RULE = (
-    "each backward config against each config of another order with the same values of the "
-    "other varying fields. " + compare.RULE
-)
-
-
-def _order_comparisons(prs: dict, fields, fmt) -> list[str]:
-    """backward vs every other order at equal values of the other varying fields."""
-    if "order" not in fields:
-        return []
-    pairs = [
-        (
-            cfg,
-            other_cfg,
-            compare.difference(bwd.mean_return, other.mean_return, (bwd.learned, other.learned)),
-        )
-        for cfg, bwd in prs.items()
-        if cfg.order == "backward"
-        for other_cfg, other in prs.items()
-        if compare.order_pair(cfg, other_cfg, rates_may_differ=False)
-    ]
-    if not pairs:
-        return []
-    rest = [f for f in fields if f != "order"]
-    words = compare.holm([d for _, _, d in pairs])
-    rows = [
-        f"| {label(cfg, rest)} | backward vs {other_cfg.order} | {compare.interval_text(d, 1)} | "
-        f"{fmt(*d.improvement, 2)} | **{compare.verdict(d, w)}** |"
-        for (cfg, other_cfg, d), w in zip(pairs, words, strict=True)
-    ]
-    return [
-        "## Backward against the other orders",
-        "",
-        f"Rule: {ORDER_RULE}",
-        "",
-        compare.family_line([d for _, _, d in pairs]),
-        "",
-        "| at | comparison | mean-return difference, IQM [95% BCa CI] | P(backward > other) "
-        "| verdict |",
-        "|---|---|---|---|---|",
-        *rows,
-        "",
-    ]
 
 
 def long_table(root: Path, table: str = "episodes") -> pd.DataFrame:
@@ -245,7 +136,7 @@ def long_table(root: Path, table: str = "episodes") -> pd.DataFrame:
             f["status"] = rec.get("status")
             frames.append(f)
     if not frames:
-        raise ConfigError(f"{root} holds no evaluation rows; train with --eval-every N")
+        raise ConfigError(f"{root} holds no evaluation rows; train with `eval_every` N")
     # a run without a metric (no value net: value_loss all NaN) joins without its empty column
     # (pandas would soon let such a column set the dtype), the columns kept in their order
     order = list(dict.fromkeys(c for f in frames for c in f.columns))
@@ -271,7 +162,7 @@ def train_folder_table(folder: Path, table: str = "episodes") -> pd.DataFrame:
     if not path.is_file():
         raise ConfigError(
             f"{folder} holds no {name}"
-            + ("; train with --eval-every N" if table == "eval" else "; train it again")
+            + ("; train with `eval_every` N" if table == "eval" else "; train it again")
         )
     try:
         f = pd.read_parquet(path)
