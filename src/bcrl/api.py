@@ -81,9 +81,9 @@ def plot(
 
     out = Path(out)
     if out.suffix.lower() not in PLOT_FORMATS:
-        raise ConfigError(f"--out {str(out)!r}: write one of {', '.join(PLOT_FORMATS)}")
+        raise ConfigError(f"`out` {str(out)!r}: write one of {', '.join(PLOT_FORMATS)}")
     if eval not in (None, *EVAL_MODES):
-        raise ConfigError(f"--eval {eval!r}: allowed: {', '.join(EVAL_MODES)}")
+        raise ConfigError(f"`eval` {eval!r}: allowed: {', '.join(EVAL_MODES)}")
     paths.check_out_file(out)
     from bcrl.analysis import store_runs
     from bcrl.io import store
@@ -106,7 +106,7 @@ def plot(
         if not path.is_file():
             raise ConfigError(
                 f"{d} holds no {name} (a folder given to `bcrl train --out`"
-                + (" --eval-every N" if eval else "")
+                + (" `eval_every` N" if eval else "")
                 + ") and no runs/ (a store of `bcrl sweep` or `bcrl reproduce`)"
             )
         store.verified_folder(d)  # its record's seal and the tables' hashes
@@ -151,7 +151,7 @@ def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -
 
     out = Path(out)
     if out.suffix not in (".csv", ".parquet"):
-        raise ConfigError(f"--out {str(out)!r}: write a .csv or a .parquet file")
+        raise ConfigError(f"`out` {str(out)!r}: write a .csv or a .parquet file")
     folder = Path(directory)
     is_store = (folder / store.RUNS).is_dir()
     if not is_store and not (folder / "config.json").is_file():
@@ -160,7 +160,7 @@ def export(directory: str | Path, out: str | Path, *, table: str = "episodes") -
         )
     paths.check_out_file(out)
     if table not in ("episodes", "eval"):
-        raise ConfigError(f"--table {table!r}: allowed: episodes, eval")
+        raise ConfigError(f"`table` {table!r}: allowed: episodes, eval")
     frame = (long_table if is_store else train_folder_table)(folder, table)
     if out.suffix == ".csv":
         files.write_text(out, frame.to_csv(index=False))
@@ -213,11 +213,11 @@ MAX_EVAL_EPISODES, MAX_RENDER_EPISODES, MAX_FPS = 100_000, 100, 100
 
 def _check_agent_run(episodes: int, limit: int, seed: int) -> None:
     if episodes < 1:
-        raise ConfigError(f"--episodes must be a positive integer, got {episodes}")
+        raise ConfigError(f"`episodes` must be a positive integer, got {episodes}")
     if episodes > limit:
-        raise ConfigError(f"--episodes must be at most {limit:,}, got {episodes:,}")
+        raise ConfigError(f"`episodes` must be at most {limit:,}, got {episodes:,}")
     if not 0 <= seed <= 2**31 - 1:
-        raise ConfigError(f"--seed must be an integer in [0, 2^31), got {seed}")
+        raise ConfigError(f"`seed` must be an integer in [0, 2^31), got {seed}")
 
 
 def evaluate_agent(
@@ -257,9 +257,9 @@ def render_agent(
     file. Returns (policy, Recording)."""
     _check_agent_run(episodes, MAX_RENDER_EPISODES, seed)
     if not 1 <= fps <= MAX_FPS:  # a GIF's frame lasts at least 10 ms: beyond 100 fps is 0
-        raise ConfigError(f"--fps must be an integer in [1, {MAX_FPS}], got {fps}")
+        raise ConfigError(f"`fps` must be an integer in [1, {MAX_FPS}], got {fps}")
     if Path(out).suffix.lower() not in (".gif", ".mp4"):
-        raise ConfigError(f"--out {str(out)!r}: write a .gif or an .mp4 file")
+        raise ConfigError(f"`out` {str(out)!r}: write a .gif or an .mp4 file")
     paths.check_out_file(out)
     from bcrl.io.agent import load
     from bcrl.tools.render import render
@@ -284,9 +284,9 @@ def export_agent(
     from bcrl.tools import export_onnx
 
     if format not in export_onnx.FORMATS:
-        raise ConfigError(f"--format {format!r}: allowed: {', '.join(export_onnx.FORMATS)}")
+        raise ConfigError(f"`format` {format!r}: allowed: {', '.join(export_onnx.FORMATS)}")
     if Path(out).suffix.lower() != ".onnx":
-        raise ConfigError(f"--out {str(out)!r}: write an .onnx file")
+        raise ConfigError(f"`out` {str(out)!r}: write an .onnx file")
     paths.check_out_file(out)
     export_onnx.check_available()
     from bcrl.io.agent import load

@@ -43,16 +43,16 @@ def train_to(
     run is refused unless `overwrite`. Every input is checked before any folder is made.
     Returns the TrainResult, or None where `out` already holds this finished run (resume).
     `say` gets the lines about resuming; `progress` is `train`'s."""
-    for name, v in (("--checkpoint-every", checkpoint_every), ("--save-every", save_every)):
+    for name, v in (("checkpoint_every", checkpoint_every), ("save_every", save_every)):
         if v is not None and v < 1:
-            raise ConfigError(f"{name} must be a positive integer, got {v}")
+            raise ConfigError(f"`{name}` must be a positive integer, got {v}")
     cfg.check_intervals(checkpoint_every=checkpoint_every, save_every=save_every)
     if save_every and not save:
-        raise ConfigError("--save-every needs --save DIR (where the policies go)")
+        raise ConfigError("`save_every` needs `save` DIR (where the policies go)")
     if resume and not checkpoint_every:
-        raise ConfigError("--resume needs --checkpoint-every N (the run's checkpoint interval)")
+        raise ConfigError("`resume` needs `checkpoint_every` N (the run's checkpoint interval)")
     if resume and restart:
-        raise ConfigError("give --resume or --restart, not both")
+        raise ConfigError("give `resume` or `restart`, not both")
     from bcrl.training import make_plan
 
     plan = make_plan(cfg, env)  # an algorithm that does not fit the env fails here
@@ -71,17 +71,17 @@ def train_to(
     )
     if csv:
         if Path(csv).suffix.lower() != ".csv":
-            raise ConfigError(f"--csv {str(csv)!r}: write a .csv file")
-        paths.check_out_file(csv, "--csv")
+            raise ConfigError(f"`csv` {str(csv)!r}: write a .csv file")
+        paths.check_out_file(csv, "csv")
     if wandb:
         if len(wandb) > 128 or any(c in wandb for c in "/\\#?%:"):
             raise ConfigError(
-                f"--wandb {wandb[:40]!r}{'...' if len(wandb) > 40 else ''}: a W&B project name "
+                f"`wandb` {wandb[:40]!r}{'...' if len(wandb) > 40 else ''}: a W&B project name "
                 "has at most 128 characters and none of / \\ # ? % :"
             )
 
         if importlib.util.find_spec("wandb") is None:
-            raise ConfigError("--wandb needs wandb: pip install -e '.[wandb]'")
+            raise ConfigError("`wandb` needs wandb: pip install -e '.[wandb]'")
         from bcrl.io.loggers import wandb_usable
 
         if (why := wandb_usable()) is not None:
@@ -113,8 +113,8 @@ def _train_locked(out: Path, plan, save, save_every, logs, every, resume, restar
     if saved is not None and not resume:
         if not restart:
             raise ConfigError(
-                f"{out} has checkpoints at episode {saved}: add --resume to go on from "
-                "them, or --restart to discard them"
+                f"{out} has checkpoints at episode {saved}: add `resume` to go on from "
+                "them, or `restart` to discard them"
             )
         shutil.rmtree(out / "checkpoints")
     if resume and finished_run(out, cfg):

@@ -222,7 +222,7 @@ def test_over_long_sweeps_only_rounding_separates_the_paths(lr, share):
 )
 def test_fused_refuses_what_it_does_not_support(kw, message):
     cfg = TrainConfig(env="gymnax:CartPole-v1", kernel="fused", **kw)
-    with pytest.raises(ConfigError, match=f"--kernel fused does not support {message}"):
+    with pytest.raises(ConfigError, match=f"`kernel` fused does not support {message}"):
         make_algorithm(cfg, SPEC)
 
 
@@ -332,7 +332,7 @@ def test_auto_is_the_default_and_takes_the_fused_kernel_where_it_applies(tmp_pat
 
 def test_auto_without_a_compiler_is_the_jax_path_and_says_why(monkeypatch):
     def no_compiler():
-        raise ConfigError("--kernel fused needs a C++ compiler (g++ or $CXX); none found")
+        raise ConfigError("`kernel` fused needs a C++ compiler (g++ or $CXX); none found")
 
     monkeypatch.setattr(fused, "ensure_built", no_compiler)
     algo = make_algorithm(TrainConfig(env="gymnax:CartPole-v1"), SPEC)

@@ -159,7 +159,7 @@ def test_nothing_trains_before_the_warmup():
 
 def test_sac_refuses_discrete_actions():
     cfg = TrainConfig(algo="sac", hidden=(4,))
-    with pytest.raises(ConfigError, match="--algo sac needs continuous"):
+    with pytest.raises(ConfigError, match="`algo` sac needs continuous"):
         make_algorithm(cfg, tiny_spec())
 
 

@@ -28,11 +28,11 @@ def test_sweep_takes_every_exec_option_with_its_default():
 @pytest.mark.parametrize(
     "bad, words",
     [
-        (dict(workers=0), "--workers must be at least 1, got 0"),
-        (dict(workers=True), "--workers must be at least 1"),
-        (dict(seed_batch=0), "--seed-batch must be at least 1, got 0"),
+        (dict(workers=0), "`workers` must be at least 1, got 0"),
+        (dict(workers=True), "`workers` must be at least 1"),
+        (dict(seed_batch=0), "`seed_batch` must be at least 1, got 0"),
         (dict(backend="slurm"), "unknown backend 'slurm'; allowed: local, ray"),
-        (dict(max_configs=0), "--max-configs must be at least 1, got 0"),
+        (dict(max_configs=0), "`max_configs` must be at least 1, got 0"),
     ],
 )
 def test_exec_options_name_the_bad_value(bad, words):

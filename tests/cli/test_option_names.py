@@ -48,3 +48,71 @@ def test_no_help_line_gives_its_default_twice(capsys):
             assert line.count("(default:") <= 1, (name, line)
     report = _subparsers(build_parser())["report"].format_help()
     assert "compare" in report and "search" in report
+
+
+def _messages_below_the_cli():
+    """Every string constant inside a ConfigError(...) of a module below the CLI."""
+    import ast
+    from pathlib import Path
+
+    import bcrl
+
+    src = Path(bcrl.__file__).parent
+    for path in sorted(src.rglob("*.py")):
+        if path.relative_to(src).parts[0] == "cli":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "ConfigError":
+                inside = {id(c) for s in ast.walk(node) if isinstance(s, ast.JoinedStr)
+                          for c in s.values}  # fmt: skip
+                for sub in ast.walk(node):
+                    if isinstance(sub, ast.JoinedStr):  # an f-string: its text, {} for values
+                        yield (
+                            path.name,
+                            "".join(
+                                v.value if isinstance(v, ast.Constant) else "{}" for v in sub.values
+                            ),
+                        )
+                    elif (
+                        isinstance(sub, ast.Constant)
+                        and isinstance(sub.value, str)
+                        and id(sub) not in inside
+                    ):
+                        yield path.name, sub.value
+
+
+def test_errors_below_the_cli_name_parameters_and_the_cli_names_their_flags():
+    """Below the CLI an error names a parameter as Python passes it (`checkpoint_every`), never
+    a flag; each such name is one the CLI turns into its option (one mapping, from argparse)."""
+    import re
+
+    from bcrl.cli import build_parser
+    from bcrl.cli.options import PARAMETER, in_flags, option_names
+
+    names = option_names(build_parser())
+    flags, unmapped = [], []
+    for where, text in _messages_below_the_cli():
+        outside_quotes = re.sub(r"`[^`]*\s[^`]*`", "", text)  # quoted command lines may say --x
+        flags += [f"{where}: {text!r}" for _ in re.finditer(r"(?<![\w-])--[a-z]", outside_quotes)]
+        unmapped += [f"{where}: {m}" for m in PARAMETER.findall(text) if m not in names]
+    assert not flags, flags
+    assert not unmapped, unmapped
+    assert names["checkpoint_every"] == "--checkpoint-every"
+    said = "`resume` needs `checkpoint_every` N; see `bcrl evaluate`"
+    assert in_flags(said, names) == "--resume needs --checkpoint-every N; see `bcrl evaluate`"
+
+
+def test_the_api_names_the_parameter_and_the_cli_the_flag(tmp_path, capsys):
+    import pytest
+
+    import bcrl
+    from bcrl.cli import main
+    from bcrl.errors import ConfigError
+
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", episodes=2, hidden=(8,))
+    with pytest.raises(ConfigError, match=r"^`resume` needs `checkpoint_every` N "):
+        bcrl.train_to(tmp_path / "a", cfg, resume=True)
+    args = ["train", "--env", "gymnax:CartPole-v1", "--episodes", "2", "--resume"]
+    assert main([*args, "--out", str(tmp_path / "b")]) == 2
+    assert capsys.readouterr().err.startswith("bcrl: error: --resume needs --checkpoint-every N ")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

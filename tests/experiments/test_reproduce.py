@@ -324,7 +324,7 @@ def test_reproduce_and_report_from_python(tmp_path):
     first = (out / "report.md").read_text()
     (out / "report.md").unlink()
     assert bcrl.report(out) == out / "report.md" and (out / "report.md").read_text() == first
-    with pytest.raises(ConfigError, match="--workers must be at least 1"):
+    with pytest.raises(ConfigError, match="`workers` must be at least 1"):
         bcrl.reproduce(str(path), tmp_path / "other", workers=0)
     assert not (tmp_path / "other").exists()  # refused before anything was written
 

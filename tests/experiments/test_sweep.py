@@ -159,7 +159,7 @@ def test_a_sweep_from_python(tmp_path):
     summary = bcrl.sweep(write(tmp_path), tmp_path / "store")
     assert summary["planned"] == 8 and summary["runs"] == 8 and not summary["failures"]
     assert bcrl.sweep(write(tmp_path), tmp_path / "store")["runs"] == 0  # resumable
-    with pytest.raises(bcrl.ConfigError, match="4 configs, more than --max-configs 3"):
+    with pytest.raises(bcrl.ConfigError, match="4 configs, more than `max_configs` 3"):
         bcrl.sweep(write(tmp_path), tmp_path / "other", max_configs=3)
 
 

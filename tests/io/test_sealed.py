@@ -222,7 +222,7 @@ def test_an_unsealed_agent_is_refused_unless_trusted(agent_dir, tmp_path, capsys
 
     a = _copy(agent_dir, tmp_path)
     _edit(a / "agent.json", lambda m: m.pop(files.SEAL))
-    assert "is unsealed" in _refused(a) and "--trust-unsealed loads it anyway" in _refused(a)
+    assert "is unsealed" in _refused(a) and "`trust_unsealed` loads it anyway" in _refused(a)
     assert agent.load(a, trust_unsealed=True).seed == 0
     capsys.readouterr()
     assert main(["evaluate", str(a), "--episodes", "1"]) == 2

@@ -81,7 +81,7 @@ class DQN(replay.ReplayAlgorithm):
         super().__init__(cfg, spec)
         if not self.dist.discrete:
             raise ConfigError(
-                f"--algo {cfg.algo} needs discrete actions; {spec.id} has {spec.action_dim} "
+                f"`algo` {cfg.algo} needs discrete actions; {spec.id} has {spec.action_dim} "
                 "continuous ones (use reinforce, reinforce-baseline, a2c or ppo)"
             )
         self.uniform = cfg.algo == "dqn"  # dqn-ebu sweeps stored episodes

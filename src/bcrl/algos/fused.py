@@ -132,7 +132,7 @@ def choose(cfg, algo) -> tuple[str, str | None]:
     reason = fused_gap(cfg)
     if cfg.kernel == "fused":
         if reason is not None:
-            raise ConfigError(f"--kernel fused does not support {reason}; use --kernel jax")
+            raise ConfigError(f"`kernel` fused does not support {reason}; use `kernel` jax")
         ensure_built()
         return "fused", None
     if reason is not None:
@@ -140,7 +140,7 @@ def choose(cfg, algo) -> tuple[str, str | None]:
     try:
         ensure_built()
     except ConfigError as e:  # no compiler, or it failed: the JAX path
-        return "jax", "the fused kernel " + str(e).removeprefix("--kernel fused ")
+        return "jax", "the fused kernel " + str(e).removeprefix("`kernel` fused ")
     return "fused", None
 
 
@@ -162,12 +162,12 @@ def _ensure_built(which: str) -> Path:
     if not lib.is_file():
         cxx = compiler()
         if cxx is None:
-            raise ConfigError("--kernel fused needs a C++ compiler (g++ or $CXX); none found")
+            raise ConfigError("`kernel` fused needs a C++ compiler (g++ or $CXX); none found")
         try:
             lib.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise ConfigError(
-                f"--kernel fused cannot write its library to {lib.parent} ({e.strerror}); "
+                f"`kernel` fused cannot write its library to {lib.parent} ({e.strerror}); "
                 "set BCRL_CACHE_DIR to a writable folder"
             ) from None
         tmp = lib.with_suffix(f".{os.getpid()}.tmp")
@@ -175,7 +175,7 @@ def _ensure_built(which: str) -> Path:
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]
-            raise ConfigError(f"--kernel fused: compiling {SOURCE.name} failed: {last}")
+            raise ConfigError(f"`kernel` fused: compiling {SOURCE.name} failed: {last}")
         os.replace(tmp, lib)  # atomic: a concurrent build never loads half a file
     handle = ctypes.cdll.LoadLibrary(str(lib))
     jax.ffi.register_ffi_target(TARGET, jax.ffi.pycapsule(handle.BcrlReinforceEpisode), "cpu")

@@ -70,7 +70,7 @@ class SAC(replay.ReplayAlgorithm):
         super().__init__(cfg, spec)
         if not isinstance(self.dist, TanhGaussian):
             raise ConfigError(
-                f"--algo sac needs continuous (Box) actions; {spec.id} has {spec.n_actions} "
+                f"`algo` sac needs continuous (Box) actions; {spec.id} has {spec.n_actions} "
                 "discrete ones (use dqn, dqn-ebu or a policy-gradient algorithm)"
             )
         self.squashed: TanhGaussian = self.dist

@@ -20,6 +20,8 @@ from bcrl.cli.options import (
     _seed_list,
     _train_seeds,
     _version,
+    in_flags,
+    option_names,
 )
 from bcrl.cli.parser import _commands, build_parser
 from bcrl.errors import ConfigError
@@ -54,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except ConfigError as e:
-        print(f"bcrl: error: {e}", file=sys.stderr)
+        print(f"bcrl: error: {in_flags(str(e), option_names(parser))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM (Terminated): workers stop with it
         terminated = isinstance(e, Terminated)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
@@ -14,6 +15,29 @@ from bcrl.errors import ConfigError
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
+
+PARAMETER = re.compile(r"`([a-z][a-z0-9_]*)`")  # how an error below the CLI names one
+
+
+def option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Each parameter an option sets (its dest) -> the option, over every subcommand:
+    checkpoint_every -> --checkpoint-every."""
+    names: dict[str, str] = {}
+    todo = [parser]
+    while todo:
+        p = todo.pop(0)
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                todo.extend(a.choices.values())
+            elif a.option_strings:
+                names.setdefault(a.dest, next(s for s in a.option_strings if s[:2] == "--"))
+    return names
+
+
+def in_flags(message: str, names: dict[str, str]) -> str:
+    """An error raised below the CLI names parameters as a Python caller passes them
+    (`checkpoint_every`); on the command line it names the options (--checkpoint-every)."""
+    return PARAMETER.sub(lambda m: names.get(m.group(1), m.group(0)), message)
 
 
 class _Help(argparse.HelpFormatter):
@@ -149,14 +173,10 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
                 p.add_argument(
                     "--seed", type=_int, default=None, help="one seed N (the same as --seeds N)"
                 )
-        elif isinstance(f.default, bool):
+        elif str(f.type) == "bool":
             p.add_argument(flag, action="store_true", help=text)
-        elif isinstance(f.default, str) or f.name == "init_from":
-            p.add_argument(flag, default=f.default, help=text)
         elif f.name == "total_steps":  # also under the name SB3's learn() gives it
             p.add_argument(flag, "--total-timesteps", type=_int, default=None, help=text)
-        elif isinstance(f.default, int) or f.name == "seed_batch":
-            p.add_argument(flag, type=_int, default=f.default, help=text)
         elif f.name in ("lr", "value_lr") and not with_order:  # compare: a rate per order
             p.add_argument(
                 flag,
@@ -164,8 +184,8 @@ def _add_train_options(p: argparse.ArgumentParser, with_order: bool = True) -> N
                 default=f.default,
                 help=f"{text}; or one per order: forward=3e-5,backward=1e-4",
             )
-        else:  # numbers, and the optional ones (value_lr, max_grad_norm)
-            p.add_argument(flag, type=_float, default=f.default, help=text)
+        else:
+            p.add_argument(flag, type=_argv_type(f), default=f.default, help=text)
     _add_progress_options(p)
 
 
@@ -279,6 +299,16 @@ def _saved_seeds(folder) -> list[int]:
     return seeds if isinstance(seeds, list) and len(seeds) > 1 else []
 
 
+def _argv_type(f: dataclasses.Field):
+    """How argv's text becomes a field's value: by the field's annotation (an optional field
+    as its type; a missing option keeps the default)."""
+    base = str(f.type).removesuffix(" | None")
+    try:
+        return {"str": str, "int": _int, "float": _float}[base]
+    except KeyError:
+        raise TypeError(f"no command-line type for {f.name}: {f.type}") from None
+
+
 FLAG, REQUIRED, INT = {"action": "store_true"}, {"required": True}, {"type": _int, "default": None}
 AGENT = ("path", "a folder given to `train --save`")
 AGENT_SEED = ("--agent-seed", "which trained seed's policy (default: first)", INT)
@@ -296,7 +326,7 @@ def _add_exec_options(p: argparse.ArgumentParser, *names: str, **defaults) -> No
     help; `seed_batch` also brings --no-progress and --progress."""
     for f in dataclasses.fields(ExecOptions):
         if f.name in names:
-            kind = str if f.name in ("backend", "address") else _int
+            kind = _argv_type(f)
             default = defaults.get(f.name, f.default)
             text = defaults.get(f.name + "_help", ExecOptions.help(f.name))
             p.add_argument("--" + f.name.replace("_", "-"), type=kind, default=default, help=text)

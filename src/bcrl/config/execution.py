@@ -41,11 +41,11 @@ class ExecOptions:
             return isinstance(v, int) and not isinstance(v, bool) and v >= 1
 
         if not count(self.workers):
-            raise ConfigError(f"--workers must be at least 1, got {self.workers}")
+            raise ConfigError(f"`workers` must be at least 1, got {self.workers}")
         if self.seed_batch is not None and not count(self.seed_batch):
-            raise ConfigError(f"--seed-batch must be at least 1, got {self.seed_batch}")
+            raise ConfigError(f"`seed_batch` must be at least 1, got {self.seed_batch}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"unknown backend {self.backend!r}; allowed: {', '.join(BACKENDS)}")
         if not count(self.max_configs):
-            raise ConfigError(f"--max-configs must be at least 1, got {self.max_configs}")
+            raise ConfigError(f"`max_configs` must be at least 1, got {self.max_configs}")
         return self

@@ -266,7 +266,7 @@ def _check_algo_options(cfg) -> None:
     if cfg.algo == "dqn" and cfg.order != "forward":
         raise ConfigError(
             f"algo dqn samples transitions uniformly, so order {cfg.order!r} has no "
-            "meaning; use --order forward (or algo dqn-ebu, whose order is the sweep's)"
+            "meaning; use `order` forward (or algo dqn-ebu, whose order is the sweep's)"
         )
     if cfg.algo == "dqn" and cfg.granularity == "episode":
         raise ConfigError(

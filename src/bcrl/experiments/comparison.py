@@ -46,9 +46,8 @@ def default_grid(lr: float) -> tuple[float, float, float]:
 def _per_order(name: str, value, orders: Sequence[str]):
     if isinstance(value, Mapping):
         if set(value) != set(orders):
-            flag = "--" + name.replace("_", "-")
             raise ConfigError(
-                f"{flag} names the orders {', '.join(value)}; give one rate for each of "
+                f"`{name}` names the orders {', '.join(value)}; give one rate for each of "
                 f"{', '.join(orders)} (or one rate for all)"
             )
         return dict(value)
@@ -59,10 +58,10 @@ def _check_orders(orders) -> tuple[str, ...]:
     out = tuple(o.strip() for o in orders if o.strip())
     if not out:
         raise ConfigError(
-            f"--orders names no order, got {','.join(orders)!r}; e.g. forward,backward"
+            f"`orders` names no order, got {','.join(orders)!r}; e.g. forward,backward"
         )
     if len(set(out)) != len(out):
-        raise ConfigError(f"--orders names an order twice: {','.join(out)}")
+        raise ConfigError(f"`orders` names an order twice: {','.join(out)}")
     return out
 
 
@@ -120,7 +119,7 @@ def claim(out: Path, text: str) -> None:
     if kept.is_file() and kept.read_text() != text:
         raise ConfigError(
             f"{out} holds another comparison (its options differ; see {kept}); use another "
-            "--out, or the same options to go on with it"
+            "`out`, or the same options to go on with it"
         )
     manifest = out / runner.MANIFEST
     if manifest.is_file():
@@ -129,9 +128,9 @@ def claim(out: Path, text: str) -> None:
         except (OSError, ValueError, KeyError, TypeError):
             names = ["?"]
         if names != [NAME]:
-            raise ConfigError(f"{out} is another run store ({manifest.name}); use another --out")
+            raise ConfigError(f"{out} is another run store ({manifest.name}); use another `out`")
     if (out / "sweep.json").is_file():
-        raise ConfigError(f"{out} holds a sweep; use another --out")
+        raise ConfigError(f"{out} holds a sweep; use another `out`")
     paths.refuse_train_folder(out)
 
 
@@ -164,15 +163,15 @@ def plan(request: ComparisonRequest):
     if tune:
         if isinstance(lr, Mapping) or isinstance(value_lr, Mapping):
             raise ConfigError(
-                "--tune chooses each order's rate; drop the per-order --lr/--value-lr"
+                "`tune` chooses each order's rate; drop the per-order `lr`/`value_lr`"
             )
         if value_lr is not None or cfg.value_lr is not None:
             raise ConfigError(
-                "--tune tunes one rate for the policy and the value network (value-lr = lr); "
-                "drop --value-lr"
+                "`tune` tunes one rate for the policy and the value network (value-lr = lr); "
+                "drop `value_lr`"
             )
         if reference_lr is not None:
-            raise ConfigError("--tune tunes the reference's rate too; drop --reference-lr")
+            raise ConfigError("`tune` tunes the reference's rate too; drop `reference_lr`")
         grid = list(tune_lrs) if tune_lrs else list(default_grid(lr if lr is not None else cfg.lr))
         tune_table = {
             "lrs": grid,
@@ -184,11 +183,11 @@ def plan(request: ComparisonRequest):
             reference = cfg.algo in WITH_REFERENCE
     else:
         if tune_lrs:
-            raise ConfigError("--tune-lrs is the grid of --tune; add --tune, or give --lr")
+            raise ConfigError("`tune_lrs` is the grid of `tune`; add `tune`, or give `lr`")
         if reference and reference_lr is None:
             raise ConfigError(
-                "the one-step-per-episode reference needs its rate without --tune: give "
-                "--reference-lr R (or --tune to tune it)"
+                "the one-step-per-episode reference needs its rate without `tune`: give "
+                "`reference_lr` R (or `tune` to tune it)"
             )
         reference = reference_lr is not None if reference is None else reference
         lr = cfg.lr if lr is None else lr

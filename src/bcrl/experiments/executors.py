@@ -246,12 +246,12 @@ def check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
         return
     host, sep, port = address.rpartition(":")
     if not sep or not port.isascii() or not port.isdigit():
-        raise ConfigError(f"--address {address!r}: write host:port, auto, or a ray:// URL")
+        raise ConfigError(f"`address` {address!r}: write host:port, auto, or a ray:// URL")
     try:
         with socket.create_connection((host, int(port)), timeout=timeout_s):
             pass
     except OSError as e:
         raise ConfigError(
             f"no Ray cluster answers at {address} ({e.strerror or type(e).__name__} within "
-            f"{timeout_s:g} s); start one with `ray start --head` or use --address auto"
+            f"{timeout_s:g} s); start one with `ray start --head` or use `address` auto"
         ) from None

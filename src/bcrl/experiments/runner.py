@@ -125,7 +125,7 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
 
     if (root / "sweep.json").is_file():  # the sweep's manifest (sweep.MANIFEST)
         raise ConfigError(
-            f"{root} holds a sweep; reproduce into another --out (a store holds one kind of "
+            f"{root} holds a sweep; reproduce into another `out` (a store holds one kind of "
             "experiment)"
         )
     path = root / MANIFEST
@@ -133,7 +133,7 @@ def write_manifest(root: Path, names: list[str], seeds, quick: bool) -> None:
     if old is not None and old["quick"] != quick:
         raise ConfigError(
             f"{root} holds a {'quick' if old['quick'] else 'full'} reproduction; "
-            f"use another --out for a {'quick' if quick else 'full'} one"
+            f"use another `out` for a {'quick' if quick else 'full'} one"
         )
     names = sorted(set(names) | set(old["experiments"] if old else []))
     seeds = sorted(set(seeds) | set(old["seeds"] if old else []))

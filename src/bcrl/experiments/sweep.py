@@ -59,7 +59,7 @@ def parse(
     n = math.prod(len(v) for v in grid.values())
     if n > max_configs:
         raise ConfigError(
-            f"{source}: the grid has {n:,} configs, more than --max-configs {max_configs:,}"
+            f"{source}: the grid has {n:,} configs, more than `max_configs` {max_configs:,}"
         )
     seeds = doc.get("seeds", 1)
     count_notice = None

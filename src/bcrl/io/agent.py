@@ -234,7 +234,7 @@ def _read_meta(meta_path: Path, trust_unsealed: bool = False) -> dict:
     if problem == "unsealed" and not trust_unsealed:
         raise ConfigError(
             f"{meta_path} is unsealed (saved before agents were sealed, or its seal removed): "
-            "its config and weights cannot be verified; --trust-unsealed loads it anyway"
+            "its config and weights cannot be verified; `trust_unsealed` loads it anyway"
         )
     if problem == "unsealed":
         print(
@@ -264,7 +264,7 @@ def starting_policies(cfg: TrainConfig, spec, seeds):
     the order of `seeds` (a verified load); ConfigError where they cannot start this config."""
     if cfg.algo not in TrainConfig.applies("init_from"):
         raise ConfigError(
-            f"--init-from starts a policy network: algo {cfg.algo} is not one of "
+            f"`init_from` starts a policy network: algo {cfg.algo} is not one of "
             f"{', '.join(TrainConfig.applies('init_from'))}"
         )
     assert cfg.init_from is not None

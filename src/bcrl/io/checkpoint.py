@@ -138,7 +138,7 @@ class Checkpointer:
                 + ")"
             )
             if self.strict:
-                raise ConfigError(msg + "; rerun with the same options, or without --resume")
+                raise ConfigError(msg + "; rerun with the same options, or without `resume`")
             return self._discard(seeds, msg)
         if self.budget is not None and not 0 < n <= self.budget:
             msg = f"the checkpoint in {d} claims {n} episodes; the budget is {self.budget}"
@@ -261,7 +261,7 @@ def check_train_folder(
     if marks := sorted(names & set(STORE_MARKS)):
         raise ConfigError(
             f"{out} is a run store (it has {marks[0]}); bcrl train writes a train folder: "
-            "choose another --out"
+            "choose another `out`"
         )
     inside = {Path(p).resolve() for p in own if p}
     other = sorted(
@@ -272,7 +272,7 @@ def check_train_folder(
     if other:
         raise ConfigError(
             f"{out} holds files that are not a train folder's (e.g. {other[0]!r}); choose an "
-            "empty folder or another --out"
+            "empty folder or another `out`"
         )
     path = out / "config.json"
     if resume or not path.is_file():
@@ -288,7 +288,7 @@ def check_train_folder(
     if why is None:
         return False  # the same config again: trained anew, the same numbers
     if not overwrite:
-        raise ConfigError(f"{out} holds {why}; --overwrite replaces it, or choose another --out")
+        raise ConfigError(f"{out} holds {why}; `overwrite` replaces it, or choose another `out`")
     return True
 
 
@@ -317,15 +317,15 @@ def finished_run(out: Path, cfg: TrainConfig) -> bool:
         if checkpointed_episode(out / "checkpoints") is None:
             raise ConfigError(
                 f"{out} holds a finished {old.episodes}-episode run without its final "
-                "checkpoint (trained without --checkpoint-every, or before bcrl kept it): it "
-                "cannot be trained on; train into another --out"
+                "checkpoint (trained without `checkpoint_every`, or before bcrl kept it): it "
+                "cannot be trained on; train into another `out`"
             )
         return False  # trained longer: from its final checkpoint
     if fields:
         raise ConfigError(
             f"{out} holds a finished run of another config (differs in {', '.join(fields)}"
             + ("; a shorter budget cannot continue a longer run" if fields == ["episodes"] else "")
-            + "); choose another --out"
+            + "); choose another `out`"
         )
     return old.seeds == cfg.seeds
 

@@ -161,7 +161,7 @@ class StoreLock:
                 os.close(fd)
                 raise ConfigError(
                     f"{self.path.parent} is in use by pid {holder}; wait for it or choose "
-                    "another --out"
+                    "another `out`"
                 ) from None
             if self._still_there(fd):
                 break
@@ -214,15 +214,15 @@ def claim_folder(root: Path, manifest: str, what: str, record: dict, same, write
         except (OSError, ValueError) as e:
             raise ConfigError(
                 f"{path} is damaged ({type(e).__name__}); it names the {what} this folder "
-                "holds: restore it or choose another --out"
+                "holds: restore it or choose another `out`"
             ) from None
         if not isinstance(old, dict) or not same(old):
             raise ConfigError(
                 f"{root} holds a different {what} "
-                f"({old.get('name') if isinstance(old, dict) else old!r}); choose another --out"
+                f"({old.get('name') if isinstance(old, dict) else old!r}); choose another `out`"
             )
         return
     if root.exists() and any(p.name != ".lock" for p in root.iterdir()):
-        raise ConfigError(f"{root} is not empty and holds no {what}; choose another --out")
+        raise ConfigError(f"{root} is not empty and holds no {what}; choose another `out`")
     if write:
         write_json(path, record)

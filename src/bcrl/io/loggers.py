@@ -162,7 +162,7 @@ def wandb_usable() -> str | None:
     except (OSError, netrc.NetrcParseError):
         pass
     return (
-        "--wandb needs a W&B login (`wandb login`, or WANDB_API_KEY) or WANDB_MODE=offline "
+        "`wandb` needs a W&B login (`wandb login`, or WANDB_API_KEY) or WANDB_MODE=offline "
         "to keep the runs on disk"
     )
 

@@ -49,24 +49,24 @@ def check_out_dir(path) -> None:
         raise ConfigError(f"output folder {name!r} cannot be used ({e.strerror})") from None
 
 
-def check_out_file(path, option: str = "--out") -> None:
+def check_out_file(path, option: str = "out") -> None:
     """An output file (a figure, a table, a video) must be writable before any work: not a
     folder, in a folder that can be written (tried with a temp file where it exists)."""
 
     p = Path(path)
     if len(os.fsencode(p.name)) > 255:  # first: the OS refuses even a look at such a name
         raise ConfigError(
-            f"{option}: the file name is {len(os.fsencode(p.name))} bytes; at most 255"
+            f"`{option}`: the file name is {len(os.fsencode(p.name))} bytes; at most 255"
         )
     if p.is_dir():
-        raise ConfigError(f"{option} {str(p)!r} is a folder; give a file name")
+        raise ConfigError(f"`{option}` {str(p)!r} is a folder; give a file name")
     check_out_dir(p.parent)
     if p.parent.is_dir():
         try:
             with tempfile.TemporaryFile(dir=p.parent):
                 pass
         except OSError as e:
-            raise ConfigError(f"{option} {str(p)!r} cannot be written ({e.strerror})") from None
+            raise ConfigError(f"`{option}` {str(p)!r} cannot be written ({e.strerror})") from None
 
 
 def refuse_train_folder(out) -> None:
@@ -74,6 +74,6 @@ def refuse_train_folder(out) -> None:
     p = Path(out)
     if (p / "config.json").is_file() and not (p / "runs").is_dir():
         raise ConfigError(
-            f"{p} is a train folder (bcrl train --out); a run store needs a folder of its own: "
-            "choose another --out"
+            f"{p} is a train folder (a `bcrl train --out` one); a run store needs a folder of "
+            "its own: choose another `out`"
         )

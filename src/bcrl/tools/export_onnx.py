@@ -21,7 +21,7 @@ def check_available() -> None:
     """Refuse before any work where the converter is not installed."""
     missing = [m for m in ("jax2onnx", "onnx") if importlib.util.find_spec(m) is None]
     if missing:
-        raise ConfigError(f"--format onnx needs {' and '.join(missing)}: pip install -e '.[onnx]'")
+        raise ConfigError(f"`format` onnx needs {' and '.join(missing)}: pip install -e '.[onnx]'")
 
 
 def to_onnx(policy: Policy):

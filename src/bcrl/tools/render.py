@@ -42,9 +42,9 @@ def render(
 ) -> Recording:
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
-        raise ConfigError(f"--out {out}: unknown video format; allowed: agent.gif, agent.mp4")
+        raise ConfigError(f"`out` {out}: unknown video format; allowed: agent.gif, agent.mp4")
     if episodes < 1:
-        raise ConfigError(f"--episodes must be a positive integer, got {episodes}")
+        raise ConfigError(f"`episodes` must be a positive integer, got {episodes}")
     spec = playing_spec(env_id)
     check_compatible(spec, policy, env_id)
     if spec.backend == "gymnax":
