@@ -164,13 +164,13 @@ class GymnaxEpisodes:
 
     extra = None  # the env's randomness is in the run keys: nothing else to checkpoint
 
-    def __init__(self, cfg, spec, algo, run_keys):
+    def __init__(self, cfg, spec, algo, run_keys, columns=None):
         self.bundle = env_bundle(spec)
         self.algo, self.run_keys = algo, run_keys
         self.total_steps = cfg.total_steps
         n = cfg.num_envs  # a block is whole rounds
         self.max_block = max(n, cfg.episodes_per_call // n * n)
-        self.columns = metric_columns(cfg)
+        self.columns = metric_columns(cfg) if columns is None else columns  # the plan's
 
     def run(self, state, first: int, n: int, steps=None):
         left = None
@@ -240,9 +240,9 @@ class GymnasiumEpisodes:
     one episode at a time would. The JAX path keeps one batch, whose vmapped ops could round
     differently at another batch size."""
 
-    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real):
+    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real, columns=None):
         self.algo, self.run_keys = algo, run_keys
-        self.columns = metric_columns(cfg)
+        self.columns = metric_columns(cfg) if columns is None else columns  # the plan's
         self.num_envs = cfg.num_envs
         self.n_real, self.total_steps = n_real, cfg.total_steps
         n = len(seeds)

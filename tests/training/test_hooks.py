@@ -39,3 +39,20 @@ def test_env_steps_count_each_block_once_and_mark_episodes_past_the_budget():
     assert trained.tolist() == [80, 70]
     again, _ = h.env_steps(second, [first, second])  # asked twice: the same, not recounted
     assert np.array_equal(again, steps, equal_nan=True)
+
+
+def test_the_metric_columns_are_worked_out_once_per_plan(monkeypatch):
+    """The plan holds the metric columns; the loop, its hooks and the episodes backends read
+    them from it (they were computed in four places)."""
+    from bcrl import TrainConfig, metrics
+    from bcrl.training import make_plan, train
+
+    plan = make_plan(TrainConfig(env="gymnax:CartPole-v1", hidden=(8,), episodes=2))
+    assert plan.columns == metrics.metric_columns(plan.cfg)
+    calls = []
+    real = metrics.metric_columns
+    monkeypatch.setattr(metrics, "metric_columns", lambda cfg: calls.append(cfg) or real(cfg))
+    monkeypatch.setattr("bcrl.episodes.metric_columns", metrics.metric_columns)
+    monkeypatch.setattr("bcrl.training.plan.metric_columns", metrics.metric_columns)
+    result = train(plan)
+    assert calls == [] and list(result.metrics.columns)[:2] == ["seed", "episode"]

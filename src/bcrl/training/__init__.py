@@ -26,7 +26,7 @@ from bcrl.episodes import GymnasiumEpisodes, GymnaxEpisodes, env_bundle
 from bcrl.io import agent, store
 from bcrl.io.checkpoint import BatchProgress, Checkpointer
 from bcrl.io.provenance import versions
-from bcrl.metrics import metric_columns, solved_episode
+from bcrl.metrics import solved_episode
 from bcrl.training.loop import _episode_loop, _Hooks, _to_frame
 from bcrl.training.plan import (
     TrainPlan,
@@ -154,6 +154,7 @@ def train(
     evaluation; one that returns False ends its batch's training (`bcrl.callbacks`)."""
     the_plan = cfg if isinstance(cfg, TrainPlan) else make_plan(cfg, env)
     cfg, spec, algo, groups = the_plan.cfg, the_plan.spec, the_plan.algo, the_plan.batches
+    columns = the_plan.columns
     cfg.check_intervals(
         checkpoint_every=checkpoint.every if checkpoint else None,
         save_every=snapshots.every if snapshots else None,
@@ -173,7 +174,7 @@ def train(
         bar = group_progress if progress else None
         evaluator = _evaluator(cfg, spec, algo)
         hooks = _Hooks(
-            tuple(seeds), metric_columns(cfg), checkpoint, log, snapshots, evaluator, algo.acting,
+            tuple(seeds), columns, checkpoint, log, snapshots, evaluator, algo.acting,
             cfg.total_steps, cfg.num_envs, Callbacks(callbacks, seeds) if callbacks else None,
         )  # fmt: skip
         parts.append(_train_batch(cfg, spec, algo, seeds, bar, t0, hooks, resume))
@@ -184,7 +185,7 @@ def train(
     states, blocks = zip(*parts, strict=True)
     state = jax.tree.map(lambda *x: jnp.concatenate(x), *states)
     frames = [
-        _to_frame(seeds, r, metric_columns(cfg), cfg.total_steps, cfg.num_envs)
+        _to_frame(seeds, r, columns, cfg.total_steps, cfg.num_envs)
         for seeds, r in zip(groups, blocks, strict=True)
     ]
     metrics = pd.concat([f for f, _ in frames], ignore_index=True)
@@ -253,9 +254,11 @@ def _train_batch(cfg, spec, algo, seeds, progress, t0, hooks, resume=False):
         state, blocks = start.state, start.blocks
     else:
         episodes = (
-            GymnaxEpisodes(cfg, spec, algo, run_keys)
+            GymnaxEpisodes(cfg, spec, algo, run_keys, hooks.columns)
             if spec.backend == "gymnax"
-            else GymnasiumEpisodes(cfg, spec, algo, run_keys, batch, start.extra, len(seeds))
+            else GymnasiumEpisodes(
+                cfg, spec, algo, run_keys, batch, start.extra, len(seeds), hooks.columns
+            )
         )
         state, blocks = _episode_loop(cfg, episodes, start, len(seeds), progress, t0, hooks)
         if hooks.checkpoint:

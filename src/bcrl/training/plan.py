@@ -18,6 +18,7 @@ from bcrl.config import TrainConfig
 from bcrl.envs import host
 from bcrl.errors import ConfigError
 from bcrl.io import agent
+from bcrl.metrics import metric_columns
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,7 @@ class TrainPlan:
     spec: envs.EnvSpec
     algo: Algorithm
     batches: tuple[tuple[int, ...], ...]
+    columns: tuple[str, ...]  # the metric columns (`metrics.metric_columns`), worked out once
 
     @property
     def episodes(self) -> int:
@@ -47,7 +49,7 @@ def make_plan(cfg: TrainConfig, env=None) -> TrainPlan:
     algo = make_algorithm(cfg, spec)
     k = seeds_per_batch(cfg, spec)
     batches = tuple(tuple(cfg.seeds[i : i + k]) for i in range(0, len(cfg.seeds), k))
-    return TrainPlan(cfg, spec, algo, batches)
+    return TrainPlan(cfg, spec, algo, batches, metric_columns(cfg))
 
 
 def with_own_env(cfg: TrainConfig, env) -> TrainConfig:
