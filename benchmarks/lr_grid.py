@@ -38,6 +38,7 @@ def main(argv=None) -> int:
     from bcrl import TrainConfig, envs
     from bcrl.algos.reinforce import Reinforce
     from bcrl.episodes import GymnaxEpisodes
+    from bcrl.metrics import metric_columns
     from bcrl.training import _seed_keys, train
 
     base = TrainConfig(
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
         rates = jnp.array([lr for lr, _ in lanes], jnp.float32)
         opt[k] = st._replace(hyperparams={**st.hyperparams, "learning_rate": rates})
     state = state._replace(opt_state=opt)
-    episodes = GymnaxEpisodes(base, spec, algo, run_keys)  # the training loop's blocks
+    episodes = GymnaxEpisodes(base, spec, algo, run_keys, metric_columns(base))  # training's blocks
     returns, done = [], 0
     while done < args.episodes:
         n = min(episodes.max_block, args.episodes - done)

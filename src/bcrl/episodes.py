@@ -20,7 +20,7 @@ import numpy as np
 from bcrl import envs
 from bcrl.algos import TrainState
 from bcrl.envs.rollout import GymnasiumRollout, gymnax_rollout
-from bcrl.metrics import Block, metric_columns
+from bcrl.metrics import Block
 
 
 def _episode_keys(run_key: jax.Array, episode) -> tuple[jax.Array, jax.Array]:
@@ -164,13 +164,13 @@ class GymnaxEpisodes:
 
     extra = None  # the env's randomness is in the run keys: nothing else to checkpoint
 
-    def __init__(self, cfg, spec, algo, run_keys, columns=None):
+    def __init__(self, cfg, spec, algo, run_keys, columns):
         self.bundle = env_bundle(spec)
         self.algo, self.run_keys = algo, run_keys
         self.total_steps = cfg.total_steps
         n = cfg.num_envs  # a block is whole rounds
         self.max_block = max(n, cfg.episodes_per_call // n * n)
-        self.columns = metric_columns(cfg) if columns is None else columns  # the plan's
+        self.columns = columns  # the plan's metric columns
 
     def run(self, state, first: int, n: int, steps=None):
         left = None
@@ -240,9 +240,9 @@ class GymnasiumEpisodes:
     one episode at a time would. The JAX path keeps one batch, whose vmapped ops could round
     differently at another batch size."""
 
-    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real, columns=None):
+    def __init__(self, cfg, spec, algo, run_keys, seeds, rng_state, n_real, columns):
         self.algo, self.run_keys = algo, run_keys
-        self.columns = metric_columns(cfg) if columns is None else columns  # the plan's
+        self.columns = columns  # the plan's metric columns
         self.num_envs = cfg.num_envs
         self.n_real, self.total_steps = n_real, cfg.total_steps
         n = len(seeds)

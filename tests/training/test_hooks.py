@@ -52,7 +52,6 @@ def test_the_metric_columns_are_worked_out_once_per_plan(monkeypatch):
     calls = []
     real = metrics.metric_columns
     monkeypatch.setattr(metrics, "metric_columns", lambda cfg: calls.append(cfg) or real(cfg))
-    monkeypatch.setattr("bcrl.episodes.metric_columns", metrics.metric_columns)
     monkeypatch.setattr("bcrl.training.plan.metric_columns", metrics.metric_columns)
     result = train(plan)
     assert calls == [] and list(result.metrics.columns)[:2] == ["seed", "episode"]

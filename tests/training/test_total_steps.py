@@ -83,7 +83,8 @@ def test_a_compiled_block_stops_once_every_seed_has_spent_its_budget():
     plan = training.make_plan(cfg)
     init_keys, run_keys = training._seed_keys(np.array(cfg.seeds))
     state = jax.vmap(plan.algo.init)(init_keys)
-    _, block = GymnaxEpisodes(cfg, plan.spec, plan.algo, run_keys).run(state, 0, 100, [0, 0])
+    episodes = GymnaxEpisodes(cfg, plan.spec, plan.algo, run_keys, plan.columns)
+    _, block = episodes.run(state, 0, 100, [0, 0])
     lengths = block["length"]  # (seeds, episodes)
     spent = np.argmax(np.cumsum(lengths, 1) >= 60, 1)  # the episode that spends each budget
     assert (lengths[:, : spent.min() + 1] > 0).all()

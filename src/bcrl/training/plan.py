@@ -24,8 +24,8 @@ from bcrl.metrics import metric_columns
 @dataclass(frozen=True)
 class TrainPlan:
     """What a training call works out once, before any episode: the config (your own env
-    registered under its id), its env, the algorithm and the seed batches. `bcrl.train_to`
-    makes it to check a config before any folder exists, then hands it to `train`."""
+    registered under its id), its env, the algorithm, the seed batches and the metric columns.
+    `bcrl.train_to` makes it to check a config before any folder exists, then hands it on."""
 
     cfg: TrainConfig
     spec: envs.EnvSpec
