@@ -112,7 +112,13 @@ class TrainResult:
         )
 
 
-@jax.jit
+# A fresh state's programs compile at XLA's optimization level 1: in about half the time of
+# the default (level 3), to the same bits (tests/training/test_init_compile.py checks every
+# algorithm); level 0 gives other bits, and so does level 1 for the training block.
+QUICK_COMPILE = {"xla_backend_optimization_level": 1}
+
+
+@partial(jax.jit, compiler_options=QUICK_COMPILE)
 def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:
     keys = jax.vmap(lambda s: jax.random.split(jax.random.PRNGKey(s)))(jnp.asarray(seeds))
     return keys[:, 0], keys[:, 1]  # init keys, run keys
@@ -120,7 +126,7 @@ def _seed_keys(seeds) -> tuple[jax.Array, jax.Array]:
 
 # One compiled program each, not dozens of eagerly dispatched ops (~50 ms to compile apiece,
 # none worth a cache file): most of a repeated run's start-up.
-@partial(jax.jit, static_argnums=0)
+@partial(jax.jit, static_argnums=0, compiler_options=QUICK_COMPILE)
 def _init_states(algo, init_keys) -> TrainState:
     return jax.vmap(algo.init)(init_keys)
 
