@@ -59,13 +59,14 @@ _keep_spent = jax.jit(_select)
 @partial(jax.jit, static_argnums=(0, 1, 2), donate_argnums=(3,))
 def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_episode, left=None):
     """`left`: each seed's env steps left of its budget (None: no budget); a seed trains the
-    episode (or round) that spends it, then keeps its state for the rest of the block. Once
-    every seed of the batch has spent its budget, the block's remaining episodes are skipped
-    (their rows are zeros, past every seed's budget, and never read)."""
+    episode (or round) that spends it, then plays episodes of no steps (a lane that played on
+    would make each step of the batch wait for its episodes) and keeps its state for the rest
+    of the block. Once every seed of the batch has spent its budget, the block's remaining
+    episodes are skipped. Rows past a seed's budget are never read."""
     env, env_params = env_bundle.env, env_bundle.params
     spec, n_envs = env_bundle.spec, algo.cfg.num_envs
 
-    def one_episode(state, run_key, episode):
+    def one_episode(state, run_key, episode, play=True):
         k_roll, k_order = _episode_keys(run_key, episode)
         traj = gymnax_rollout(
             env,
@@ -77,11 +78,12 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             spec.max_steps,
             spec.obs_dim,
             algo.epsilon(episode),
+            play=play,
         )
         state, info = algo.update(state, traj, episode, k_order)
         return state, (traj.rewards.sum(), traj.length, *info.columns())
 
-    def one_round(state, run_key, first):  # num_envs > 1: N episodes side by side
+    def one_round(state, run_key, first, play=True):  # num_envs > 1: N episodes side by side
         episodes = first + jnp.arange(n_envs)
         k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
         play = partial(
@@ -94,11 +96,13 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             max_len=spec.max_steps,
             obs_dim=spec.obs_dim,
             epsilon=algo.epsilon(first),
+            play=play,
         )
         return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
 
     one = one_episode if n_envs == 1 else one_round
     every_seed = jax.vmap(one, in_axes=(0, 0, None))  # the batch's seeds, one episode (round)
+    while_left = jax.vmap(one, in_axes=(0, 0, None, 0))  # a seed without steps left plays none
 
     if n_envs == 1:
         xs = first_episode + jnp.arange(n_episodes)
@@ -114,7 +118,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
 
         def run(carry, x):
             state, left_now = carry
-            new, out = every_seed(state, run_keys, x)
+            new, out = while_left(state, run_keys, x, left_now > 0)
             lengths = out[1]  # (seeds,) or (seeds, N): the episode's or round's lengths
             spent = lengths if n_envs == 1 else lengths.sum(-1)
             return (_select(left_now > 0, new, state), left_now - spent), out

@@ -89,3 +89,25 @@ def test_a_compiled_block_stops_once_every_seed_has_spent_its_budget():
     spent = np.argmax(np.cumsum(lengths, 1) >= 60, 1)  # the episode that spends each budget
     assert (lengths[:, : spent.min() + 1] > 0).all()
     assert (lengths[:, spent.max() + 1 :] == 0).all() and spent.max() < 99
+
+
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_a_seed_that_has_spent_its_budget_plays_no_steps_while_its_batch_trains_on(num_envs):
+    """Its episodes would be thrown away, and a lane that played them made every round of the
+    batch last as long as its episodes (a seed that had learned CartPole held the others at
+    500 steps a round): it plays episodes of no steps, and its state stays as it was."""
+    from bcrl import training
+    from bcrl.episodes import GymnaxEpisodes
+
+    algo = "reinforce" if num_envs == 1 else "a2c"
+    cfg = bcrl.TrainConfig(env="gymnax:CartPole-v1", algo=algo, num_envs=num_envs, hidden=(8,),
+                           episodes=100, total_steps=10_000, seeds=(0, 1))  # fmt: skip
+    plan = training.make_plan(cfg)
+    init_keys, run_keys = training._seed_keys(np.array(cfg.seeds))
+    state = jax.vmap(plan.algo.init)(init_keys)
+    before = jax.tree.map(np.array, state)
+    episodes = GymnaxEpisodes(cfg, plan.spec, plan.algo, run_keys, plan.columns)
+    after, block = episodes.run(state, 0, 4, [10_000, 0])  # seed 0 spent, seed 1 not
+    lengths = block["length"]
+    assert (lengths[0] == 0).all() and (lengths[1] > 0).all()
+    assert _equal_states(after, before, 0, 0) and not _equal_states(after, before, 1, 1)

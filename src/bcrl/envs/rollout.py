@@ -45,9 +45,12 @@ def gymnax_rollout(
     obs_dim: int,
     epsilon=None,
     deterministic: bool = False,
+    play=True,
 ) -> Trajectory:
     """One episode of one seed, traceable (vmap it over seeds); `logits_fn` gives the
-    parameters of `dist`. `deterministic`: the distribution's mode instead of a sample."""
+    parameters of `dist`. `deterministic`: the distribution's mode instead of a sample.
+    `play` false (traced, per seed): an episode of no steps, for a seed whose result is
+    thrown away, so its lane does not keep the seeds beside it waiting."""
     k_reset, k_run = jax.random.split(key)
     obs, env_state = env.reset_env(k_reset, env_params)
     obs = obs.reshape(-1).astype(jnp.float32)  # grid observations (DeepSea) are flattened
@@ -84,8 +87,9 @@ def gymnax_rollout(
         )
         return t + 1, terminated | truncated, next_obs, env_state, buf
 
+    no_steps = jnp.bool_(False) if play is True else jnp.logical_not(play)
     t, _, last_obs, _, buf = jax.lax.while_loop(
-        running, env_step, (jnp.int32(0), jnp.bool_(False), obs, env_state, buf)
+        running, env_step, (jnp.int32(0), no_steps, obs, env_state, buf)
     )
     return buf._replace(length=t, last_obs=last_obs)
 
