@@ -4,6 +4,7 @@ numbers they name, its bcrl side runs, and the docs table is its committed resul
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from benchmarks import algos
 
@@ -80,3 +81,25 @@ def test_the_algorithms_guide_says_what_each_was_checked_against():
     lines = algos.guide_section(results)
     assert len([line for line in lines if line.startswith("- **`")]) == 4
     assert "\n".join(lines) in guide
+
+
+def test_the_padding_count_by_hand():
+    from benchmarks.padding import real_fractions
+
+    # seed 1 plays a second round; seed 0 has spent its budget and plays none beside it
+    by_seed = {0: np.array([[10, 20]]), 1: np.array([[30, 5], [4, 4]])}
+    f = real_fractions(by_seed, [[0, 1]], k=8)
+    real = 10 + 20 + 30 + 5 + 4 + 4
+    assert f["real_steps"] == real
+    assert f["rollout"] == real / (2 * 2 * (30 + 4))  # lanes x envs x the longest of a round
+    assert f["update"] == real / (2 * 2 * 8 * (4 + 1))  # ... x K x its most chunks (4, 1)
+
+
+def test_the_padding_shares_in_docs_are_its_results_file():
+    from benchmarks import padding
+
+    out = json.loads((ROOT / "benchmarks" / "padding.json").read_text())
+    doc = (ROOT / "docs" / "benchmarks.md").read_text().split("## History")[0]
+    for algo in padding.SETTINGS:
+        quoted = ", ".join(padding.share(out[algo][label]) for label in padding.BATCHES)
+        assert quoted in " ".join(doc.split()), algo
