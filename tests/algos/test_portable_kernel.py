@@ -1,6 +1,7 @@
 """The fused kernel computes the same bits whatever the CPU's instruction set: builds for
 several -march levels, each in its own process (one build per process), train REINFORCE with a
-baseline and A2C in both orders for a few hundred episodes and must agree bit for bit. A build
+baseline (backward) and A2C (forward) for a few hundred episodes, and a Gaussian policy in
+chunks, and must agree bit for bit (the orders share the kernel's arithmetic: one each). A build
 with floating-point contraction left on (FMA where the CPU has it, as the kernel was built
 before) must not: that shows the comparison can fail."""
 
@@ -21,11 +22,6 @@ pytestmark = pytest.mark.skipif(fused.compiler() is None, reason="no C++ compile
 # policy's exp of log-std, chunks and clipping.
 RUNS = {
     "reinforce-baseline-backward": dict(order="backward", episodes=300, lr=1e-4),
-    "reinforce-baseline-forward": dict(order="forward", episodes=300, lr=1e-4),
-    "a2c-backward": dict(
-        algo="a2c", order="backward", n_steps=5, entropy_coef=0.01, hidden=(64, 37),
-        activation="tanh", episodes=300, lr=3e-4,
-    ),
     "a2c-forward": dict(
         algo="a2c", order="forward", n_steps=5, entropy_coef=0.01, hidden=(64, 37),
         activation="tanh", episodes=300, lr=3e-4,

@@ -16,6 +16,11 @@ reveal_type(bcrl.load)
 reveal_type(bcrl.reproduce)
 """
 
+NOT_FOLLOWED = (
+    "jax jaxlib flax optax numpy pandas matplotlib scipy gymnax gymnasium pyarrow chex "
+    "tensorboardX ray tqdm wandb optuna imageio cloudpickle"
+).split()
+
 
 def test_py_typed_ships():
     assert (Path(bcrl.__file__).parent / "py.typed").is_file()
@@ -26,9 +31,16 @@ def test_a_users_mypy_types_the_lazy_api(tmp_path):
     api = pytest.importorskip("mypy.api")
     user = tmp_path / "user.py"
     user.write_text(USER_CODE)
-    out, err, _ = api.run(
-        [str(user), "--cache-dir", str(tmp_path / "cache"), "--python-executable", sys.executable]
+    # bcrl is analysed from its own annotations; the libraries below it are not followed (a
+    # third of the time): what these names are does not depend on them
+    config = tmp_path / "mypy.ini"
+    config.write_text(
+        f"[mypy]\n[mypy-{','.join(f'{m}.*' for m in NOT_FOLLOWED)}]\nfollow_imports = skip\n"
     )
+    out, err, _ = api.run(
+        [str(user), "--config-file", str(config), "--cache-dir", str(tmp_path / "cache"),
+         "--python-executable", sys.executable]
+    )  # fmt: skip
     revealed = [
         line.split('Revealed type is "')[1].rstrip('"')
         for line in out.splitlines()
