@@ -66,7 +66,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
     env, env_params = env_bundle.env, env_bundle.params
     spec, n_envs = env_bundle.spec, algo.cfg.num_envs
 
-    def one_episode(state, run_key, episode, play=True):
+    def one_episode(state, run_key, episode, active=True):
         k_roll, k_order = _episode_keys(run_key, episode)
         traj = gymnax_rollout(
             env,
@@ -78,12 +78,12 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             spec.max_steps,
             spec.obs_dim,
             algo.epsilon(episode),
-            play=play,
+            play=active,
         )
         state, info = algo.update(state, traj, episode, k_order)
         return state, (traj.rewards.sum(), traj.length, *info.columns())
 
-    def one_round(state, run_key, first, play=True):  # num_envs > 1: N episodes side by side
+    def one_round(state, run_key, first, active=True):  # num_envs > 1: N episodes side by side
         episodes = first + jnp.arange(n_envs)
         k_roll, k_order = jax.vmap(partial(_episode_keys, run_key))(episodes)
         play = partial(
@@ -96,7 +96,7 @@ def _gymnax_block(algo, env_bundle, n_episodes: int, state, run_keys, first_epis
             max_len=spec.max_steps,
             obs_dim=spec.obs_dim,
             epsilon=algo.epsilon(first),
-            play=play,
+            play=active,
         )
         return algo.update_round(state, jax.vmap(play)(key=k_roll), episodes, k_order)
 

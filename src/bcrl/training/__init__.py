@@ -113,8 +113,8 @@ class TrainResult:
 
 
 # A fresh state's programs compile at XLA's optimization level 1: in about half the time of
-# the default (level 3), to the same bits (tests/training/test_init_compile.py checks every
-# algorithm); level 0 gives other bits, and so does level 1 for the training block.
+# the default, to the same bits (tests/training/test_init_compile.py checks every algorithm);
+# level 0 gives other bits, and so do levels 1 and 2 for the training block.
 QUICK_COMPILE = {"xla_backend_optimization_level": 1}
 
 
